@@ -1,0 +1,31 @@
+# Set-up and main jobs. Only Python 3.11 is needed: the venv is built from environment.lock.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: test book lock benchmark clean-book
+
+$(STAMP): environment.lock pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --no-deps -r environment.lock
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+book: $(STAMP)
+	@ls notebooks/*.ipynb >/dev/null 2>&1 || { echo "make book: no notebooks yet (notebooks/*.ipynb); the book is built once they land"; exit 1; }
+	$(PY) -m papermill --help >/dev/null
+	$(VENV)/bin/jupyter-book build book
+
+benchmark: $(STAMP)
+	$(PY) benchmarks/train_throughput.py
+
+# Re-resolve the pinned set from requirements.in (needs network to the package registries).
+lock:
+	rm -rf /tmp/barrel-lock && $(PYTHON) -m venv /tmp/barrel-lock
+	/tmp/barrel-lock/bin/pip install --quiet -r requirements.in
+	{ echo "# Fully pinned environment (pip freeze of a venv built from requirements.in with Python 3.11)."; \
+	  echo "# Regenerate: make lock"; /tmp/barrel-lock/bin/pip freeze --exclude-editable; } > environment.lock

@@ -1,0 +1,135 @@
+"""Policy checkpoints as safetensors weights plus a JSON sidecar (no pickle), verified on load."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from safetensors.torch import load_file, save_file
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from barrel_lib.envs import check_game
+from barrel_lib.models import policy_kwargs
+
+REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
+REPO_ROOT = Path(__file__).resolve().parent.parent
+MODELS_DIR = REPO_ROOT / "data" / "models"
+TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "ale-py", "envpool", "foolbox", "safetensors", "numpy")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, corrupted or does not match what was asked for."""
+
+
+def regime_name(arch: str, adversarial: bool) -> str:
+    """Regime name (``nature``, ``bam``, ``nature_adv``, ``bam_adv``) of an architecture and training mode."""
+    return f"{arch}_adv" if adversarial else arch
+
+
+def check_regime(regime: str) -> str:
+    """Return ``regime`` if valid, else raise an error listing the valid ones."""
+    if regime not in REGIMES:
+        raise ValueError(f"unknown regime {regime!r}; valid regimes: {', '.join(REGIMES)}")
+    return regime
+
+
+def checkpoint_path(game: str, regime: str, root: Path = MODELS_DIR) -> Path:
+    """``data/models/<Game>/<regime>.safetensors``."""
+    return Path(root) / check_game(game) / f"{check_regime(regime)}.safetensors"
+
+
+def train_command(game: str, regime: str) -> str:
+    """The command that trains the checkpoint of a game and regime."""
+    arch, adversarial = REGIMES[check_regime(regime)]
+    return f"python -m barrel_lib.train --game {game} --arch {arch}" + (" --adv" if adversarial else "")
+
+
+def sha256(path: Path) -> str:
+    """Hex sha256 of a file."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of the packages that decide what a checkpoint computes."""
+    return {name: metadata.version(name) for name in TRACKED_PACKAGES}
+
+
+def git_commit() -> str:
+    """The repository's current commit, or ``unknown`` outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def build_policy(arch: str, n_actions: int) -> ActorCriticPolicy:
+    """A fresh SB3 ``CnnPolicy``-equivalent actor-critic with the named feature extractor."""
+    obs_space = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
+    return ActorCriticPolicy(obs_space, gym.spaces.Discrete(n_actions), lambda _: 0.0, **policy_kwargs(arch))
+
+
+ALIASES = ("pi_features_extractor.", "vf_features_extractor.")  # SB3's views of the shared features_extractor
+
+
+def weights(policy: ActorCriticPolicy) -> dict[str, torch.Tensor]:
+    """The policy's tensors to store: its state dict without SB3's aliases of the shared extractor."""
+    return {k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items() if not k.startswith(ALIASES)}
+
+
+def save_checkpoint(policy: ActorCriticPolicy, path: Path, meta: dict[str, Any]) -> Path:
+    """Write the policy's weights as safetensors and a JSON sidecar with provenance and checksum."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    save_file(weights(policy), str(tmp))
+    tmp.replace(path)
+    sidecar = {
+        **meta,
+        "n_actions": int(policy.action_space.n),
+        "package_versions": package_versions(),
+        "git_commit": git_commit(),
+        "sha256": sha256(path),
+    }
+    path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def read_sidecar(path: Path) -> dict[str, Any]:
+    """The JSON sidecar of a checkpoint."""
+    return json.loads(Path(path).with_suffix(".json").read_text())
+
+
+def load_checkpoint(path: Path, arch: str | None = None, train_cmd: str = "") -> tuple[ActorCriticPolicy, dict[str, Any]]:
+    """Load and verify a checkpoint file: checksum, architecture, weights; returns (policy in eval mode, sidecar)."""
+    path = Path(path)
+    hint = f"; train it with: {train_cmd}" if train_cmd else ""
+    if not path.exists() or not path.with_suffix(".json").exists():
+        raise CheckpointError(f"checkpoint {path} (or its .json sidecar) is missing{hint}")
+    meta = read_sidecar(path)
+    if sha256(path) != meta.get("sha256"):
+        raise CheckpointError(f"checkpoint {path} is corrupted: its sha256 does not match the sidecar{hint}")
+    if arch is not None and meta.get("architecture") != arch:
+        raise CheckpointError(f"checkpoint {path} holds architecture {meta.get('architecture')!r}, not {arch!r}{hint}")
+    policy = build_policy(meta["architecture"], meta["n_actions"])
+    try:
+        missing, unexpected = policy.load_state_dict(load_file(str(path)), strict=False)
+    except (RuntimeError, OSError) as err:
+        raise CheckpointError(f"checkpoint {path} does not fit a {meta['architecture']} policy: {err}{hint}") from err
+    if unexpected or any(not k.startswith(ALIASES) for k in missing):
+        raise CheckpointError(f"checkpoint {path} does not fit a {meta['architecture']} policy: "
+                              f"missing {missing}, unexpected {unexpected}{hint}")
+    return policy.eval(), meta
+
+
+def load_model(game: str, regime: str, root: Path = MODELS_DIR) -> tuple[ActorCriticPolicy, dict[str, Any]]:
+    """Load the shipped policy of a game and regime from ``data/models``."""
+    arch, _ = REGIMES[check_regime(regime)]
+    return load_checkpoint(checkpoint_path(game, regime, root), arch, train_command(game, regime))
+

@@ -1,0 +1,34 @@
+"""Command line: ``python -m barrel_lib.train --game MsPacman --arch bam --adv [--resume]``."""
+
+from __future__ import annotations
+
+import argparse
+
+from barrel_lib.envs import GAMES
+from barrel_lib.models import ARCHITECTURES
+from barrel_lib.training import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, train
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Parse arguments and train one of the paper's regimes."""
+    parser = argparse.ArgumentParser(description="Train one BARReL regime with PPO.")
+    parser.add_argument("--game", required=True, choices=list(GAMES))
+    parser.add_argument("--arch", required=True, choices=list(ARCHITECTURES))
+    parser.add_argument("--adv", action="store_true", help="adversarial training (PGD every --adv-period steps)")
+    parser.add_argument("--timesteps", type=int, default=2_000_000, help="total agent steps (all 8 envs)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--resume", action="store_true", help="continue runs/<Game>/<regime>/latest.zip")
+    parser.add_argument("--device", default="auto", help="auto (CUDA if present), cpu or cuda")
+    parser.add_argument("--save-every", type=int, default=50_000, help="steps between resumable checkpoints")
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--adv-period", type=int, default=ADV_PERIOD)
+    parser.add_argument("--adv-epsilon", type=float, default=ADV_EPSILON)
+    parser.add_argument("--adv-steps", type=int, default=ADV_STEPS, help="PGD iterations")
+    a = parser.parse_args(argv)
+    out = train(a.game, a.arch, a.adv, a.timesteps, a.seed, a.resume, a.device, a.save_every, a.eval_episodes,
+                adv_period=a.adv_period, adv_epsilon=a.adv_epsilon, adv_steps=a.adv_steps)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+import json
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from barrel_lib.checkpoints import CheckpointError, build_policy, checkpoint_path, load_checkpoint, load_model, save_checkpoint
+
+META = {"game": "Breakout", "architecture": "bam", "regime": "bam", "env_id": "BreakoutNoFrameskip-v4",
+        "timesteps": 0, "seed": 0, "hyperparameters": {}}
+
+
+def test_round_trip_is_bit_for_bit(tmp_path, bam_policy):
+    path = save_checkpoint(bam_policy, tmp_path / "Breakout" / "bam.safetensors", META)
+    loaded, meta = load_checkpoint(path, "bam")
+    for (k, a), (k2, b) in zip(bam_policy.state_dict().items(), loaded.state_dict().items()):
+        assert k == k2 and torch.equal(a, b)
+    assert meta["n_actions"] == 4 and len(meta["sha256"]) == 64
+    assert {"torch", "stable-baselines3", "foolbox"} <= set(meta["package_versions"])
+    x = torch.rand(2, 4, 84, 84) * 255
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.get_distribution(x).distribution.logits,
+                                   bam_policy.get_distribution(x).distribution.logits)
+    assert set(load_file(str(path))) == {k for k in bam_policy.state_dict() if k.startswith(("features_extractor", "action_net", "value_net"))}
+
+
+def test_corrupted_checkpoint_is_refused(tmp_path, bam_policy):
+    path = save_checkpoint(bam_policy, tmp_path / "m.safetensors", META)
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="corrupted"):
+        load_checkpoint(path)
+
+
+def test_architecture_mismatch_is_refused(tmp_path, bam_policy):
+    path = save_checkpoint(bam_policy, tmp_path / "m.safetensors", META)
+    with pytest.raises(CheckpointError, match="'bam', not 'nature'"):
+        load_checkpoint(path, "nature")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    meta["architecture"] = "nature"
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError):
+        load_checkpoint(path)  # checksum still fine, weights do not fit
+
+
+def test_missing_checkpoint_names_file_and_training_command(tmp_path):
+    with pytest.raises(CheckpointError, match=r"SpaceInvaders/nature_adv.safetensors.*python -m barrel_lib.train --game SpaceInvaders --arch nature --adv"):
+        load_model("SpaceInvaders", "nature_adv", root=tmp_path)
+
+
+def test_layout_and_bad_names():
+    assert checkpoint_path("MsPacman", "bam_adv").parts[-3:] == ("models", "MsPacman", "bam_adv.safetensors")
+    with pytest.raises(ValueError, match="nature, bam, nature_adv, bam_adv"):
+        checkpoint_path("MsPacman", "bam-adv")
+    with pytest.raises(ValueError, match="Breakout, MsPacman, SpaceInvaders"):
+        checkpoint_path("Pong", "bam")
+
+
+def test_build_policy_matches_sb3_cnn_policy_layout():
+    assert sum(p.numel() for p in build_policy("nature", 4).parameters()) == 1_686_693
