@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from barrel_lib.checkpoints import MODELS_DIR
 from barrel_lib.envs import GAMES
 from barrel_lib.models import ARCHITECTURES
-from barrel_lib.training import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, train
+from barrel_lib.training import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, RUNS_DIR, TRAINING_DIR, train
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -24,9 +26,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--adv-period", type=int, default=ADV_PERIOD)
     parser.add_argument("--adv-epsilon", type=float, default=ADV_EPSILON)
     parser.add_argument("--adv-steps", type=int, default=ADV_STEPS, help="PGD iterations")
+    parser.add_argument("--runs-dir", type=Path, default=RUNS_DIR, help="where runs/<Game>/<regime>/ live")
+    parser.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="where the checkpoint is exported")
+    parser.add_argument("--training-dir", type=Path, default=TRAINING_DIR, help="where the learning curve goes")
     a = parser.parse_args(argv)
     out = train(a.game, a.arch, a.adv, a.timesteps, a.seed, a.resume, a.device, a.save_every, a.eval_episodes,
-                adv_period=a.adv_period, adv_epsilon=a.adv_epsilon, adv_steps=a.adv_steps)
+                a.runs_dir, a.models_dir, a.training_dir, a.adv_period, a.adv_epsilon, a.adv_steps)
     print(f"wrote {out}")
 
 

@@ -12,12 +12,12 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.utils import get_linear_fn
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from tqdm.auto import tqdm
 
 from barrel_lib.attacks import pgd
-from barrel_lib.checkpoints import REPO_ROOT, checkpoint_path, regime_name, save_checkpoint
+from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, checkpoint_path, regime_name, save_checkpoint
 from barrel_lib.envs import Backend, check_game, gym_env_id, make_vec_env
 from barrel_lib.evaluation import evaluate
 from barrel_lib.models import obs_logits, policy_kwargs
@@ -80,8 +80,8 @@ def make_train_env(game: str, seed: int, adversarial: bool, backend: Backend = "
 def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboard_log: str | None = None) -> PPO:
     """SB3 PPO with the RL Zoo Atari hyperparameters (linear decay of lr and clip range) and our CNN."""
     hp = dict(PPO_HYPERPARAMS)
-    hp["learning_rate"] = get_linear_fn(hp["learning_rate"], 0.0, 1.0)
-    hp["clip_range"] = get_linear_fn(hp["clip_range"], 0.0, 1.0)
+    hp["learning_rate"] = LinearSchedule(hp["learning_rate"], 0.0, 1.0)
+    hp["clip_range"] = LinearSchedule(hp["clip_range"], 0.0, 1.0)
     model = PPO("CnnPolicy", env, seed=seed, device=device, tensorboard_log=tensorboard_log,
                 policy_kwargs=policy_kwargs(arch), **hp)
     if isinstance(env, AdversarialObservations):
@@ -157,7 +157,7 @@ def train(
     save_every: int = 50_000,
     eval_episodes: int = 10,
     runs_dir: Path = RUNS_DIR,
-    models_dir: Path | None = None,
+    models_dir: Path = MODELS_DIR,
     training_dir: Path = TRAINING_DIR,
     adv_period: int = ADV_PERIOD,
     adv_epsilon: float = ADV_EPSILON,
@@ -176,6 +176,7 @@ def train(
     env = make_train_env(game, seed, adversarial, **adv)
     if resume and latest.exists():
         model = PPO.load(latest, env=env, device=device, tensorboard_log=str(run_dir / "tb"))
+        print(f"resuming {run_dir} at step {model.num_timesteps} of {timesteps}", flush=True)
         if isinstance(env, AdversarialObservations):
             env.policy = model.policy
     else:
@@ -194,7 +195,7 @@ def train(
                             "clip_range_schedule": "linear", **({"adversarial": adv} if adversarial else {})},
         "evaluation": score,
     }
-    out = checkpoint_path(game, regime) if models_dir is None else Path(models_dir) / game / f"{regime}.safetensors"
+    out = checkpoint_path(game, regime, models_dir)
     save_checkpoint(model.policy, out, meta)
     learning_curve(run_dir / "episodes.csv", Path(training_dir) / game / f"{regime}.csv")
     return out

@@ -1,0 +1,99 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from barrel_lib.checkpoints import build_policy, load_checkpoint
+from barrel_lib.envs import make_vec_env
+from barrel_lib.training import AdversarialObservations, make_ppo, train
+
+
+class Recorder(VecEnvWrapper):
+    """Keeps every clean observation batch the inner env returns."""
+
+    def __init__(self, venv):
+        super().__init__(venv)
+        self.seen = []
+
+    def reset(self):
+        self.seen.append(self.venv.reset())
+        return self.seen[-1]
+
+    def step_wait(self):
+        obs, r, d, i = self.venv.step_wait()
+        self.seen.append(obs)
+        return obs, r, d, i
+
+
+def test_adversarial_wrapper_perturbs_exactly_every_10th_step_within_epsilon():
+    rec = Recorder(make_vec_env("MsPacman", n_envs=2, seed=0))
+    env = AdversarialObservations(rec, period=10, epsilon=0.1, steps=3)
+    env.policy = build_policy("nature", 9).eval()
+    seen = [env.reset()] + [env.step(np.zeros(2, dtype=int))[0] for _ in range(25)]
+    assert env.attacked_steps == [10, 20]
+    for k, (obs, clean) in enumerate(zip(seen, rec.seen), start=1):
+        if k % 10 == 0:
+            diff = obs.astype(np.float64) - clean
+            assert obs.dtype == np.float32 and np.abs(diff).max() <= 25.5 + 1e-3 and np.abs(diff).max() > 1
+            assert obs.min() >= 0 and obs.max() <= 255
+        else:
+            assert obs.dtype == np.uint8 and np.array_equal(obs, clean)
+
+
+def test_adversarial_wrapper_needs_a_policy():
+    env = AdversarialObservations(make_vec_env("MsPacman", n_envs=1, seed=0), period=1)
+    with pytest.raises(RuntimeError, match="policy must be set"):
+        env.reset()
+
+
+def test_ppo_uses_rl_zoo_atari_hyperparameters():
+    model = make_ppo(make_vec_env("MsPacman", n_envs=8, seed=0), "bam", 0, device="cpu")
+    assert (model.n_steps, model.n_epochs, model.batch_size, model.ent_coef, model.vf_coef) == (128, 4, 256, 0.01, 0.5)
+    assert model.learning_rate(1.0) == pytest.approx(2.5e-4) and model.learning_rate(0.5) == pytest.approx(1.25e-4)
+    assert model.clip_range(1.0) == pytest.approx(0.1) and model.clip_range(0.0) == 0.0
+
+
+@pytest.mark.parametrize("arch,adv", [("nature", False), ("bam", False), ("nature", True), ("bam", True)])
+def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
+    out = train("MsPacman", arch, adv, timesteps=1024, eval_episodes=1, save_every=512,
+                runs_dir=tmp_path / "runs", models_dir=tmp_path / "models", training_dir=tmp_path / "training",
+                adv_steps=2)
+    policy, meta = load_checkpoint(out, arch)
+    assert meta["timesteps"] == 1024 and meta["adversarial"] == adv and meta["evaluation"]["n_episodes"] == 1
+    assert (tmp_path / "runs" / "MsPacman" / meta["regime"] / "latest.zip").exists()
+    assert (tmp_path / "training" / "MsPacman" / f"{meta['regime']}.csv").exists()
+
+
+def test_existing_run_without_resume_is_refused(tmp_path):
+    kwargs = dict(timesteps=1024, eval_episodes=1, runs_dir=tmp_path / "runs", models_dir=tmp_path / "m",
+                  training_dir=tmp_path / "t")
+    train("MsPacman", "nature", False, **kwargs)
+    with pytest.raises(FileExistsError, match="--resume"):
+        train("MsPacman", "nature", False, **kwargs)
+
+
+def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
+    args = [sys.executable, "-m", "barrel_lib.train", "--game", "MsPacman", "--arch", "nature",
+            "--timesteps", "4096", "--save-every", "1024", "--eval-episodes", "1",
+            "--runs-dir", str(tmp_path / "runs"), "--models-dir", str(tmp_path / "models"),
+            "--training-dir", str(tmp_path / "training")]
+    marker = tmp_path / "runs" / "MsPacman" / "nature" / "latest.json"
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 600
+    while not marker.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    saved = json.loads(marker.read_text())["num_timesteps"]
+    assert 1024 <= saved < 4096
+    done = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"at step {saved} of 4096" in done.stdout
+    _, meta = load_checkpoint(tmp_path / "models" / "MsPacman" / "nature.safetensors", "nature")
+    assert meta["timesteps"] == 4096
