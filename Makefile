@@ -21,11 +21,11 @@ book: $(STAMP)
 	$(VENV)/bin/jupyter-book build book
 
 benchmark: $(STAMP)
-	$(PY) benchmarks/train_throughput.py
+	$(PY) -m benchmarks.train_throughput --adv
 
 # Re-resolve the pinned set from requirements.in (needs network to the package registries).
 lock:
 	rm -rf /tmp/barrel-lock && $(PYTHON) -m venv /tmp/barrel-lock
 	/tmp/barrel-lock/bin/pip install --quiet -r requirements.in
-	{ echo "# Fully pinned environment (pip freeze of a venv built from requirements.in with Python 3.11)."; \
-	  echo "# Regenerate: make lock"; /tmp/barrel-lock/bin/pip freeze --exclude-editable; } > environment.lock
+	{ echo "# Fully pinned environment (pip freeze --all of a venv built from requirements.in with Python 3.11)."; \
+	  echo "# Regenerate: make lock"; /tmp/barrel-lock/bin/pip freeze --all --exclude-editable; } > environment.lock

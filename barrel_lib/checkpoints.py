@@ -9,13 +9,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import torch
 from safetensors.torch import load_file, save_file
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.envs import check_game
-from barrel_lib.models import policy_kwargs
+from barrel_lib.models import build_policy
 
 REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -67,12 +66,6 @@ def git_commit() -> str:
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-
-
-def build_policy(arch: str, n_actions: int) -> ActorCriticPolicy:
-    """A fresh SB3 ``CnnPolicy``-equivalent actor-critic with the named feature extractor."""
-    obs_space = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
-    return ActorCriticPolicy(obs_space, gym.spaces.Discrete(n_actions), lambda _: 0.0, **policy_kwargs(arch))
 
 
 ALIASES = ("pi_features_extractor.", "vf_features_extractor.")  # SB3's views of the shared features_extractor

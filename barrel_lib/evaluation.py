@@ -49,7 +49,15 @@ def play(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int
     return np.asarray([x for s in scores for x in s])
 
 
-def evaluate(policy: ActorCriticPolicy, game: str, n_episodes: int = 10, seed: int = 0, **kwargs) -> dict[str, float]:
-    """Mean and std of the raw score over ``n_episodes`` whole games with greedy actions."""
-    scores = play(greedy_actions(policy, kwargs.pop("epsilon", None), kwargs.pop("recovery", None)), game, n_episodes, seed, **kwargs)
+def evaluate(
+    policy: ActorCriticPolicy,
+    game: str,
+    n_episodes: int = 10,
+    seed: int = 0,
+    epsilon: float | None = None,
+    recovery: str | None = None,
+    backend: Backend = "envpool",
+) -> dict[str, float]:
+    """Mean and std of the raw score over ``n_episodes`` whole games with greedy (argmax) actions."""
+    scores = play(greedy_actions(policy, epsilon, recovery), game, n_episodes, seed, backend=backend)
     return {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores)}

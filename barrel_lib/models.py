@@ -140,12 +140,15 @@ def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
+def build_policy(arch: str, n_actions: int) -> ActorCriticPolicy:
+    """A fresh SB3 ``CnnPolicy``-equivalent actor-critic with the named feature extractor."""
+    obs_space = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
+    return ActorCriticPolicy(obs_space, gym.spaces.Discrete(n_actions), lambda _: 0.0, **policy_kwargs(arch))
+
+
 def parameter_counts(arch: str, n_actions: int) -> dict[str, int]:
     """Our counts (feature extractor, whole SB3 actor-critic policy) beside the paper's reported total."""
-    obs_space = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
-    policy = ActorCriticPolicy(
-        obs_space, gym.spaces.Discrete(n_actions), lambda _: 0.0, **policy_kwargs(arch)
-    )
+    policy = build_policy(arch, n_actions)
     return {
         "features_extractor": count_parameters(policy.features_extractor),
         "policy": count_parameters(policy),

@@ -1,6 +1,6 @@
 """PPO training throughput: stock SB3 vs ours on one game, alternating in one process, against the network limit.
 
-python benchmarks/train_throughput.py --game MsPacman --steps 8192 --rounds 2 [--adv]
+python -m benchmarks.train_throughput --game MsPacman --steps 8192 --rounds 2 [--adv]
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from barrel_lib.checkpoints import build_policy
+from barrel_lib.models import build_policy
 
 
 @pytest.fixture(autouse=True)

@@ -4,7 +4,8 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from barrel_lib.checkpoints import CheckpointError, build_policy, checkpoint_path, load_checkpoint, load_model, save_checkpoint
+from barrel_lib.models import build_policy
+from barrel_lib.checkpoints import CheckpointError, checkpoint_path, load_checkpoint, load_model, save_checkpoint
 
 META = {"game": "Breakout", "architecture": "bam", "regime": "bam", "env_id": "BreakoutNoFrameskip-v4",
         "timesteps": 0, "seed": 0, "hyperparameters": {}}

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from barrel_lib.checkpoints import build_policy, load_checkpoint
+from barrel_lib.checkpoints import load_checkpoint
+from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
 from barrel_lib.training import AdversarialObservations, make_ppo, train
 
