@@ -20,7 +20,7 @@ def greedy_actions(policy: ActorCriticPolicy, epsilon: float | None = None, reco
     """Argmax actions for uint8 observations; attacked with PGD at ``epsilon`` and recovered if asked."""
 
     def act(obs: torch.Tensor) -> np.ndarray:
-        x = obs.float() / 255.0
+        x = obs.to(policy.device).float() / 255.0
         if epsilon is not None:
             x = pgd(lambda o: obs_logits(policy, o), x, epsilon).adversarial
         with torch.no_grad():
