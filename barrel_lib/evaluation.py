@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.attacks import pgd
+from barrel_lib.attacks import pgd_policy
 from barrel_lib.envs import Backend, make_vec_env
 from barrel_lib.models import obs_logits
 from barrel_lib.recovery import recover
@@ -22,7 +22,7 @@ def greedy_actions(policy: ActorCriticPolicy, epsilon: float | None = None, reco
     def act(obs: torch.Tensor) -> np.ndarray:
         x = obs.to(policy.device).float() / 255.0
         if epsilon is not None:
-            x = pgd(lambda o: obs_logits(policy, o), x, epsilon).adversarial
+            x = pgd_policy(policy, x, epsilon).adversarial
         with torch.no_grad():
             logits = recover(policy, x, recovery) if recovery else obs_logits(policy, x)
         return logits.argmax(1).cpu().numpy()

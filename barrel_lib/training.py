@@ -16,11 +16,11 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from tqdm.auto import tqdm
 
-from barrel_lib.attacks import pgd
+from barrel_lib.attacks import pgd_policy
 from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, checkpoint_path, regime_name, save_checkpoint
 from barrel_lib.envs import Backend, check_game, gym_env_id, make_vec_env
 from barrel_lib.evaluation import evaluate
-from barrel_lib.models import obs_logits, policy_kwargs
+from barrel_lib.models import policy_kwargs
 
 RUNS_DIR = REPO_ROOT / "runs"
 TRAINING_DIR = REPO_ROOT / "data" / "training"
@@ -60,7 +60,7 @@ class AdversarialObservations(VecEnvWrapper):
             raise RuntimeError("AdversarialObservations.policy must be set before stepping")
         self.attacked_steps.append(self.count)
         x = torch.as_tensor(obs, device=self.policy.device).float() / 255.0
-        adv = pgd(lambda o: obs_logits(self.policy, o), x, self.epsilon, steps=self.steps).adversarial
+        adv = pgd_policy(self.policy, x, self.epsilon, self.steps).adversarial
         return (adv * 255.0).cpu().numpy()
 
     def reset(self) -> np.ndarray:

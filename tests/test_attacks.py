@@ -31,3 +31,16 @@ def test_larger_epsilon_succeeds_at_least_as_often(nature_policy):
 def test_epsilon_outside_unit_interval_is_refused(eps):
     with pytest.raises(ValueError, match=r"outside \(0, 1\]"):
         check_epsilon(eps)
+
+
+def test_freezing_the_network_gives_the_same_examples_and_leaves_no_gradients(nature_policy):
+    x = torch.rand(4, 4, 84, 84)
+    fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
+    torch.manual_seed(1)
+    plain = pgd(fn, x, 0.05, steps=5).adversarial
+    for p in nature_policy.parameters():
+        p.grad = None
+    torch.manual_seed(1)
+    fast = pgd(fn, x, 0.05, steps=5, network=nature_policy).adversarial
+    torch.testing.assert_close(fast, plain)
+    assert all(p.requires_grad and p.grad is None for p in nature_policy.parameters())
