@@ -79,9 +79,9 @@ class NatureCNN(BaseFeaturesExtractor):
     """SB3's Nature CNN (8x8/4 -> 32, 4x4/2 -> 64, 3x3/1 -> 64, fc 512), optionally with BAM after conv1.
 
     Inputs are already scaled to [0, 1] by the SB3 policy (``normalize_images``). Observations are
-    made channels-last, which oneDNN's convolutions run about 1.3x faster on CPU
-    (the same function: only the input's memory layout changes; weights stay standard). bfloat16 is not used: on this project's
-    AVX2-only CPUs it runs about 10x slower than float32.
+    made channels-last, which oneDNN's convolutions run about 1.25x faster on CPU (the same function:
+    only the input's memory layout changes). bfloat16 is not used: on this project's AVX2-only CPUs
+    it runs about 10x slower than float32.
     """
 
     def __init__(
@@ -105,6 +105,10 @@ class NatureCNN(BaseFeaturesExtractor):
             n_flatten = self.rest(self.conv1(torch.zeros(1, *observation_space.shape))).shape[1]
         self.linear = nn.Sequential(nn.Linear(n_flatten, features_dim), nn.ReLU())
 
+    def conv1_activations(self, x: torch.Tensor) -> torch.Tensor:
+        """F = psi[1:l-1](x): the first convolution's (ReLU) activations, computed channels-last."""
+        return self.conv1(x.contiguous(memory_format=torch.channels_last))
+
     def after_conv1(self, f: torch.Tensor) -> torch.Tensor:
         """psi[l:N]: the network from the BAM layer (identity for Nature-CNN) on, applied to conv1 activations."""
         return self.after_bam(self.bam(f) if self.bam is not None else f)
@@ -115,13 +119,13 @@ class NatureCNN(BaseFeaturesExtractor):
 
     def intermediates(self, x: torch.Tensor) -> Intermediates:
         """Forward pass that keeps F (conv1 activations), M (attention map) and the BAM output by name."""
-        f = self.conv1(x.contiguous(memory_format=torch.channels_last))
+        f = self.conv1_activations(x)
         m = self.bam.attention(f) if self.bam is not None else None
         bam_out = f + f * m if m is not None else f
         return Intermediates(F=f, M=m, bam_out=bam_out, features=self.after_bam(bam_out))
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        return self.after_conv1(self.conv1(observations.contiguous(memory_format=torch.channels_last)))
+        return self.after_conv1(self.conv1_activations(observations))
 
 
 def policy_kwargs(arch: str) -> dict:

@@ -138,7 +138,7 @@ def learning_curve(episodes_csv: Path, out_csv: Path, points: int = 200) -> Path
     import pandas as pd
 
     df = pd.read_csv(episodes_csv)
-    bins = np.linspace(0, df["timesteps"].max() + 1, points + 1)
+    bins = np.linspace(0, (df["timesteps"].max() if len(df) else 0) + 1, points + 1)
     df["bin"] = np.digitize(df["timesteps"], bins)
     curve = df.groupby("bin").agg(timesteps=("timesteps", "max"), score=("score", "mean"), games=("score", "size"))
     out_csv.parent.mkdir(parents=True, exist_ok=True)

@@ -98,3 +98,17 @@ def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
     assert f"at step {saved} of 4096" in done.stdout
     _, meta = load_checkpoint(tmp_path / "models" / "MsPacman" / "nature.safetensors", "nature")
     assert meta["timesteps"] == 4096
+
+
+def test_learning_curve_bins_games_and_survives_an_empty_log(tmp_path):
+    from barrel_lib.training import learning_curve
+    import pandas as pd
+
+    log = tmp_path / "episodes.csv"
+    log.write_text("timesteps,score,length,wall_time\n")
+    assert len(pd.read_csv(learning_curve(log, tmp_path / "empty.csv"))) == 0
+    rows = "".join(f"{t},{t // 10},100,0\n" for t in range(100, 10_100, 100))
+    log.write_text("timesteps,score,length,wall_time\n" + rows)
+    curve = pd.read_csv(learning_curve(log, tmp_path / "c.csv", points=10))
+    assert len(curve) == 10 and curve["games"].sum() == 100
+    assert curve["score"].is_monotonic_increasing
