@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -16,8 +16,18 @@ from barrel_lib.recovery import recover
 ActFn = Callable[[torch.Tensor], np.ndarray]
 
 
-def greedy_actions(policy: ActorCriticPolicy, epsilon: float | None = None, recovery: str | None = None) -> ActFn:
-    """Argmax actions for uint8 observations; attacked with PGD at ``epsilon`` and recovered if asked."""
+def policy_actions(
+    policy: ActorCriticPolicy,
+    deterministic: bool = False,
+    epsilon: float | None = None,
+    recovery: str | None = None,
+    generator: torch.Generator | None = None,
+) -> ActFn:
+    """Actions for uint8 observations, sampled from the policy or argmax if ``deterministic``.
+
+    The observations are attacked with PGD at ``epsilon`` (label: the clean argmax action) and the
+    decision is recovered with Algorithm 1 if asked.
+    """
 
     def act(obs: torch.Tensor) -> np.ndarray:
         x = obs.to(policy.device).float() / 255.0
@@ -25,7 +35,9 @@ def greedy_actions(policy: ActorCriticPolicy, epsilon: float | None = None, reco
             x = pgd_policy(policy, x, epsilon).adversarial
         with torch.no_grad():
             logits = recover(policy, x, recovery) if recovery else obs_logits(policy, x)
-        return logits.argmax(1).cpu().numpy()
+            if deterministic:
+                return logits.argmax(1).cpu().numpy()
+            return torch.multinomial(logits.softmax(1).cpu(), 1, generator=generator)[:, 0].numpy()
 
     return act
 
@@ -57,7 +69,15 @@ def evaluate(
     epsilon: float | None = None,
     recovery: str | None = None,
     backend: Backend = "envpool",
-) -> dict[str, float]:
-    """Mean and std of the raw score over ``n_episodes`` whole games with greedy (argmax) actions."""
-    scores = play(greedy_actions(policy, epsilon, recovery), game, n_episodes, seed, backend=backend)
-    return {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores)}
+    deterministic: bool = False,
+) -> dict[str, Any]:
+    """Mean, std and list of the raw scores of ``n_episodes`` whole games.
+
+    Actions are sampled from the policy by default, as the RL Zoo evaluates Atari agents. With argmax
+    actions (``deterministic=True``) the random no-op starts alone barely vary the games: a 100k-step
+    MsPacman BAM-CNN-Adv. policy scored exactly 60 in each of 10 games, in both backends.
+    """
+    act = policy_actions(policy, deterministic, epsilon, recovery, torch.Generator().manual_seed(seed))
+    scores = play(act, game, n_episodes, seed, backend=backend)
+    return {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores),
+            "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}

@@ -1,7 +1,7 @@
 import numpy as np
 import torch
 
-from barrel_lib.evaluation import evaluate, greedy_actions, play
+from barrel_lib.evaluation import evaluate, play, policy_actions
 from barrel_lib.models import obs_logits
 
 
@@ -19,13 +19,24 @@ def test_play_gives_each_env_its_quota_of_whole_games():
 
 def test_evaluate_reports_mean_and_std(nature_policy):
     r = evaluate(nature_policy, "MsPacman", n_episodes=2, seed=1)
-    assert r["n_episodes"] == 2 and r["mean"] >= 0 and r["std"] >= 0
+    assert r["n_episodes"] == 2 and r["mean"] >= 0 and r["std"] >= 0 and r["actions"] == "sampled"
 
 
-def test_greedy_actions_clean_attacked_and_recovered(bam_policy):
+def test_argmax_actions_clean_attacked_and_recovered(bam_policy):
     obs = (torch.rand(4, 4, 84, 84) * 255).to(torch.uint8)
-    clean = greedy_actions(bam_policy)(obs)
+    clean = policy_actions(bam_policy, deterministic=True)(obs)
     with torch.no_grad():
         assert np.array_equal(clean, obs_logits(bam_policy, obs.float() / 255).argmax(1).numpy())
-    assert greedy_actions(bam_policy, epsilon=0.1)(obs).shape == (4,)
-    assert greedy_actions(bam_policy, epsilon=0.1, recovery="mask")(obs).shape == (4,)
+    assert policy_actions(bam_policy, True, epsilon=0.1)(obs).shape == (4,)
+    assert policy_actions(bam_policy, True, epsilon=0.1, recovery="mask")(obs).shape == (4,)
+
+
+def test_sampled_actions_follow_the_policy_and_the_seed(bam_policy):
+    obs = (torch.rand(1, 4, 84, 84) * 255).to(torch.uint8).expand(4000, -1, -1, -1)
+    with torch.no_grad():
+        probs = obs_logits(bam_policy, obs[:1].float() / 255).softmax(1)[0].numpy()
+    draw = lambda seed: policy_actions(bam_policy, generator=torch.Generator().manual_seed(seed))(obs)
+    a = draw(1)
+    assert np.array_equal(a, draw(1)) and not np.array_equal(a, draw(2))
+    freq = np.bincount(a, minlength=len(probs)) / len(a)
+    assert np.abs(freq - probs).max() < 0.03  # 4,000 draws: the standard error is under 0.008
