@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,8 @@ from barrel_lib.models import policy_kwargs
 
 RUNS_DIR = REPO_ROOT / "runs"
 TRAINING_DIR = REPO_ROOT / "data" / "training"
+PARKED_DIR = REPO_ROOT / "data" / "partial"
+PARKED_FILES = ("latest.zip", "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
 N_ENVS = 8
 PPO_HYPERPARAMS: dict[str, Any] = {  # RL Zoo's atari entry for PPO
     "n_steps": 128,
@@ -133,6 +136,34 @@ def save_resume_point(model: PPO, run_dir: Path) -> None:
     (run_dir / "latest.json").write_text(json.dumps({"num_timesteps": model.num_timesteps}) + "\n")
 
 
+def park(run_dir: Path, parked_dir: Path) -> Path:
+    """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume)."""
+    if not (run_dir / "latest.zip").exists():
+        raise FileNotFoundError(f"{run_dir} has no latest.zip to park: train it first")
+    parked_dir.mkdir(parents=True, exist_ok=True)
+    for name in PARKED_FILES:
+        shutil.copy2(run_dir / name, parked_dir / name)
+    return parked_dir
+
+
+def unpark(parked_dir: Path, run_dir: Path) -> bool:
+    """Seed an empty run folder from a parked copy, if there is one; True if it did."""
+    if (run_dir / "latest.zip").exists() or not (parked_dir / "latest.zip").exists():
+        return False
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for name in PARKED_FILES:
+        shutil.copy2(parked_dir / name, run_dir / name)
+    print(f"seeded {run_dir} from the parked run {parked_dir}", flush=True)
+    return True
+
+
+def discard_parked(parked_dir: Path, timesteps: int) -> None:
+    """Delete a parked copy made obsolete by a run exported at ``timesteps`` (never one that got further)."""
+    marker = parked_dir / "latest.json"
+    if marker.exists() and json.loads(marker.read_text())["num_timesteps"] <= timesteps:
+        shutil.rmtree(parked_dir)
+
+
 def learning_curve(episodes_csv: Path, out_csv: Path, points: int = 200) -> Path:
     """Downsample the per-game log to ``points`` rows of (timesteps, mean score of the games in that bin)."""
     import pandas as pd
@@ -159,15 +190,23 @@ def train(
     runs_dir: Path = RUNS_DIR,
     models_dir: Path = MODELS_DIR,
     training_dir: Path = TRAINING_DIR,
+    parked_dir: Path = PARKED_DIR,
     adv_period: int = ADV_PERIOD,
     adv_epsilon: float = ADV_EPSILON,
     adv_steps: int = ADV_STEPS,
 ) -> Path:
-    """Train one regime to ``timesteps`` (resuming from ``latest.zip`` if asked) and export checkpoint and curve."""
+    """Train one regime to ``timesteps`` and export checkpoint and curve.
+
+    With ``resume`` it continues ``runs/<Game>/<regime>/latest.zip``, or, if that is gone (a fresh machine),
+    the parked copy in ``data/partial/<Game>/<regime>/``, which is deleted once the run is exported.
+    """
     check_game(game)
     regime = regime_name(arch, adversarial)
     run_dir = Path(runs_dir) / game / regime
+    parked = Path(parked_dir) / game / regime
     latest = run_dir / "latest.zip"
+    if resume:
+        unpark(parked, run_dir)
     if run_dir.exists() and not resume and latest.exists():
         raise FileExistsError(f"{run_dir} holds a run already: pass --resume to continue it, or delete the folder")
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -198,4 +237,5 @@ def train(
     out = checkpoint_path(game, regime, models_dir)
     save_checkpoint(model.policy, out, meta)
     learning_curve(run_dir / "episodes.csv", Path(training_dir) / game / f"{regime}.csv")
+    discard_parked(parked, model.num_timesteps)
     return out

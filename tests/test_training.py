@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,7 +13,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
-from barrel_lib.training import AdversarialObservations, make_ppo, train
+from barrel_lib.training import PARKED_FILES, AdversarialObservations, discard_parked, make_ppo, park, train
 
 
 class Recorder(VecEnvWrapper):
@@ -64,7 +65,7 @@ def test_ppo_uses_rl_zoo_atari_hyperparameters():
 def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
     out = train("MsPacman", arch, adv, timesteps=1024, eval_episodes=1, save_every=512,
                 runs_dir=tmp_path / "runs", models_dir=tmp_path / "models", training_dir=tmp_path / "training",
-                adv_steps=2)
+                parked_dir=tmp_path / "partial", adv_steps=2)
     policy, meta = load_checkpoint(out, arch)
     assert meta["timesteps"] == 1024 and meta["adversarial"] == adv and meta["evaluation"]["n_episodes"] == 1
     assert (tmp_path / "runs" / "MsPacman" / meta["regime"] / "latest.zip").exists()
@@ -73,7 +74,7 @@ def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
 
 def test_existing_run_without_resume_is_refused(tmp_path):
     kwargs = dict(timesteps=1024, eval_episodes=1, runs_dir=tmp_path / "runs", models_dir=tmp_path / "m",
-                  training_dir=tmp_path / "t")
+                  training_dir=tmp_path / "t", parked_dir=tmp_path / "p")
     train("MsPacman", "nature", False, **kwargs)
     with pytest.raises(FileExistsError, match="--resume"):
         train("MsPacman", "nature", False, **kwargs)
@@ -83,7 +84,7 @@ def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
     args = [sys.executable, "-m", "barrel_lib.train", "--game", "MsPacman", "--arch", "nature",
             "--timesteps", "4096", "--save-every", "1024", "--eval-episodes", "1",
             "--runs-dir", str(tmp_path / "runs"), "--models-dir", str(tmp_path / "models"),
-            "--training-dir", str(tmp_path / "training")]
+            "--training-dir", str(tmp_path / "training"), "--parked-dir", str(tmp_path / "partial")]
     marker = tmp_path / "runs" / "MsPacman" / "nature" / "latest.json"
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 600
@@ -98,6 +99,36 @@ def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
     assert f"at step {saved} of 4096" in done.stdout
     _, meta = load_checkpoint(tmp_path / "models" / "MsPacman" / "nature.safetensors", "nature")
     assert meta["timesteps"] == 4096
+
+
+def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(tmp_path):
+    dirs = dict(runs_dir=tmp_path / "runs", models_dir=tmp_path / "m", training_dir=tmp_path / "t",
+                parked_dir=tmp_path / "partial")
+    run, parked = tmp_path / "runs" / "MsPacman" / "nature", tmp_path / "partial" / "MsPacman" / "nature"
+    train("MsPacman", "nature", False, timesteps=1024, eval_episodes=1, **dirs)
+    park(run, parked)
+    assert sorted(p.name for p in parked.iterdir()) == sorted(PARKED_FILES)
+    log = (run / "episodes.csv").read_text()
+    shutil.rmtree(tmp_path / "runs")  # the machine comes back fresh: only what was committed is left
+    out = train("MsPacman", "nature", False, timesteps=2048, eval_episodes=1, resume=True, **dirs)
+    assert load_checkpoint(out, "nature")[1]["timesteps"] == 2048
+    assert (run / "episodes.csv").read_text().startswith(log)  # the game log came back and goes on
+    assert not parked.exists()
+
+
+def test_a_parked_run_further_along_is_kept(tmp_path):
+    parked = tmp_path / "partial"
+    parked.mkdir()
+    (parked / "latest.json").write_text(json.dumps({"num_timesteps": 300_000}))
+    discard_parked(parked, 1024)
+    assert parked.exists()
+    discard_parked(parked, 300_000)
+    assert not parked.exists()
+
+
+def test_parking_a_run_that_does_not_exist_says_so(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no latest.zip"):
+        park(tmp_path / "runs" / "MsPacman" / "bam_adv", tmp_path / "partial")
 
 
 def test_learning_curve_bins_games_and_survives_an_empty_log(tmp_path):
