@@ -7,6 +7,7 @@ The final score is the mean raw score of the last 20 whole games of training (fr
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 import torch
@@ -29,11 +30,12 @@ class Scores(BaseCallback):
         return True
 
 
-def final_score(model: PPO, steps: int) -> float:
-    """Train ``model`` for ``steps`` and return the mean score of its last 20 games."""
+def final_score(model: PPO, steps: int) -> tuple[float, float]:
+    """Train ``model`` for ``steps``; return the mean score of its last 20 games and its wall-clock steps/s."""
     scores = Scores()
+    start = time.perf_counter()
     model.learn(steps, callback=scores)
-    return float(np.mean(scores.scores[-20:]))
+    return float(np.mean(scores.scores[-20:])), steps / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -43,10 +45,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(2)
-    stock = final_score(stock_model(args.game, args.seed), args.steps)
-    print(f"stock final mean score: {stock:.1f}", flush=True)
-    ours = final_score(make_ppo(make_train_env(args.game, args.seed, False), "nature", args.seed, device="cpu"), args.steps)
-    print(f"ours final mean score: {ours:.1f}")
+    stock, rate = final_score(stock_model(args.game, args.seed), args.steps)
+    print(f"stock final mean score: {stock:.1f} ({rate:.0f} steps/s)", flush=True)
+    ours, rate = final_score(make_ppo(make_train_env(args.game, args.seed, False), "nature", args.seed, device="cpu"), args.steps)
+    print(f"ours final mean score: {ours:.1f} ({rate:.0f} steps/s)")
 
 
 if __name__ == "__main__":
