@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -164,10 +165,24 @@ def discard_parked(parked_dir: Path, timesteps: int) -> None:
         shutil.rmtree(parked_dir)
 
 
+def truncate_log(episodes_csv: Path, timesteps: int) -> int:
+    """Drop the games logged after the checkpoint a run resumes from (that stretch is trained again).
+
+    Returns how many rows it dropped; the log is rewritten atomically.
+    """
+    if not episodes_csv.exists():
+        return 0
+    df = pd.read_csv(episodes_csv)
+    keep = df[df["timesteps"] <= timesteps]
+    if len(keep) < len(df):
+        tmp = episodes_csv.with_suffix(".tmp")
+        keep.to_csv(tmp, index=False)
+        tmp.replace(episodes_csv)
+    return len(df) - len(keep)
+
+
 def learning_curve(episodes_csv: Path, out_csv: Path, points: int = 200) -> Path:
     """Downsample the per-game log to ``points`` rows of (timesteps, mean score of the games in that bin)."""
-    import pandas as pd
-
     df = pd.read_csv(episodes_csv)
     bins = np.linspace(0, (df["timesteps"].max() if len(df) else 0) + 1, points + 1)
     df["bin"] = np.digitize(df["timesteps"], bins)
@@ -215,7 +230,9 @@ def train(
     env = make_train_env(game, seed, adversarial, **adv)
     if resume and latest.exists():
         model = PPO.load(latest, env=env, device=device, tensorboard_log=str(run_dir / "tb"))
-        print(f"resuming {run_dir} at step {model.num_timesteps} of {timesteps}", flush=True)
+        dropped = truncate_log(run_dir / "episodes.csv", model.num_timesteps)
+        print(f"resuming {run_dir} at step {model.num_timesteps} of {timesteps}"
+              f" ({dropped} games logged after that checkpoint dropped)", flush=True)
         if isinstance(env, AdversarialObservations):
             env.policy = model.policy
     else:

@@ -7,13 +7,16 @@ import sys
 import time
 
 import numpy as np
+import pandas as pd
 import pytest
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
-from barrel_lib.training import PARKED_FILES, AdversarialObservations, discard_parked, make_ppo, park, train
+from barrel_lib.training import (
+    PARKED_FILES, AdversarialObservations, discard_parked, learning_curve, make_ppo, park, train, truncate_log,
+)
 
 
 class Recorder(VecEnvWrapper):
@@ -132,9 +135,6 @@ def test_parking_a_run_that_does_not_exist_says_so(tmp_path):
 
 
 def test_learning_curve_bins_games_and_survives_an_empty_log(tmp_path):
-    from barrel_lib.training import learning_curve
-    import pandas as pd
-
     log = tmp_path / "episodes.csv"
     log.write_text("timesteps,score,length,wall_time\n")
     assert len(pd.read_csv(learning_curve(log, tmp_path / "empty.csv"))) == 0
@@ -143,3 +143,11 @@ def test_learning_curve_bins_games_and_survives_an_empty_log(tmp_path):
     curve = pd.read_csv(learning_curve(log, tmp_path / "c.csv", points=10))
     assert len(curve) == 10 and curve["games"].sum() == 100
     assert curve["score"].is_monotonic_increasing
+
+
+def test_resuming_drops_the_games_logged_after_the_checkpoint(tmp_path):
+    log = tmp_path / "episodes.csv"
+    log.write_text("timesteps,score,length,wall_time\n100,1,9,0\n240,2,9,0\n300,99,9,0\n")
+    assert truncate_log(log, 240) == 1  # killed after the game at 300; the checkpoint was at 240
+    assert pd.read_csv(log)["score"].tolist() == [1, 2]
+    assert truncate_log(log, 240) == 0 and truncate_log(tmp_path / "none.csv", 0) == 0
