@@ -137,23 +137,26 @@ def save_resume_point(model: PPO, run_dir: Path) -> None:
     (run_dir / "latest.json").write_text(json.dumps({"num_timesteps": model.num_timesteps}) + "\n")
 
 
+def copy_resume_point(src: Path, dst: Path) -> Path:
+    """Copy the files a run resumes from (``PARKED_FILES``) from folder ``src`` to folder ``dst``."""
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in PARKED_FILES:
+        shutil.copy2(src / name, dst / name)
+    return dst
+
+
 def park(run_dir: Path, parked_dir: Path) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume)."""
     if not (run_dir / "latest.zip").exists():
         raise FileNotFoundError(f"{run_dir} has no latest.zip to park: train it first")
-    parked_dir.mkdir(parents=True, exist_ok=True)
-    for name in PARKED_FILES:
-        shutil.copy2(run_dir / name, parked_dir / name)
-    return parked_dir
+    return copy_resume_point(run_dir, parked_dir)
 
 
 def unpark(parked_dir: Path, run_dir: Path) -> bool:
     """Seed an empty run folder from a parked copy, if there is one; True if it did."""
     if (run_dir / "latest.zip").exists() or not (parked_dir / "latest.zip").exists():
         return False
-    run_dir.mkdir(parents=True, exist_ok=True)
-    for name in PARKED_FILES:
-        shutil.copy2(parked_dir / name, run_dir / name)
+    copy_resume_point(parked_dir, run_dir)
     print(f"seeded {run_dir} from the parked run {parked_dir}", flush=True)
     return True
 
