@@ -113,10 +113,7 @@ class TrainingLog(BaseCallback):
     def _on_step(self) -> bool:
         rows = [info["episode"] for info in self.locals["infos"] if "episode" in info]
         if rows:
-            with self.episodes_csv.open("a", newline="") as fh:
-                writer = csv.writer(fh)
-                for ep in rows:
-                    writer.writerow([self.num_timesteps, ep["r"], ep["l"], round(time.time(), 1)])
+            append_games(self.episodes_csv, self.num_timesteps, rows)
             self.recent = (self.recent + [ep["r"] for ep in rows])[-20:]
             self.bar.set_postfix(score=f"{np.mean(self.recent):.0f}")
         self.bar.update(self.num_timesteps - self.bar.n)
@@ -127,6 +124,14 @@ class TrainingLog(BaseCallback):
 
     def _on_training_end(self) -> None:
         self.bar.close()
+
+
+def append_games(episodes_csv: Path, timesteps: int, games: list[dict[str, float]]) -> None:
+    """Append finished games (SB3 ``info["episode"]``: raw score ``r``, length ``l``) to the game log."""
+    with episodes_csv.open("a", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")  # the line end truncate_log's rewrite uses
+        for ep in games:
+            writer.writerow([timesteps, ep["r"], ep["l"], round(time.time(), 1)])
 
 
 def save_resume_point(model: PPO, run_dir: Path) -> None:

@@ -15,7 +15,8 @@ from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
 from barrel_lib.training import (
-    PARKED_FILES, AdversarialObservations, discard_parked, learning_curve, make_ppo, park, train, truncate_log,
+    PARKED_FILES, AdversarialObservations, append_games, discard_parked, learning_curve, make_ppo, park, train,
+    truncate_log,
 )
 
 
@@ -151,3 +152,14 @@ def test_resuming_drops_the_games_logged_after_the_checkpoint(tmp_path):
     assert truncate_log(log, 240) == 1  # killed after the game at 300; the checkpoint was at 240
     assert pd.read_csv(log)["score"].tolist() == [1, 2]
     assert truncate_log(log, 240) == 0 and truncate_log(tmp_path / "none.csv", 0) == 0
+
+
+def test_the_game_log_keeps_one_line_end_across_a_resume(tmp_path):
+    log = tmp_path / "episodes.csv"
+    log.write_text("timesteps,score,length,wall_time\n")
+    append_games(log, 100, [{"r": 1.0, "l": 9}, {"r": 2.0, "l": 9}])
+    append_games(log, 300, [{"r": 99.0, "l": 9}])
+    truncate_log(log, 240)
+    append_games(log, 400, [{"r": 3.0, "l": 9}])
+    assert b"\r" not in log.read_bytes()
+    assert pd.read_csv(log)["score"].tolist() == [1, 2, 3]
