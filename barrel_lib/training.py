@@ -184,7 +184,7 @@ def truncate_log(episodes_csv: Path, timesteps: int) -> int:
     keep = df[df["timesteps"] <= timesteps]
     if len(keep) < len(df):
         tmp = episodes_csv.with_suffix(".tmp")
-        keep.to_csv(tmp, index=False)
+        keep.to_csv(tmp, index=False, lineterminator="\n")
         tmp.replace(episodes_csv)
     return len(df) - len(keep)
 
