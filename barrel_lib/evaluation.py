@@ -42,6 +42,12 @@ def policy_actions(
     return act
 
 
+def random_actions(n_actions: int, seed: int = 0) -> ActFn:
+    """Uniformly random actions: the baseline a trained policy must beat."""
+    rng = np.random.default_rng(seed)
+    return lambda obs: rng.integers(0, n_actions, obs.shape[0])
+
+
 def play(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int = 5, backend: Backend = "envpool") -> np.ndarray:
     """Raw scores of ``n_episodes`` whole games (no life-loss ends, no reward clipping).
 
@@ -79,5 +85,15 @@ def evaluate(
     """
     act = policy_actions(policy, deterministic, epsilon, recovery, torch.Generator().manual_seed(seed))
     scores = play(act, game, n_episodes, seed, backend=backend)
-    return {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores),
-            "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
+    return {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores), "seed": seed,
+            "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
+
+
+def standard_errors_apart(a: np.ndarray, b: np.ndarray) -> float:
+    """|mean(a) - mean(b)| in units of the standard error of that difference (Welch)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+    gap = abs(a.mean() - b.mean())
+    if se == 0:
+        return 0.0 if gap == 0 else float("inf")
+    return float(gap / se)

@@ -18,16 +18,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.checkpoints import load_model
 from barrel_lib.envs import BACKENDS
-from barrel_lib.evaluation import evaluate
-
-
-def standard_errors_apart(a: np.ndarray, b: np.ndarray) -> float:
-    """|mean(a) - mean(b)| in units of the standard error of that difference (Welch)."""
-    se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
-    gap = abs(a.mean() - b.mean())
-    if se == 0:
-        return 0.0 if gap == 0 else float("inf")
-    return float(gap / se)
+from barrel_lib.evaluation import evaluate, standard_errors_apart
 
 
 def policy_from(game: str, regime: str, zip_path: str | None) -> ActorCriticPolicy:

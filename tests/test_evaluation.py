@@ -1,7 +1,7 @@
 import numpy as np
 import torch
 
-from barrel_lib.evaluation import evaluate, play, policy_actions
+from barrel_lib.evaluation import evaluate, play, policy_actions, random_actions, standard_errors_apart
 from barrel_lib.models import obs_logits
 
 
@@ -20,6 +20,7 @@ def test_play_gives_each_env_its_quota_of_whole_games():
 def test_evaluate_reports_mean_and_std(nature_policy):
     r = evaluate(nature_policy, "MsPacman", n_episodes=2, seed=1)
     assert r["n_episodes"] == 2 and r["mean"] >= 0 and r["std"] >= 0 and r["actions"] == "sampled"
+    assert r["seed"] == 1 and r["backend"] == "envpool"  # enough to replay the evaluation
 
 
 def test_argmax_actions_clean_attacked_and_recovered(bam_policy):
@@ -40,3 +41,16 @@ def test_sampled_actions_follow_the_policy_and_the_seed(bam_policy):
     assert np.array_equal(a, draw(1)) and not np.array_equal(a, draw(2))
     freq = np.bincount(a, minlength=len(probs)) / len(a)
     assert np.abs(freq - probs).max() < 0.03  # 4,000 draws: the standard error is under 0.008
+
+
+def test_random_actions_are_uniform_and_seeded():
+    obs = torch.zeros(9000, 4, 84, 84, dtype=torch.uint8)
+    a = random_actions(9, seed=3)(obs)
+    assert np.array_equal(a, random_actions(9, seed=3)(obs)) and not np.array_equal(a, random_actions(9, seed=4)(obs))
+    assert np.abs(np.bincount(a, minlength=9) / len(a) - 1 / 9).max() < 0.02
+
+
+def test_standard_errors_apart_is_the_welch_statistic():
+    a, b = np.array([1.0, 2.0, 3.0]), np.array([4.0, 6.0, 8.0])
+    assert np.isclose(standard_errors_apart(a, b), 4.0 / np.sqrt(1 / 3 + 4 / 3))
+    assert standard_errors_apart(a, a) == 0.0 and standard_errors_apart([5, 5], [6, 6]) == float("inf")

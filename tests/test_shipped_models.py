@@ -1,0 +1,25 @@
+"""The checkpoints shipped in data/models: each loads, replays its sidecar's evaluation and beats random play."""
+
+import numpy as np
+import pytest
+
+from barrel_lib.checkpoints import MODELS_DIR, checkpoint_path, load_model
+from barrel_lib.evaluation import evaluate, play, random_actions, standard_errors_apart
+
+SHIPPED = sorted(MODELS_DIR.glob("*/*.safetensors"))
+
+
+def test_the_model_the_defense_tables_rest_on_is_shipped():
+    assert checkpoint_path("MsPacman", "bam_adv") in SHIPPED
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}-{p.stem}")
+def test_shipped_model_replays_its_evaluation_and_beats_random(path):
+    game, regime = path.parent.name, path.stem
+    policy, meta = load_model(game, regime)
+    shipped = meta["evaluation"]
+    n, seed = shipped["n_episodes"], shipped["seed"]
+    again = evaluate(policy, game, n, seed, backend=shipped["backend"], deterministic=shipped["actions"] == "argmax")
+    rand = play(random_actions(meta["n_actions"], seed), game, n, seed)
+    assert standard_errors_apart(again["scores"], shipped["scores"]) < 3, (again["scores"], shipped["scores"])
+    assert again["mean"] > rand.mean() and standard_errors_apart(again["scores"], rand) > 3, (again["scores"], rand)
