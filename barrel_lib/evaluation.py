@@ -6,6 +6,7 @@ from typing import Any, Callable
 
 import numpy as np
 import torch
+from numpy.typing import ArrayLike
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.attacks import pgd_policy
@@ -89,7 +90,7 @@ def evaluate(
             "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
 
 
-def standard_errors_apart(a: np.ndarray, b: np.ndarray) -> float:
+def standard_errors_apart(a: ArrayLike, b: ArrayLike) -> float:
     """|mean(a) - mean(b)| in units of the standard error of that difference (Welch)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     se = np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
