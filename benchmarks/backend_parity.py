@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 
@@ -42,7 +41,7 @@ def main() -> None:
     for backend in BACKENDS:
         r = evaluate(policy, args.game, args.episodes, args.seed, backend=backend, deterministic=args.deterministic)
         print(f"{backend:>9}: mean {r['mean']:7.1f}  std {r['std']:6.1f}  {r['actions']} actions  {r['scores']}", flush=True)
-        scores[backend] = np.asarray(r["scores"])
+        scores[backend] = r["scores"]
     print(f"difference of means: {standard_errors_apart(*scores.values()):.2f} standard errors")
 
 

@@ -1,6 +1,5 @@
 """The checkpoints shipped in data/models: each loads, replays its sidecar's evaluation and beats random play."""
 
-import numpy as np
 import pytest
 
 from barrel_lib.checkpoints import MODELS_DIR, checkpoint_path, load_model
