@@ -4,7 +4,11 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test book lock benchmark clean-book
+.PHONY: test book lock benchmark clean-book train status
+
+# Two torch processes on two cores: OpenMP threads that spin while waiting starve the other process.
+# Every job started from here waits passively (see README, "Sharing the two cores").
+export OMP_WAIT_POLICY := PASSIVE
 
 $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,6 +23,13 @@ book: $(STAMP)
 	@ls notebooks/*.ipynb >/dev/null 2>&1 || { echo "make book: no notebooks yet (notebooks/*.ipynb); the book is built once they land"; exit 1; }
 	$(PY) -m papermill --help >/dev/null
 	$(VENV)/bin/jupyter-book build book
+
+# The training queue: every unfinished cell in priority order, resumable; a second start refuses.
+train: $(STAMP)
+	$(PY) -m barrel_lib.train --all --save-every 20000
+
+status: $(STAMP)
+	$(PY) -m barrel_lib.train --status
 
 benchmark: $(STAMP)
 	$(PY) -m benchmarks.train_throughput --adv

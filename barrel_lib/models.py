@@ -10,6 +10,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from barrel_lib.precision import autocast, check_precision
+
 ARCHITECTURES = ("nature", "bam")
 PAPER_PARAMETER_COUNTS = {"nature": 2_246_416, "bam": 2_248_409}
 
@@ -80,8 +82,9 @@ class NatureCNN(BaseFeaturesExtractor):
 
     Inputs are already scaled to [0, 1] by the SB3 policy (``normalize_images``). Observations are
     made channels-last, which oneDNN's convolutions run about 1.25x faster on CPU (the same function:
-    only the input's memory layout changes). bfloat16 is not used: on this project's AVX2-only CPUs
-    it runs about 10x slower than float32.
+    only the input's memory layout changes). ``precision="bfloat16"`` runs ``forward`` under bf16
+    autocast and returns float32 features; training chooses it per machine (``barrel_lib.precision``),
+    and every loaded checkpoint computes in float32.
     """
 
     def __init__(
@@ -89,8 +92,10 @@ class NatureCNN(BaseFeaturesExtractor):
         observation_space: gym.spaces.Box,
         features_dim: int = 512,
         bam: bool = False,
+        precision: str = "float32",
     ) -> None:
         super().__init__(observation_space, features_dim)
+        self.precision = check_precision(precision, allow_auto=False)
         n_input_channels = observation_space.shape[0]
         self.conv1 = nn.Sequential(nn.Conv2d(n_input_channels, 32, kernel_size=8, stride=4), nn.ReLU())
         self.bam = BAM(32) if bam else None
@@ -125,17 +130,24 @@ class NatureCNN(BaseFeaturesExtractor):
         return Intermediates(F=f, M=m, bam_out=bam_out, features=self.after_bam(bam_out))
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        return self.after_conv1(self.conv1_activations(observations))
+        with autocast(self.precision, observations.device):
+            features = self.after_conv1(self.conv1_activations(observations))
+        return features.float()
 
 
-def policy_kwargs(arch: str) -> dict:
-    """SB3 ``policy_kwargs`` that put the named architecture into ``CnnPolicy``."""
+def check_arch(arch: str) -> str:
+    """Return ``arch`` if it is one of the paper's architectures, else raise an error listing them."""
     if arch not in ARCHITECTURES:
         raise ValueError(f"unknown architecture {arch!r}; valid: {', '.join(ARCHITECTURES)}")
+    return arch
+
+
+def policy_kwargs(arch: str, precision: str = "float32") -> dict:
+    """SB3 ``policy_kwargs`` that put the named architecture into ``CnnPolicy``."""
     return {
         "net_arch": [],  # SB3's CnnPolicy default for its NatureCNN: the heads sit directly on the 512 features
         "features_extractor_class": NatureCNN,
-        "features_extractor_kwargs": {"bam": arch == "bam"},
+        "features_extractor_kwargs": {"bam": check_arch(arch) == "bam", "precision": precision},
     }
 
 

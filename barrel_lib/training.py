@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
+import fcntl
 import json
+import os
 import shutil
 import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import pandas as pd
@@ -18,16 +23,19 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from tqdm.auto import tqdm
 
-from barrel_lib.attacks import pgd_policy
-from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, checkpoint_path, regime_name, save_checkpoint
+from barrel_lib.attacks import check_epsilon, pgd_policy
+from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, read_sidecar, regime_name, save_checkpoint, weights
 from barrel_lib.envs import Backend, check_game, gym_env_id, make_vec_env
 from barrel_lib.evaluation import evaluate
-from barrel_lib.models import policy_kwargs
+from barrel_lib.models import build_policy, check_arch, policy_kwargs
+from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16, cpu_name
 
-RUNS_DIR = REPO_ROOT / "runs"
+# Run folders live outside the work tree, so a work tree laid anew keeps them; BARREL_RUNS_DIR moves them.
+RUNS_DIR = Path(os.environ.get("BARREL_RUNS_DIR", Path.home() / ".local" / "share" / "barrel_lib" / "runs"))
 TRAINING_DIR = REPO_ROOT / "data" / "training"
 PARKED_DIR = REPO_ROOT / "data" / "partial"
 PARKED_FILES = ("latest.zip", "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
+DEFAULT_TIMESTEPS = 2_000_000
 N_ENVS = 8
 PPO_HYPERPARAMS: dict[str, Any] = {  # RL Zoo's atari entry for PPO
     "n_steps": 128,
@@ -81,13 +89,14 @@ def make_train_env(game: str, seed: int, adversarial: bool, backend: Backend = "
     return AdversarialObservations(env, **adv) if adversarial else env
 
 
-def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboard_log: str | None = None) -> PPO:
+def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboard_log: str | None = None,
+             precision: str = "float32") -> PPO:
     """SB3 PPO with the RL Zoo Atari hyperparameters (linear decay of lr and clip range) and our CNN."""
     hp = dict(PPO_HYPERPARAMS)
     hp["learning_rate"] = LinearSchedule(hp["learning_rate"], 0.0, 1.0)
     hp["clip_range"] = LinearSchedule(hp["clip_range"], 0.0, 1.0)
     model = PPO("CnnPolicy", env, seed=seed, device=device, tensorboard_log=tensorboard_log,
-                policy_kwargs=policy_kwargs(arch), **hp)
+                policy_kwargs=policy_kwargs(arch, precision), **hp)
     if isinstance(env, AdversarialObservations):
         env.policy = model.policy
     return model
@@ -103,9 +112,11 @@ class TrainingLog(BaseCallback):
         self.bar: tqdm | None = None
         self.recent: list[float] = []
         self.last_save = 0
+        self.history = RunHistory(run_dir)
 
     def _on_training_start(self) -> None:
         self.last_save = self.num_timesteps
+        self.history.start(self.num_timesteps, self.model.policy.features_extractor.precision)
         self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step", smoothing=0.05, dynamic_ncols=True)
         if not self.episodes_csv.exists():
             self.episodes_csv.write_text("timesteps,score,length,wall_time\n")
@@ -118,7 +129,7 @@ class TrainingLog(BaseCallback):
             self.bar.set_postfix(score=f"{np.mean(self.recent):.0f}")
         self.bar.update(self.num_timesteps - self.bar.n)
         if self.num_timesteps - self.last_save >= self.save_every:
-            save_resume_point(self.model, self.run_dir)
+            save_resume_point(self.model, self.run_dir, self.history)
             self.last_save = self.num_timesteps
         return True
 
@@ -134,12 +145,53 @@ def append_games(episodes_csv: Path, timesteps: int, games: list[dict[str, float
             writer.writerow([timesteps, ep["r"], ep["l"], round(time.time(), 1)])
 
 
-def save_resume_point(model: PPO, run_dir: Path) -> None:
-    """Atomically write ``latest.zip`` (SB3 model with optimizer state) and its step count."""
+class RunHistory:
+    """The processes a run was trained in: per segment its steps, seconds, precision and CPU.
+
+    Kept in ``latest.json`` beside the step count, so it travels with a parked run and ends in the sidecar
+    (wall time, throughput and precision of every stretch of the run).
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        marker = run_dir / "latest.json"
+        self.segments: list[dict[str, Any]] = json.loads(marker.read_text()).get("segments", []) if marker.exists() else []
+        self._t0 = 0.0
+
+    def start(self, step: int, precision: str) -> None:
+        """A process starts training at ``step``; segments after that step were trained again, so drop them."""
+        self.segments = [s for s in self.segments if s["end_step"] <= step]
+        self.segments.append({"start_step": step, "end_step": step, "seconds": 0.0, "precision": precision,
+                              "cpu": cpu_name()})
+        self._t0 = time.perf_counter()
+
+    def update(self, step: int) -> None:
+        """The current segment reached ``step``."""
+        if self.segments:
+            self.segments[-1].update(end_step=step, seconds=round(time.perf_counter() - self._t0, 1))
+
+    def summary(self) -> dict[str, Any]:
+        """Wall time, steps/s of the whole run and of its last segment, the precisions it used."""
+        steps = sum(s["end_step"] - s["start_step"] for s in self.segments)
+        seconds = sum(s["seconds"] for s in self.segments)
+        last = self.segments[-1] if self.segments else None
+        rate = lambda s: round((s["end_step"] - s["start_step"]) / s["seconds"], 1) if s["seconds"] else None
+        return {"wall_seconds": round(seconds, 1), "steps_per_s": round(steps / seconds, 1) if seconds else None,
+                "last_steps_per_s": rate(last) if last else None, "last_cpu": last["cpu"] if last else None,
+                "precisions": sorted({s["precision"] for s in self.segments})}
+
+
+def save_resume_point(model: PPO, run_dir: Path, history: RunHistory | None = None) -> None:
+    """Atomically write ``latest.zip`` (SB3 model with optimizer state), its step count and the run history."""
     tmp = run_dir / "latest.tmp.zip"
     model.save(tmp)
     tmp.replace(run_dir / "latest.zip")
-    (run_dir / "latest.json").write_text(json.dumps({"num_timesteps": model.num_timesteps}) + "\n")
+    history = history or RunHistory(run_dir)
+    history.update(model.num_timesteps)
+    marker = {"num_timesteps": model.num_timesteps, "precision": model.policy.features_extractor.precision,
+              "segments": history.segments}
+    tmp_json = run_dir / "latest.tmp.json"
+    tmp_json.write_text(json.dumps(marker) + "\n")
+    tmp_json.replace(run_dir / "latest.json")
 
 
 def copy_resume_point(src: Path, dst: Path) -> Path:
@@ -200,67 +252,254 @@ def learning_curve(episodes_csv: Path, out_csv: Path, points: int = 200) -> Path
     return out_csv
 
 
-def train(
-    game: str,
-    arch: str,
-    adversarial: bool,
-    timesteps: int = 2_000_000,
-    seed: int = 0,
-    resume: bool = False,
-    device: str = "auto",
-    save_every: int = 50_000,
-    eval_episodes: int = 10,
-    runs_dir: Path = RUNS_DIR,
-    models_dir: Path = MODELS_DIR,
-    training_dir: Path = TRAINING_DIR,
-    parked_dir: Path = PARKED_DIR,
-    adv_period: int = ADV_PERIOD,
-    adv_epsilon: float = ADV_EPSILON,
-    adv_steps: int = ADV_STEPS,
-) -> Path:
-    """Train one regime to ``timesteps`` and export checkpoint and curve.
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run: the cell it trains (``game`` to ``adv_steps``) and how it runs (the rest).
 
-    With ``resume`` it continues ``runs/<Game>/<regime>/latest.zip``, or, if that is gone (a fresh machine),
-    the parked copy in ``data/partial/<Game>/<regime>/``, which is deleted once the run is exported.
+    Validated once, here; the CLI, the queue and the grid build one of these and pass nothing else. A
+    cell with the paper's protocol (seed 0, 2M steps, PGD eps 0.1 every 10th step with 40 steps) is named
+    by its regime (``data/models/<Game>/<regime>.safetensors``); any other cell adds what differs
+    (``bam_adv-seed1-t10000000``).
     """
-    check_game(game)
-    regime = regime_name(arch, adversarial)
-    run_dir = Path(runs_dir) / game / regime
-    parked = Path(parked_dir) / game / regime
-    latest = run_dir / "latest.zip"
-    if resume:
-        unpark(parked, run_dir)
-    if run_dir.exists() and not resume and latest.exists():
-        raise FileExistsError(f"{run_dir} holds a run already: pass --resume to continue it, or delete the folder")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(min(2, torch.get_num_threads()))
-    adv = {"period": adv_period, "epsilon": adv_epsilon, "steps": adv_steps}
-    env = make_train_env(game, seed, adversarial, **adv)
-    if resume and latest.exists():
-        model = PPO.load(latest, env=env, device=device, tensorboard_log=str(run_dir / "tb"))
-        dropped = truncate_log(run_dir / "episodes.csv", model.num_timesteps)
-        print(f"resuming {run_dir} at step {model.num_timesteps} of {timesteps}"
-              f" ({dropped} games logged after that checkpoint dropped)", flush=True)
-        if isinstance(env, AdversarialObservations):
-            env.policy = model.policy
-    else:
-        model = make_ppo(env, arch, seed, device=device, tensorboard_log=str(run_dir / "tb"))
-    remaining = timesteps - model.num_timesteps
-    if remaining > 0:
-        callback = TrainingLog(run_dir, timesteps, save_every)
-        model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="ppo")
-        save_resume_point(model, run_dir)
-    env.close()
-    score = evaluate(model.policy.eval(), game, eval_episodes, seed=seed + 1000)
+
+    game: str
+    arch: str
+    adversarial: bool = False
+    seed: int = 0
+    timesteps: int = DEFAULT_TIMESTEPS
+    adv_period: int = ADV_PERIOD
+    adv_epsilon: float = ADV_EPSILON
+    adv_steps: int = ADV_STEPS
+    device: str = field(default="auto", metadata={"help": "auto (CUDA if present), cpu or cuda"})
+    precision: str = field(default="auto", metadata={"help": "auto (per machine), float32 or bfloat16"})
+    save_every: int = field(default=50_000, metadata={"help": "steps between resume points"})
+    eval_episodes: int = 10
+    runs_dir: Path = RUNS_DIR
+    models_dir: Path = MODELS_DIR
+    training_dir: Path = TRAINING_DIR
+    parked_dir: Path = PARKED_DIR
+
+    IDENTITY = ("game", "arch", "adversarial", "seed", "timesteps", "adv_period", "adv_epsilon", "adv_steps")
+
+    def __post_init__(self) -> None:
+        check_game(self.game)
+        check_arch(self.arch)
+        check_precision(self.precision)
+        for name in ("timesteps", "save_every", "eval_episodes", "adv_period", "adv_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        check_epsilon(self.adv_epsilon)
+        for name in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
+            object.__setattr__(self, name, Path(getattr(self, name)))
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def regime(self) -> str:
+        return regime_name(self.arch, self.adversarial)
+
+    @property
+    def name(self) -> str:
+        """The cell's file name: its regime, plus whatever differs from the paper's protocol."""
+        parts = [self.regime]
+        if self.seed != 0:
+            parts.append(f"seed{self.seed}")
+        if self.timesteps != DEFAULT_TIMESTEPS:
+            parts.append(f"t{self.timesteps}")
+        if self.adversarial and (self.adv_period, self.adv_epsilon, self.adv_steps) != (ADV_PERIOD, ADV_EPSILON, ADV_STEPS):
+            parts.append(f"pgd{self.adv_period}x{self.adv_epsilon:g}x{self.adv_steps}")
+        return "-".join(parts)
+
+    @property
+    def run_dir(self) -> Path:
+        return self.runs_dir / self.game / self.name
+
+    @property
+    def parked(self) -> Path:
+        return self.parked_dir / self.game / self.name
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.models_dir / self.game / f"{self.name}.safetensors"
+
+    @property
+    def curve(self) -> Path:
+        return self.training_dir / self.game / f"{self.name}.csv"
+
+    @property
+    def adv(self) -> dict[str, Any]:
+        return {"period": self.adv_period, "epsilon": self.adv_epsilon, "steps": self.adv_steps}
+
+    def command(self) -> str:
+        """The command line that trains this cell."""
+        cmd = f"python -m barrel_lib.train --game {self.game} --arch {self.arch}" + (" --adv" if self.adversarial else "")
+        defaults = TrainConfig(self.game, self.arch, self.adversarial)
+        for name in self.IDENTITY[3:]:
+            if getattr(self, name) != getattr(defaults, name):
+                cmd += f" --{name.replace('_', '-')} {getattr(self, name)}"
+        return cmd
+
+    def is_done(self) -> bool:
+        """The cell's checkpoint is exported at its full budget."""
+        if not self.checkpoint.exists() or not self.checkpoint.with_suffix(".json").exists():
+            return False
+        return read_sidecar(self.checkpoint).get("timesteps", 0) >= self.timesteps
+
+    def resume_point(self) -> dict[str, Any] | None:
+        """``latest.json`` of the run folder, else of the parked copy; None if the cell was never started."""
+        for folder in (self.run_dir, self.parked):
+            if (folder / "latest.json").exists() and (folder / "latest.zip").exists():
+                return {**json.loads((folder / "latest.json").read_text()), "where": str(folder)}
+        return None
+
+
+class RunLocked(RuntimeError):
+    """Another process holds the lock of a run folder or of the queue."""
+
+
+@contextmanager
+def exclusive(lock_file: Path, what: str) -> Iterator[None]:
+    """Hold an exclusive lock on ``lock_file`` (released when the process dies, even by kill -9)."""
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    fh = lock_file.open("a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        holder = fh.read().strip() or "unknown"
+        fh.close()
+        raise RunLocked(f"{what} is already running (pid {holder}, lock {lock_file}): "
+                        "wait for it, or stop it first (a killed run resumes with --resume)") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(str(os.getpid()))
+    fh.flush()
+    try:
+        yield
+    finally:
+        fh.close()
+
+
+class PrecisionUnavailable(RuntimeError):
+    """A resume point computes in bfloat16 and this CPU has no bf16 instructions."""
+
+
+def set_precision(model: PPO, precision: str) -> None:
+    """Switch a model's CNN precision, in the module and in the kwargs its next save records."""
+    model.policy.features_extractor.precision = precision
+    model.policy_kwargs.setdefault("features_extractor_kwargs", {})["precision"] = precision
+
+
+def resume_precision(model: PPO, requested: str) -> str:
+    """The precision a resumed run goes on in: its own, unless another is asked for explicitly."""
+    stored = model.policy.features_extractor.precision
+    if requested != "auto" and requested != stored:
+        print(f"switching precision {stored} -> {requested} at step {model.num_timesteps} (recorded)", flush=True)
+        set_precision(model, requested)
+        return requested
+    if stored == "bfloat16" and model.device.type == "cpu" and not cpu_has_bf16():
+        raise PrecisionUnavailable(
+            f"this run computes in bfloat16, which {cpu_name()} emulates about 10x slower: resume it on a CPU "
+            "with avx512_bf16 or AMX, or pass --precision float32 to go on in float32 (the switch is recorded)")
+    return stored
+
+
+def float32_policy(model: PPO, arch: str):
+    """A float32 copy of a model's policy in eval mode: what is exported and evaluated."""
+    policy = build_policy(arch, int(model.action_space.n))
+    policy.load_state_dict(weights(model.policy), strict=False)
+    return policy.eval()
+
+
+def train(cfg: TrainConfig, resume: bool = False) -> Path:
+    """Train one cell to its budget and export checkpoint, sidecar and learning curve.
+
+    With ``resume`` it continues the run folder's ``latest.zip``, or, if that is gone (a fresh machine),
+    the parked copy under ``parked_dir``, which is deleted once the run is exported. Without ``resume`` an
+    existing run is refused. Two processes never train one run: the second gets ``RunLocked``.
+    """
+    run_dir, latest = cfg.run_dir, cfg.run_dir / "latest.zip"
+    with exclusive(cfg.runs_dir / cfg.game / f".{cfg.name}.lock", f"training of {cfg.game} {cfg.name}"):
+        if resume:
+            unpark(cfg.parked, run_dir)
+        elif latest.exists():
+            raise FileExistsError(f"{run_dir} holds a run already: pass --resume to continue it, or delete the folder")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(min(2, torch.get_num_threads()))
+        if latest.exists():
+            env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, **cfg.adv)
+            model = PPO.load(latest, env=env, device=cfg.device, tensorboard_log=str(run_dir / "tb"))
+            try:
+                precision = resume_precision(model, cfg.precision)
+            except PrecisionUnavailable:
+                env.close()
+                raise
+            dropped = truncate_log(run_dir / "episodes.csv", model.num_timesteps)
+            print(f"resuming {run_dir} at step {model.num_timesteps} of {cfg.timesteps} in {precision}"
+                  f" ({dropped} games logged after that checkpoint dropped)", flush=True)
+            if isinstance(env, AdversarialObservations):
+                env.policy = model.policy
+        else:
+            precision, why = choose_precision(cfg.precision, "cuda" if cfg.device == "cuda" else "cpu")
+            print(f"precision {precision}: {why}", flush=True)
+            env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, **cfg.adv)
+            model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), precision)
+        remaining = cfg.timesteps - model.num_timesteps
+        if remaining > 0:
+            callback = TrainingLog(run_dir, cfg.timesteps, cfg.save_every)
+            model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="ppo")
+            save_resume_point(model, run_dir, callback.history)
+        env.close()
+        return export(cfg, model)
+
+
+def export(cfg: TrainConfig, model: PPO) -> Path:
+    """Evaluate a trained model in float32 (sampled and argmax actions) and write checkpoint, sidecar, curve."""
+    policy = float32_policy(model, cfg.arch)
+    seed = cfg.seed + 1000
+    history = RunHistory(cfg.run_dir)
     meta = {
-        "game": game, "architecture": arch, "regime": regime, "adversarial": adversarial,
-        "env_id": gym_env_id(game), "backend": "envpool", "timesteps": int(model.num_timesteps), "seed": seed,
+        "game": cfg.game, "architecture": cfg.arch, "regime": cfg.regime, "cell": cfg.name,
+        "adversarial": cfg.adversarial, "env_id": gym_env_id(cfg.game), "backend": "envpool",
+        "timesteps": int(model.num_timesteps), "seed": cfg.seed,
         "hyperparameters": {**PPO_HYPERPARAMS, "n_envs": N_ENVS, "learning_rate_schedule": "linear",
-                            "clip_range_schedule": "linear", **({"adversarial": adv} if adversarial else {})},
-        "evaluation": score,
+                            "clip_range_schedule": "linear", **({"adversarial": cfg.adv} if cfg.adversarial else {})},
+        "precision": model.policy.features_extractor.precision,
+        "training": {**history.summary(), "segments": history.segments},
+        "command": cfg.command(),
+        "evaluation": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed),
+        "evaluation_argmax": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True),
     }
-    out = checkpoint_path(game, regime, models_dir)
-    save_checkpoint(model.policy, out, meta)
-    learning_curve(run_dir / "episodes.csv", Path(training_dir) / game / f"{regime}.csv")
-    discard_parked(parked, model.num_timesteps)
+    save_checkpoint(policy, cfg.checkpoint, meta)
+    learning_curve(cfg.run_dir / "episodes.csv", cfg.curve)
+    discard_parked(cfg.parked, model.num_timesteps)
+    return cfg.checkpoint
+
+
+def sidecar_mismatches(cfg: TrainConfig, meta: dict[str, Any]) -> list[str]:
+    """How a checkpoint's sidecar differs from the protocol of its cell (empty when it was trained as ``cfg``)."""
+    want = {"game": cfg.game, "architecture": cfg.arch, "adversarial": cfg.adversarial, "seed": cfg.seed,
+            "env_id": gym_env_id(cfg.game),
+            "hyperparameters": {**PPO_HYPERPARAMS, "n_envs": N_ENVS, "learning_rate_schedule": "linear",
+                                "clip_range_schedule": "linear", **({"adversarial": cfg.adv} if cfg.adversarial else {})}}
+    out = [f"{k}: sidecar {meta.get(k)!r}, cell {v!r}" for k, v in want.items() if meta.get(k) != v]
+    if meta.get("timesteps", 0) < cfg.timesteps:
+        out.append(f"timesteps: sidecar {meta.get('timesteps')}, cell budget {cfg.timesteps}")
     return out
+
+
+def add_argmax_evaluation(cfg: TrainConfig) -> dict[str, Any]:
+    """Give a shipped checkpoint exported before both evaluations were recorded its argmax one (same seed)."""
+    from barrel_lib.checkpoints import load_checkpoint
+
+    policy, meta = load_checkpoint(cfg.checkpoint, cfg.arch)
+    if "evaluation_argmax" not in meta:
+        seed = meta["evaluation"]["seed"]
+        meta["evaluation_argmax"] = evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True)
+        sidecar = cfg.checkpoint.with_suffix(".json")
+        sidecar.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    return meta["evaluation_argmax"]

@@ -15,9 +15,16 @@ from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
 from barrel_lib.training import (
-    PARKED_FILES, AdversarialObservations, append_games, discard_parked, learning_curve, make_ppo, park, train,
-    truncate_log,
+    PARKED_FILES, AdversarialObservations, RunLocked, TrainConfig, append_games, discard_parked, exclusive,
+    learning_curve, make_ppo, park, sidecar_mismatches, train, truncate_log,
 )
+
+
+def tiny(tmp_path, game="MsPacman", arch="nature", adversarial=False, **kw):
+    """A config that trains in seconds, with every folder under tmp_path."""
+    base = dict(timesteps=1024, eval_episodes=1, save_every=512, adv_steps=2, runs_dir=tmp_path / "runs",
+                models_dir=tmp_path / "models", training_dir=tmp_path / "training", parked_dir=tmp_path / "partial")
+    return TrainConfig(game, arch, adversarial, **{**base, **kw})
 
 
 class Recorder(VecEnvWrapper):
@@ -67,21 +74,47 @@ def test_ppo_uses_rl_zoo_atari_hyperparameters():
 
 @pytest.mark.parametrize("arch,adv", [("nature", False), ("bam", False), ("nature", True), ("bam", True)])
 def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
-    out = train("MsPacman", arch, adv, timesteps=1024, eval_episodes=1, save_every=512,
-                runs_dir=tmp_path / "runs", models_dir=tmp_path / "models", training_dir=tmp_path / "training",
-                parked_dir=tmp_path / "partial", adv_steps=2)
+    cfg = tiny(tmp_path, arch=arch, adversarial=adv)
+    out = train(cfg)
     policy, meta = load_checkpoint(out, arch)
+    assert out == cfg.checkpoint and cfg.is_done()
     assert meta["timesteps"] == 1024 and meta["adversarial"] == adv and meta["evaluation"]["n_episodes"] == 1
-    assert (tmp_path / "runs" / "MsPacman" / meta["regime"] / "latest.zip").exists()
-    assert (tmp_path / "training" / "MsPacman" / f"{meta['regime']}.csv").exists()
+    assert meta["evaluation"]["actions"] == "sampled" and meta["evaluation_argmax"]["actions"] == "argmax"
+    assert meta["precision"] == "float32" and meta["training"]["segments"][0]["end_step"] == 1024
+    assert meta["command"] == cfg.command() and sidecar_mismatches(cfg, meta) == []
+    assert (cfg.run_dir / "latest.zip").exists() and cfg.curve.exists()
+
+
+def test_a_cell_is_named_by_its_regime_plus_what_differs_from_the_paper():
+    assert TrainConfig("MsPacman", "bam", True).name == "bam_adv"
+    assert TrainConfig("MsPacman", "bam", True, seed=1, timesteps=10_000_000).name == "bam_adv-seed1-t10000000"
+    assert TrainConfig("MsPacman", "nature", False, adv_steps=3).name == "nature"  # PGD settings matter only with --adv
+    assert TrainConfig("Breakout", "bam", True, seed=2).command() == \
+        "python -m barrel_lib.train --game Breakout --arch bam --adv --seed 2"
+
+
+@pytest.mark.parametrize("bad,match", [
+    (dict(game="Pong"), "unknown game"), (dict(arch="resnet"), "unknown architecture"),
+    (dict(precision="fp16"), "unknown precision"), (dict(timesteps=0), "timesteps must be"),
+    (dict(adv_epsilon=25.5), "outside"), (dict(seed=-1), "seed must be"),
+])
+def test_bad_configs_are_refused_once_at_the_entry(bad, match):
+    with pytest.raises(ValueError, match=match):
+        TrainConfig(**{"game": "MsPacman", "arch": "bam", **bad})
+
+
+def test_a_run_that_is_being_trained_cannot_be_started_twice(tmp_path):
+    cfg = tiny(tmp_path)
+    with exclusive(cfg.runs_dir / cfg.game / f".{cfg.name}.lock", "x"):
+        with pytest.raises(RunLocked, match="already running"):
+            train(cfg)
 
 
 def test_existing_run_without_resume_is_refused(tmp_path):
-    kwargs = dict(timesteps=1024, eval_episodes=1, runs_dir=tmp_path / "runs", models_dir=tmp_path / "m",
-                  training_dir=tmp_path / "t", parked_dir=tmp_path / "p")
-    train("MsPacman", "nature", False, **kwargs)
+    cfg = tiny(tmp_path)
+    train(cfg)
     with pytest.raises(FileExistsError, match="--resume"):
-        train("MsPacman", "nature", False, **kwargs)
+        train(cfg)
 
 
 def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
@@ -89,7 +122,7 @@ def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
             "--timesteps", "4096", "--save-every", "1024", "--eval-episodes", "1",
             "--runs-dir", str(tmp_path / "runs"), "--models-dir", str(tmp_path / "models"),
             "--training-dir", str(tmp_path / "training"), "--parked-dir", str(tmp_path / "partial")]
-    marker = tmp_path / "runs" / "MsPacman" / "nature" / "latest.json"
+    marker = tmp_path / "runs" / "MsPacman" / "nature-t4096" / "latest.json"
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 600
     while not marker.exists() and time.time() < deadline and proc.poll() is None:
@@ -101,20 +134,23 @@ def test_kill_9_then_resume_reaches_the_same_budget(tmp_path):
     done = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-2000:]
     assert f"at step {saved} of 4096" in done.stdout
-    _, meta = load_checkpoint(tmp_path / "models" / "MsPacman" / "nature.safetensors", "nature")
+    _, meta = load_checkpoint(tmp_path / "models" / "MsPacman" / "nature-t4096.safetensors", "nature")
     assert meta["timesteps"] == 4096
+    segments = meta["training"]["segments"]  # the killed process's stretch and the resumed one, none twice
+    assert segments[0]["start_step"] == 0 and segments[-1]["end_step"] == 4096
+    assert all(a["end_step"] == b["start_step"] for a, b in zip(segments, segments[1:]))
 
 
 def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(tmp_path):
-    dirs = dict(runs_dir=tmp_path / "runs", models_dir=tmp_path / "m", training_dir=tmp_path / "t",
-                parked_dir=tmp_path / "partial")
-    run, parked = tmp_path / "runs" / "MsPacman" / "nature", tmp_path / "partial" / "MsPacman" / "nature"
-    train("MsPacman", "nature", False, timesteps=1024, eval_episodes=1, **dirs)
+    first = tiny(tmp_path, timesteps=2048)
+    run, parked = first.run_dir, first.parked
+    train(first.replace(timesteps=1024, runs_dir=tmp_path / "runs1"))  # the same run, stopped at 1024 steps
+    shutil.copytree(tmp_path / "runs1" / "MsPacman" / "nature-t1024", run)
     park(run, parked)
     assert sorted(p.name for p in parked.iterdir()) == sorted(PARKED_FILES)
     log = (run / "episodes.csv").read_text()
     shutil.rmtree(tmp_path / "runs")  # the machine comes back fresh: only what was committed is left
-    out = train("MsPacman", "nature", False, timesteps=2048, eval_episodes=1, resume=True, **dirs)
+    out = train(first, resume=True)
     assert load_checkpoint(out, "nature")[1]["timesteps"] == 2048
     assert (run / "episodes.csv").read_text().startswith(log)  # the game log came back and goes on
     assert not parked.exists()

@@ -1,0 +1,85 @@
+"""The training queue: order, is-it-done, resume, one queue at a time, bf16 runs deferred on CPUs without bf16."""
+
+import shutil
+
+import pytest
+import torch
+
+import barrel_lib.queue as q
+import barrel_lib.training as training
+from barrel_lib import train as cli
+from barrel_lib.checkpoints import load_checkpoint
+from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, train
+
+
+def folders(tmp_path):
+    return dict(runs_dir=tmp_path / "runs", models_dir=tmp_path / "models", training_dir=tmp_path / "training",
+                parked_dir=tmp_path / "partial", eval_episodes=1, save_every=512, adv_steps=2)
+
+
+def test_the_queue_holds_the_twelve_cells_of_the_paper_once_each_in_the_issue_order():
+    names = [(c.game, c.name) for c in q.cells()]
+    assert len(set(names)) == 12
+    assert names[:5] == [("MsPacman", "bam_adv"), ("Breakout", "nature"), ("MsPacman", "nature_adv"),
+                         ("MsPacman", "nature"), ("MsPacman", "bam")]
+    assert names[5:7] == [("Breakout", "bam_adv"), ("SpaceInvaders", "bam_adv")]
+
+
+def test_the_queue_trains_each_unfinished_cell_once_and_then_has_nothing_to_do(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False),
+                                     dict(game="SpaceInvaders", arch="bam", adversarial=False)])
+    kw = dict(timesteps=1024, **folders(tmp_path))
+    assert [s["state"] for s in map(q.cell_state, q.cells(**kw))] == ["not started", "not started"]
+    assert q.run_queue(**kw) == ["exported MsPacman nature-t1024", "exported SpaceInvaders bam-t1024"]
+    assert all(c.is_done() for c in q.cells(**kw))
+    assert q.run_queue(**kw) == []
+    table = q.status(**kw)
+    assert table.count("done") == 2 and "steps/s" in table
+
+
+def test_the_queue_resumes_a_partial_cell_where_it_stopped(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False)])
+    kw = dict(timesteps=2048, **folders(tmp_path))
+    cfg = q.cells(**kw)[0]
+    train(cfg.replace(timesteps=1024, runs_dir=tmp_path / "early"))
+    shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", cfg.run_dir)
+    assert q.cell_state(cfg)["state"] == "partial" and q.cell_state(cfg)["steps"] == 1024
+    q.run_queue(**kw)
+    _, meta = load_checkpoint(cfg.checkpoint, "nature")
+    assert meta["timesteps"] == 2048 and meta["training"]["segments"][-1]["start_step"] == 1024
+
+
+def test_a_second_queue_refuses_to_start(tmp_path):
+    kw = folders(tmp_path)
+    with exclusive(tmp_path / "runs" / ".queue.lock", "the training queue"):
+        with pytest.raises(RunLocked, match="the training queue is already running"):
+            q.run_queue(**kw)
+
+
+def test_a_bf16_run_is_deferred_on_a_cpu_without_bf16_and_the_next_cell_trains(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False),
+                                     dict(game="SpaceInvaders", arch="nature", adversarial=False)])
+    kw = dict(timesteps=2048, **folders(tmp_path))
+    first = q.cells(**kw)[0]
+    train(first.replace(timesteps=1024, precision="bfloat16", runs_dir=tmp_path / "early"))
+    shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", first.run_dir)
+    assert q.cell_state(first)["precision"] == "bfloat16"
+    monkeypatch.setattr(training, "cpu_has_bf16", lambda flags=None: False)
+    assert q.run_queue(**kw) == ["skipped MsPacman nature-t2048", "exported SpaceInvaders nature-t2048"]
+    with pytest.raises(PrecisionUnavailable, match="--precision float32"):
+        train(first, resume=True)
+    train(first.replace(precision="float32"), resume=True)  # the explicit switch goes on and is recorded
+    _, meta = load_checkpoint(first.checkpoint, "nature")
+    assert [s["precision"] for s in meta["training"]["segments"]] == ["bfloat16", "float32"]
+    assert meta["precision"] == "float32"
+
+
+def test_the_cli_prints_the_queue_and_asks_for_a_cell(tmp_path, capsys):
+    cli.main(["--status", "--runs-dir", str(tmp_path / "runs"), "--models-dir", str(tmp_path / "m"),
+              "--parked-dir", str(tmp_path / "p")])
+    out = capsys.readouterr().out
+    assert out.count("not started") == 12 and "SpaceInvaders nature_adv" in out
+    with pytest.raises(SystemExit, match="--game and --arch"):
+        cli.main([])
+    with pytest.raises(SystemExit):
+        cli.main(["--game", "MsPacman", "--arch", "bam", "--precision", "fp16"])
