@@ -1,15 +1,26 @@
-"""The checkpoints shipped in data/models: each loads, replays its sidecar's evaluation and beats random play."""
+"""The checkpoints shipped in data/models: each was trained as its queue cell says, replays its sidecar's
+evaluation and beats random play."""
 
 import pytest
 
 from barrel_lib.checkpoints import MODELS_DIR, checkpoint_path, load_model
 from barrel_lib.evaluation import evaluate, play, random_actions, standard_errors_apart
+from barrel_lib.queue import cells
+from barrel_lib.training import sidecar_mismatches
 
 SHIPPED = sorted(MODELS_DIR.glob("*/*.safetensors"))
+CELLS = {c.checkpoint: c for c in cells()}
 
 
 def test_the_model_the_defense_tables_rest_on_is_shipped():
     assert checkpoint_path("MsPacman", "bam_adv") in SHIPPED
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}-{p.stem}")
+def test_shipped_model_was_trained_as_its_queue_cell(path):
+    assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.queue.QUEUE)"
+    _, meta = load_model(path.parent.name, path.stem)
+    assert sidecar_mismatches(CELLS[path], meta) == []
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}-{p.stem}")
