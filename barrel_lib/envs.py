@@ -53,23 +53,27 @@ def make_vec_env(
     env_id: str | None = None,
     num_threads: int | None = None,
     noop_max: int = NOOP_MAX,
+    max_episode_steps: int = MAX_EPISODE_STEPS,
 ) -> VecEnv:
     """Vector env for a game: training adds life loss as episode end and reward clipping.
 
-    Whole games (raw score, length) are reported in ``info["episode"]`` as SB3's Monitor does.
+    Whole games (raw score, length) are reported in ``info["episode"]`` as SB3's Monitor does; a game cut
+    at ``max_episode_steps`` agent steps has ``info["TimeLimit.truncated"]``.
     """
     check_game(game)
+    if max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be at least 1, got {max_episode_steps}")
     if backend == "envpool":
         if env_id is not None:
             raise ValueError("env_id overrides apply to the gymnasium backend; use backend='gymnasium'")
-        return EnvpoolVecEnv(game, n_envs, seed, training, num_threads, noop_max)
+        return EnvpoolVecEnv(game, n_envs, seed, training, num_threads, noop_max, max_episode_steps)
     if backend != "gymnasium":
         raise ValueError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
     venv = make_atari_env(
         gym_env_id(game, env_id),
         n_envs=n_envs,
         seed=seed,
-        env_kwargs={"max_episode_steps": MAX_EPISODE_STEPS * 4},
+        env_kwargs={"max_episode_steps": max_episode_steps * 4},
         wrapper_kwargs={"terminal_on_life_loss": training, "clip_reward": training, "noop_max": noop_max},
     )
     return VecTransposeImage(VecFrameStack(venv, n_stack=FRAME_STACK))
@@ -94,6 +98,7 @@ class EnvpoolVecEnv(VecEnv):
         training: bool,
         num_threads: int | None = None,
         noop_max: int = NOOP_MAX,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
     ) -> None:
         import envpool
 
@@ -112,7 +117,7 @@ class EnvpoolVecEnv(VecEnv):
             gray_scale=True,
             use_fire_reset=True,
             repeat_action_probability=0.0,
-            max_episode_steps=MAX_EPISODE_STEPS,
+            max_episode_steps=max_episode_steps,
         )
         obs_space = gym.spaces.Box(0, 255, (FRAME_STACK, 84, 84), dtype=np.uint8)
         super().__init__(n_envs, obs_space, self.pool.action_space)

@@ -9,10 +9,8 @@ import torch
 from numpy.typing import ArrayLike
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.attacks import pgd_policy
-from barrel_lib.envs import Backend, make_vec_env
-from barrel_lib.models import obs_logits
-from barrel_lib.recovery import recover
+from barrel_lib.decide import Setting, decide
+from barrel_lib.envs import MAX_EPISODE_STEPS, Backend, make_vec_env
 
 ActFn = Callable[[torch.Tensor], np.ndarray]
 
@@ -20,25 +18,16 @@ ActFn = Callable[[torch.Tensor], np.ndarray]
 def policy_actions(
     policy: ActorCriticPolicy,
     deterministic: bool = False,
-    epsilon: float | None = None,
-    recovery: str | None = None,
+    setting: Setting = Setting(),
     generator: torch.Generator | None = None,
 ) -> ActFn:
-    """Actions for uint8 observations, sampled from the policy or argmax if ``deterministic``.
-
-    The observations are attacked with PGD at ``epsilon`` (label: the clean argmax action) and the
-    decision is recovered with Algorithm 1 if asked.
-    """
+    """Actions for uint8 observations under ``setting`` (``decide``), sampled or argmax if ``deterministic``."""
 
     def act(obs: torch.Tensor) -> np.ndarray:
-        x = obs.to(policy.device).float() / 255.0
-        if epsilon is not None:
-            x = pgd_policy(policy, x, epsilon).adversarial
-        with torch.no_grad():
-            logits = recover(policy, x, recovery) if recovery else obs_logits(policy, x)
-            if deterministic:
-                return logits.argmax(1).cpu().numpy()
-            return torch.multinomial(logits.softmax(1).cpu(), 1, generator=generator)[:, 0].numpy()
+        logits = decide(policy, obs, setting).acted
+        if deterministic:
+            return logits.argmax(1).cpu().numpy()
+        return torch.multinomial(logits.softmax(1).cpu(), 1, generator=generator)[:, 0].numpy()
 
     return act
 
@@ -49,23 +38,39 @@ def random_actions(n_actions: int, seed: int = 0) -> ActFn:
     return lambda obs: rng.integers(0, n_actions, obs.shape[0])
 
 
-def play(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int = 5, backend: Backend = "envpool") -> np.ndarray:
-    """Raw scores of ``n_episodes`` whole games (no life-loss ends, no reward clipping).
+def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int = 5,
+               backend: Backend = "envpool", max_steps: int = MAX_EPISODE_STEPS,
+               record: Callable[[np.ndarray, np.ndarray], None] | None = None) -> list[dict[str, Any]]:
+    """``n_episodes`` whole games (no life-loss ends, no reward clipping): per game its raw score ``r``,
+    length ``l``, whether the ``max_steps`` cap cut it (``truncated``) and its env ``env``.
 
-    Each env plays a fixed quota of games, so short games are not over-represented.
+    Each env plays a fixed quota of games, so short games are not over-represented. ``record(obs, game)``
+    sees every observation batch the agent acts on, with the index of the game each state belongs to
+    (in the order of the returned list; -1 for an env that has played its quota).
     """
     n_envs = min(n_envs, n_episodes)
     quota = np.array([n_episodes // n_envs + (i < n_episodes % n_envs) for i in range(n_envs)])
-    env = make_vec_env(game, n_envs=n_envs, seed=seed, training=False, backend=backend)
-    scores: list[list[float]] = [[] for _ in range(n_envs)]
+    env = make_vec_env(game, n_envs=n_envs, seed=seed, training=False, backend=backend, max_episode_steps=max_steps)
+    games: list[list[dict[str, Any]]] = [[] for _ in range(n_envs)]
+    first = np.r_[0, np.cumsum(quota)[:-1]]  # index of each env's first game in the returned list
     obs = env.reset()
-    while any(len(s) < q for s, q in zip(scores, quota)):
+    while any(len(g) < q for g, q in zip(games, quota)):
+        if record is not None:
+            done = np.array([len(g) for g in games])
+            record(obs, np.where(done < quota, first + done, -1))
         obs, _, _, infos = env.step(act(torch.as_tensor(obs)))
         for i, info in enumerate(infos):
-            if "episode" in info and len(scores[i]) < quota[i]:
-                scores[i].append(info["episode"]["r"])
+            if "episode" in info and len(games[i]) < quota[i]:
+                games[i].append({"r": float(info["episode"]["r"]), "l": int(info["episode"]["l"]), "env": i,
+                                 "truncated": bool(info.get("TimeLimit.truncated", False))})
     env.close()
-    return np.asarray([x for s in scores for x in s])
+    return [x for g in games for x in g]
+
+
+def play(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int = 5, backend: Backend = "envpool",
+         max_steps: int = MAX_EPISODE_STEPS) -> np.ndarray:
+    """Raw scores of ``n_episodes`` whole games (``play_games`` without the details)."""
+    return np.asarray([g["r"] for g in play_games(act, game, n_episodes, seed, n_envs, backend, max_steps)])
 
 
 def evaluate(
@@ -73,10 +78,11 @@ def evaluate(
     game: str,
     n_episodes: int = 10,
     seed: int = 0,
-    epsilon: float | None = None,
-    recovery: str | None = None,
+    setting: Setting = Setting(),
     backend: Backend = "envpool",
     deterministic: bool = False,
+    n_envs: int = 5,
+    max_steps: int = MAX_EPISODE_STEPS,
 ) -> dict[str, Any]:
     """Mean, std and list of the raw scores of ``n_episodes`` whole games.
 
@@ -84,10 +90,16 @@ def evaluate(
     actions (``deterministic=True``) the random no-op starts alone barely vary the games: a 100k-step
     MsPacman BAM-CNN-Adv. policy scored exactly 60 in each of 10 games, in both backends.
     """
-    act = policy_actions(policy, deterministic, epsilon, recovery, torch.Generator().manual_seed(seed))
-    scores = play(act, game, n_episodes, seed, backend=backend)
-    return {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores), "seed": seed,
-            "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
+    act = policy_actions(policy, deterministic, setting, torch.Generator().manual_seed(seed))
+    games = play_games(act, game, n_episodes, seed, n_envs, backend, max_steps)
+    scores = np.asarray([g["r"] for g in games])
+    out = {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores), "seed": seed,
+           "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
+    if setting != Setting():
+        out["setting"] = setting.slug
+    if max_steps != MAX_EPISODE_STEPS or any(g["truncated"] for g in games):
+        out.update(max_steps=max_steps, lengths=[g["l"] for g in games], truncated=sum(g["truncated"] for g in games))
+    return out
 
 
 def standard_errors_apart(a: ArrayLike, b: ArrayLike) -> float:

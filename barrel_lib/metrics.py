@@ -1,4 +1,12 @@
-"""The paper's defense metrics: % successful attacks and Reversed-TOP-1 / TOP-2 / ANY."""
+"""The paper's defense metrics: % successful attacks and Reversed-TOP-1 / TOP-2 / ANY; attention polarization.
+
+Denominators: the Reversed-* rates are over all attacked states (``reversed_top1`` etc.), as the paper's
+own numbers require: Breakout at eps 0.5 has 84.54% successful attacks and Reversed-TOP-1 = Reversed-ANY
+= 15.45, which is 100 - 84.54, what recovery that never changes an action scores over all states; and
+over all states Reversed-ANY >= 100 - successful by definition (a failed attack leaves the clean action),
+which all twelve of the paper's columns meet. The rates over successfully attacked states only are kept
+beside them (``reversed_top1_of_successful`` etc.).
+"""
 
 from __future__ import annotations
 
@@ -59,13 +67,30 @@ def _percent(flags: np.ndarray, over: np.ndarray) -> float:
     return float(100.0 * flags[over].sum() / n) if n else float("nan")
 
 
+METRICS = {"successful_attacks": successful, "reversed_top1": reversed_top1, "reversed_top2": reversed_top2,
+           "reversed_any": reversed_any}
+
+
 def defense_metrics(d: Decisions) -> dict[str, float]:
-    """All rates in percent: reversed ones over successfully attacked states (paper) and over all states."""
+    """All rates in percent over all attacked states (the paper's reading), and the reversed ones over
+    the successfully attacked states only (``<name>_of_successful``)."""
     hit = successful(d)
     every = np.ones_like(hit, dtype=bool)
-    rates = {"n_states": float(len(hit)), "successful_attacks": _percent(hit, every)}
-    for name, fn in (("reversed_top1", reversed_top1), ("reversed_top2", reversed_top2), ("reversed_any", reversed_any)):
+    rates = {"n_states": float(len(hit))}
+    for name, fn in METRICS.items():
         flags = fn(d)
-        rates[name] = _percent(flags, hit)
-        rates[f"{name}_all_states"] = _percent(flags, every)
+        rates[name] = _percent(flags, every)
+        if name != "successful_attacks":
+            rates[f"{name}_of_successful"] = _percent(flags, hit)
     return rates
+
+
+def polarization(m: torch.Tensor | np.ndarray) -> float:
+    """How polarized attention values in [0, 1] are: the mean of |2M - 1|.
+
+    1 when every value is 0 or 1 (a binary mask), 0 when every value is 0.5. The paper calls its maps
+    "highly polarized (i.e., very high contrast between high- and low-attention areas)"; this is the one
+    measure every page of the book uses for that claim.
+    """
+    m = torch.as_tensor(m, dtype=torch.float64)
+    return float((2 * m - 1).abs().mean())

@@ -1,6 +1,7 @@
 import numpy as np
 import torch
 
+from barrel_lib.decide import Setting
 from barrel_lib.evaluation import evaluate, play, policy_actions, random_actions, standard_errors_apart
 from barrel_lib.models import obs_logits
 
@@ -28,8 +29,8 @@ def test_argmax_actions_clean_attacked_and_recovered(bam_policy):
     clean = policy_actions(bam_policy, deterministic=True)(obs)
     with torch.no_grad():
         assert np.array_equal(clean, obs_logits(bam_policy, obs.float() / 255).argmax(1).numpy())
-    assert policy_actions(bam_policy, True, epsilon=0.1)(obs).shape == (4,)
-    assert policy_actions(bam_policy, True, epsilon=0.1, recovery="mask")(obs).shape == (4,)
+    assert policy_actions(bam_policy, True, Setting(0.1, pgd_steps=3))(obs).shape == (4,)
+    assert policy_actions(bam_policy, True, Setting(0.1, "mask", pgd_steps=3))(obs).shape == (4,)
 
 
 def test_sampled_actions_follow_the_policy_and_the_seed(bam_policy):
@@ -54,3 +55,9 @@ def test_standard_errors_apart_is_the_welch_statistic():
     a, b = np.array([1.0, 2.0, 3.0]), np.array([4.0, 6.0, 8.0])
     assert np.isclose(standard_errors_apart(a, b), 4.0 / np.sqrt(1 / 3 + 4 / 3))
     assert standard_errors_apart(a, a) == 0.0 and standard_errors_apart([5, 5], [6, 6]) == float("inf")
+
+
+def test_a_game_cut_at_the_step_cap_says_so(nature_policy):
+    r = evaluate(nature_policy, "Breakout", n_episodes=2, seed=0, deterministic=True, max_steps=50)
+    assert r["truncated"] + sum(l < 50 for l in r["lengths"]) == 2 and max(r["lengths"]) <= 50
+    assert r["max_steps"] == 50

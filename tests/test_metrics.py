@@ -1,9 +1,10 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
-from barrel_lib.metrics import Decisions, defense_metrics, reversed_any, reversed_top1, reversed_top2, successful
+from barrel_lib.metrics import Decisions, defense_metrics, polarization, reversed_any, reversed_top1, reversed_top2, successful
 
 
 def decisions(clean, attacked, recovered, top2):
@@ -23,17 +24,31 @@ def test_constructed_case():
     assert reversed_any(d).tolist() == [True, True, True, False, True]
     r = defense_metrics(d)
     assert r["successful_attacks"] == 80.0
-    assert r["reversed_top1"] == 25.0 and r["reversed_top1_all_states"] == 40.0
-    assert r["reversed_top2"] == 75.0 and r["reversed_top2_all_states"] == 80.0
-    assert r["reversed_any"] == 75.0 and r["reversed_any_all_states"] == 80.0
+    assert r["reversed_top1_of_successful"] == 25.0 and r["reversed_top1"] == 40.0
+    assert r["reversed_top2_of_successful"] == 75.0 and r["reversed_top2"] == 80.0
+    assert r["reversed_any_of_successful"] == 75.0 and r["reversed_any"] == 80.0
+
+
+def test_over_all_states_reversed_any_is_at_least_the_share_of_failed_attacks():
+    rng = np.random.default_rng(0)
+    clean, attacked = rng.integers(0, 4, 200), rng.integers(0, 4, 200)
+    r = defense_metrics(decisions(clean, attacked, attacked, np.stack([clean, (clean + 1) % 4], 1)))
+    assert r["reversed_any"] >= 100 - r["successful_attacks"] - 1e-9  # recovery that changes nothing
+    assert r["reversed_top1"] == pytest.approx(100 - r["successful_attacks"])
+
+
+def test_polarization_is_one_for_binary_maps_and_zero_for_flat_ones():
+    assert polarization(torch.tensor([0.0, 1.0, 1.0, 0.0])) == 1.0
+    assert polarization(np.full(10, 0.5)) == 0.0
+    assert polarization(torch.tensor([0.25, 0.75])) == pytest.approx(0.5)
 
 
 def test_no_successful_attack_gives_undefined_rates_not_a_crash():
     d = decisions([1, 2], [1, 2], [1, 0], [[1, 0], [2, 0]])
     r = defense_metrics(d)
     assert r["successful_attacks"] == 0.0
-    assert math.isnan(r["reversed_top1"]) and math.isnan(r["reversed_any"])
-    assert r["reversed_top1_all_states"] == 50.0
+    assert math.isnan(r["reversed_top1_of_successful"]) and math.isnan(r["reversed_any_of_successful"])
+    assert r["reversed_top1"] == 50.0
 
 
 def test_empty_batch():

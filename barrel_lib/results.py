@@ -1,0 +1,73 @@
+"""Where the book's numbers are kept: ``data/results/``, every file with its provenance.
+
+A result is computed once per *key* (the checkpoint's sha256 and every parameter that changes it) and
+stored as JSON; a notebook run finds it and reuses it, or computes it when the key differs (a retrained
+agent, other parameters). Files are written atomically and only after their computation succeeded, so a
+failed or killed run leaves the last good result in place.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import pandas as pd
+
+from barrel_lib.checkpoints import REPO_ROOT, git_commit, package_versions
+from barrel_lib.precision import cpu_name
+
+RESULTS_DIR = Path(os.environ.get("BARREL_RESULTS_DIR", REPO_ROOT / "data" / "results"))
+
+
+def provenance(parameters: dict[str, Any], checkpoints: dict[str, str] | None = None) -> dict[str, Any]:
+    """Who computed a result from what: parameters, checkpoint sha256s, packages, commit, date, CPU."""
+    return {"parameters": parameters, "checkpoints": checkpoints or {}, "package_versions": package_versions(),
+            "git_commit": git_commit(), "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "cpu": cpu_name(), "precision": "float32"}
+
+
+def write_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file, so a reader never sees half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]],
+           checkpoints: dict[str, str] | None = None) -> dict[str, Any]:
+    """The stored result at ``path`` if it was computed for ``key``, else ``compute()``, stored with provenance."""
+    path = Path(path)
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old.get("key") == key:
+            return old
+    record = {"key": key, "provenance": provenance(key, checkpoints), **compute()}
+    write_atomic(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return record
+
+
+def write_table(df: pd.DataFrame, name: str, parameters: dict[str, Any], checkpoints: dict[str, str],
+                results_dir: Path = RESULTS_DIR) -> Path:
+    """A table as ``<name>.csv`` with ``<name>.json`` beside it holding its provenance."""
+    out = write_atomic(Path(results_dir) / f"{name}.csv", df.to_csv(index=False))
+    write_atomic(out.with_suffix(".json"), json.dumps(provenance(parameters, checkpoints), indent=1, sort_keys=True) + "\n")
+    return out
+
+
+def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR) -> list[Path]:
+    """A matplotlib figure as PNG and SVG under ``results_dir``."""
+    paths = []
+    for ext in ("png", "svg"):
+        path = Path(results_dir) / f"{name}.{ext}"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.tmp.{ext}")
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        tmp.replace(path)
+        paths.append(path)
+    return paths
