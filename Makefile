@@ -19,10 +19,9 @@ $(STAMP): environment.lock pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q tests
 
+# Execute every notebook (papermill, reusing data/results/ for the shipped checkpoints) and build the site.
 book: $(STAMP)
-	@ls notebooks/*.ipynb >/dev/null 2>&1 || { echo "make book: no notebooks yet (notebooks/*.ipynb); the book is built once they land"; exit 1; }
-	$(PY) -m papermill --help >/dev/null
-	$(VENV)/bin/jupyter-book build book
+	$(PY) -m barrel_lib.book
 
 # The training queue: every unfinished cell in priority order, resumable; a second start refuses.
 train: $(STAMP)

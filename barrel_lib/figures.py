@@ -1,0 +1,204 @@
+"""The paper's figures and the book's other plots: Figure 1 (architectures), Figure 2 (qualitative
+recovery), attention polarization, learning curves against the RL Zoo."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import torch  # noqa: E402
+
+from barrel_lib import paper  # noqa: E402
+from barrel_lib.checkpoints import REGIMES, REPO_ROOT, checkpoint_path, load_model  # noqa: E402
+from barrel_lib.decide import Setting, decide  # noqa: E402
+from barrel_lib.envs import GAMES  # noqa: E402
+from barrel_lib.metrics import polarization  # noqa: E402
+from barrel_lib.models import build_policy, count_parameters, parameter_counts  # noqa: E402
+from barrel_lib.recovery import recovered_activations  # noqa: E402
+from barrel_lib.training import TRAINING_DIR  # noqa: E402
+
+ZOO_DIR = REPO_ROOT / "data" / "reference" / "rl-zoo-ppo"
+# Resume points of MsPacman bam_adv parked in git history (commit, steps): attention over training.
+BAM_ADV_SNAPSHOTS = (("75a456c", 520_000), ("a888a4d", 1_080_000), ("8ddb8e4", 1_740_000))
+
+
+# ---------------------------------------------------------------- Figure 1
+def layer_shapes(arch: str, n_actions: int = 9) -> list[tuple[str, tuple[int, ...], int]]:
+    """(layer, output shape, parameters) of one forward pass of an architecture, from the model itself."""
+    policy = build_policy(arch, n_actions)
+    fx = policy.features_extractor
+    x = torch.zeros(1, 4, 84, 84)
+    out = [("input (4 stacked 84x84 frames)", tuple(x.shape[1:]), 0)]
+    f = fx.conv1_activations(x)
+    out.append(("conv1 8x8/4 + ReLU  (F)", tuple(f.shape[1:]), count_parameters(fx.conv1)))
+    if fx.bam is not None:
+        out.append(("BAM: F + F * sigmoid(Mc + Ms)", tuple(fx.bam(f).shape[1:]), count_parameters(fx.bam)))
+    h = f
+    for name, mod in (("conv2 4x4/2 + ReLU", fx.rest[:2]), ("conv3 3x3/1 + ReLU", fx.rest[2:4])):
+        h = mod(h)
+        out.append((name, tuple(h.shape[1:]), count_parameters(mod)))
+    z = fx.linear(fx.rest[4](h))
+    out.append(("flatten + fc 512 + ReLU", tuple(z.shape[1:]), count_parameters(fx.linear)))
+    out.append((f"policy head ({n_actions} logits) + value head", (n_actions + 1,),
+                count_parameters(policy.action_net) + count_parameters(policy.value_net)))
+    return out
+
+
+def parameter_table() -> pd.DataFrame:
+    """Our parameter counts per game (action count) and architecture beside the paper's totals."""
+    rows = []
+    for game, n in (("Breakout", 4), ("MsPacman", 9), ("SpaceInvaders", 6)):
+        for arch in ("nature", "bam"):
+            c = parameter_counts(arch, n)
+            rows.append({"game": game, "architecture": arch, "n_actions": n, "features_extractor": c["features_extractor"],
+                         "policy": c["policy"], "paper": c["paper"], "paper_minus_ours": c["paper"] - c["policy"]})
+    return pd.DataFrame(rows)
+
+
+def architecture_figure(n_actions: int = 9):
+    """Figure 1: both architectures as stacks of layers with their output shapes and parameter counts."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
+    for ax, arch in zip(axes, ("nature", "bam")):
+        layers = layer_shapes(arch, n_actions)
+        for i, (name, shape, params) in enumerate(layers):
+            y = len(layers) - i
+            bam = name.startswith("BAM")
+            ax.add_patch(plt.Rectangle((0.05, y - 0.4), 0.9, 0.75, facecolor="#f4c7c3" if bam else "#dbe8f6",
+                                       edgecolor="grey" if not bam else "#b03a2e", lw=2 if bam else 1))
+            ax.text(0.08, y + 0.08, name, fontsize=9, color="darkgreen")
+            ax.text(0.08, y - 0.22, f"{'x'.join(map(str, shape))}   ({params:,} parameters)", fontsize=8,
+                    style="italic", color="navy")
+            if i:
+                ax.annotate("", (0.5, y + 0.35), (0.5, y + 0.6), arrowprops={"arrowstyle": "<-", "color": "grey"})
+        total = count_parameters(build_policy(arch, n_actions))
+        ax.set_title(f"{'BAM-CNN' if arch == 'bam' else 'Nature-CNN'}: {total:,} parameters "
+                     f"(paper {paper.parameter_totals()[arch]:,})", fontsize=10)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0.3, len(layers) + 0.7)
+        ax.axis("off")
+    fig.suptitle(f"Figure 1: the two architectures ({n_actions} actions, MsPacman); red: the BAM layer whose "
+                 "attention map Algorithm 1 uses", fontsize=10)
+    return fig
+
+
+# ---------------------------------------------------------------- Figure 2
+def qualitative(game: str, states: torch.Tensor, eps: float = 0.1, variant: str = "mask") -> dict[str, Any]:
+    """For states: clean and attacked last frame, conv1 activations (clean, attacked), attention map and
+    recovered activations (channel means), and the three actions."""
+    policy, _ = load_model(game, "bam_adv")
+    out = decide(policy, states, Setting(eps, variant))
+    fx = policy.features_extractor
+    x = states.float() / 255.0
+    with torch.no_grad():
+        clean, att = fx.intermediates(x), fx.intermediates(out.adversarial)
+        rec = recovered_activations(fx, out.adversarial, variant)
+    return {"obs": x[:, -1].numpy(), "obs_adv": out.adversarial[:, -1].numpy(),
+            "F": clean.F.mean(1).numpy(), "F_adv": att.F.mean(1).numpy(), "M_adv": att.M.mean(1).numpy(),
+            "M": clean.M.mean(1).numpy(), "F_rec": rec.mean(1).numpy(),
+            "actions": {"clean": out.clean.argmax(1).tolist(), "attacked": out.attacked.argmax(1).tolist(),
+                        "recovered": out.recovered.argmax(1).tolist()}}
+
+
+def qualitative_figure(q: dict[str, Any], eps: float):
+    """Figure 2's layout: one row per state."""
+    cols = [("obs", "observation (last frame)"), ("obs_adv", f"attacked, eps {eps:g}"), ("F", "conv1 activations"),
+            ("F_adv", "conv1 activations, attacked"), ("M_adv", "attention map, attacked"), ("F_rec", "recovered activations")]
+    n = len(q["obs"])
+    fig, axes = plt.subplots(n, len(cols), figsize=(2.1 * len(cols), 2.2 * n), squeeze=False)
+    for i in range(n):
+        for j, (k, title) in enumerate(cols):
+            ax = axes[i, j]
+            ax.imshow(q[k][i], cmap="gray" if k.startswith("obs") else "viridis")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if i == 0:
+                ax.set_title(title, fontsize=8)
+        a = q["actions"]
+        axes[i, 0].set_ylabel(f"a*={a['clean'][i]} a_A={a['attacked'][i]}\na_R={a['recovered'][i]}", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+# ---------------------------------------------------------------- attention polarization
+def attention_values(policy, states: torch.Tensor, eps: float | None = None, batch: int = 64) -> np.ndarray:
+    """All attention values M of BAM-CNN on states (attacked at ``eps`` first if given), flattened."""
+    fx = policy.features_extractor
+    vals = []
+    for i in range(0, len(states), batch):
+        obs = states[i:i + batch]
+        x = decide(policy, obs, Setting(eps)).adversarial if eps is not None else obs.float() / 255.0
+        with torch.no_grad():
+            vals.append(fx.bam.attention(fx.conv1_activations(x)).flatten().numpy())
+    return np.concatenate(vals)
+
+
+def polarization_row(values: np.ndarray) -> dict[str, float]:
+    """The polarization measure and the share of values near 0 and near 1."""
+    return {"polarization": polarization(values), "share_below_0.1": float((values < 0.1).mean()),
+            "share_above_0.9": float((values > 0.9).mean()), "median": float(np.median(values))}
+
+
+def snapshot_policy(commit: str, game: str = "MsPacman", regime: str = "bam_adv"):
+    """The policy of a resume point parked in git history (``git show``), or None outside a full clone."""
+    arch, _ = REGIMES[regime]
+    try:
+        blob = subprocess.run(["git", "show", f"{commit}:data/partial/{game}/{regime}/latest.zip"], cwd=REPO_ROOT,
+                              capture_output=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    with zipfile.ZipFile(io.BytesIO(blob)) as zf:
+        state = torch.load(io.BytesIO(zf.read("policy.pth")), map_location="cpu", weights_only=True)
+    n_actions = state["action_net.weight"].shape[0]
+    policy = build_policy(arch, n_actions)
+    policy.load_state_dict(state, strict=False)
+    return policy.eval()
+
+
+# ---------------------------------------------------------------- learning curves
+def zoo_curve(game: str) -> pd.DataFrame:
+    """The RL Zoo PPO agent's evaluations (mean over its evaluation games) against agent steps."""
+    d = np.load(ZOO_DIR / f"{GAMES[game]}" / "evaluations.npz")
+    return pd.DataFrame({"timesteps": d["timesteps"], "score": d["results"].mean(axis=1)})
+
+
+def zoo_at(game: str, lo: float = 1.9e6, hi: float = 2.1e6) -> float:
+    """The zoo agent's mean evaluation score between ``lo`` and ``hi`` steps (our budget)."""
+    z = zoo_curve(game)
+    return float(z[(z.timesteps >= lo) & (z.timesteps <= hi)].score.mean())
+
+
+def our_curve(game: str, regime: str) -> pd.DataFrame | None:
+    path = TRAINING_DIR / game / f"{regime}.csv"
+    return pd.read_csv(path) if path.exists() else None
+
+
+def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
+    """Our learning curves (raw training-game scores) per game beside the zoo's evaluations."""
+    fig, axes = plt.subplots(1, len(games), figsize=(5 * len(games), 3.6), squeeze=False)
+    for ax, game in zip(axes[0], games):
+        z = zoo_curve(game)
+        z = z[z.timesteps <= budget * 1.05]
+        ax.plot(z.timesteps, z.score.rolling(5, min_periods=1).mean(), color="black", lw=1.5, label="RL Zoo PPO (evaluation)")
+        for regime in REGIMES:
+            c = our_curve(game, regime)
+            if c is not None:
+                ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=paper.REGIME_LABELS[regime])
+        ax.set_title(game)
+        ax.set_xlabel("agent steps")
+        ax.set_ylabel("raw game score")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def shipped_cells() -> list[tuple[str, str]]:
+    return [(g, r) for g in GAMES for r in REGIMES if checkpoint_path(g, r).exists()]

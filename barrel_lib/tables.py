@@ -1,0 +1,226 @@
+"""The paper's tables computed from the shipped checkpoints, cell by cell, beside the paper's numbers.
+
+Every cell (one checkpoint in one setting) is cached in ``data/results/cells/`` under its key (checkpoint
+sha256 and parameters), so a table fills in as agents ship and a rerun recomputes only what changed. A
+regime with no shipped checkpoint is a row saying so, with the command that trains it.
+
+Protocol choices the paper leaves open, as named defaults:
+
+- ``EVAL_SEED``: every evaluation plays its games from seed 1000 (the exports' own evaluation seed).
+- ``ACTIONS``: both sampled actions (the RL Zoo's Atari evaluation, our verdicts) and argmax actions
+  (SB3's ``evaluate_policy`` default), for every score.
+- Defense states come from the BAM-CNN-Adv. agent's clean play with sampled actions, rates are pooled
+  over all states of all games (``STATE_ACTIONS``).
+- Table 1 attacks at eps 0.05, as Table 2 does; its "best baseline" is the best attacked score among the
+  four regimes of Table 2 (the paper's Breakout row picks BAM-CNN-Adv. itself).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from barrel_lib import paper
+from barrel_lib.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
+from barrel_lib.decide import PGD_STEPS, Setting, decide
+from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS
+from barrel_lib.evaluation import evaluate, play_games, policy_actions
+from barrel_lib.metrics import METRICS, Decisions, defense_metrics
+from barrel_lib.results import RESULTS_DIR, cached
+from barrel_lib.uncertainty import mean_ci, rate_ci, ratio_ci
+
+EVAL_SEED = 1000
+ACTIONS = ("sampled", "argmax")
+STATE_ACTIONS = "sampled"
+EVAL_ENVS = 10  # games played side by side: attacked play is one PGD per step, so wider batches are cheaper
+BATCH = 64  # states per PGD batch in the defense tables
+ATTACKED_MAX_STEPS = 4500  # agent steps (18,000 frames, 5 minutes of play) per attacked game: PGD-40 at every
+# step costs ~0.5 s on a 2-core CPU, and an attacked agent that stops pressing FIRE (Breakout) plays to the
+# cap; a cut game's score is a lower bound, and every table counts the cut games (``truncated``)
+
+
+def shipped(game: str, regime: str) -> bool:
+    return checkpoint_path(game, regime).exists()
+
+
+def sha(game: str, regime: str) -> str:
+    return read_sidecar(checkpoint_path(game, regime))["sha256"]
+
+
+def defense_wide(df: pd.DataFrame) -> pd.DataFrame:
+    """Table 3's layout: one row per metric, one column per epsilon, "ours [interval] (paper)"."""
+    cell = lambda r: f"{r.ours:.2f} [{r.ci_low:.1f}, {r.ci_high:.1f}] ({r.paper:.2f})"
+    wide = df.assign(text=df.apply(cell, axis=1)).pivot(index="metric", columns="eps", values="text")
+    wide = wide.reindex([m for m in METRICS if m in wide.index])
+    wide.index = [paper.METRIC_LABELS[m] for m in wide.index]
+    wide.columns = [f"eps={e:g}" for e in wide.columns]
+    return wide
+
+
+def missing_row(game: str, regime: str) -> dict[str, Any]:
+    return {"game": game, "regime": regime, "status": "not trained yet", "command": train_command(game, regime)}
+
+
+# ---------------------------------------------------------------- Table 2: rewards
+def reward_cell(game: str, regime: str, setting: Setting, actions: str, episodes: int = 10,
+                max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR) -> dict[str, Any]:
+    """Raw scores of ``episodes`` games of a shipped agent in a setting (cached)."""
+    if actions not in ACTIONS:
+        raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
+    key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "actions": actions,
+           "episodes": episodes, "seed": EVAL_SEED, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
+    path = Path(results_dir) / "cells" / "reward" / game / f"{regime}-{setting.slug}-{actions}.json"
+
+    def compute() -> dict[str, Any]:
+        policy, _ = load_model(game, regime)
+        return evaluate(policy, game, episodes, EVAL_SEED, setting, deterministic=actions == "argmax",
+                        n_envs=min(EVAL_ENVS, episodes), max_steps=max_steps)
+
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]})
+
+
+def score_row(cell: dict[str, Any]) -> dict[str, Any]:
+    lo, hi = mean_ci(cell["scores"])
+    return {"mean": cell["mean"], "std": cell["std"], "ci_low": lo, "ci_high": hi, "n": cell["n_episodes"],
+            "truncated": cell.get("truncated", 0)}
+
+
+def reward_table(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABLE2_EPSILON, actions=ACTIONS,
+                 max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
+                 pgd_steps: int = PGD_STEPS, attacked_max_steps: int = ATTACKED_MAX_STEPS) -> pd.DataFrame:
+    """Table 2: every regime on the default and the attacked env (every step PGD at ``eps``)."""
+    ref = paper.table2().set_index(["game", "regime", "env"])
+    rows = []
+    for game in games:
+        for regime in REGIMES:
+            for env, setting, cap in (("default", Setting(), max_steps),
+                                      ("attacked", Setting(eps, pgd_steps=pgd_steps), attacked_max_steps)):
+                p = ref.loc[(game, regime, env)]
+                base = {"game": game, "regime": regime, "env": env, "paper_mean": p["mean"], "paper_std": p["std"]}
+                if not shipped(game, regime):
+                    rows.append({**base, **missing_row(game, regime)})
+                    continue
+                for act in actions:
+                    cell = reward_cell(game, regime, setting, act, episodes, cap, results_dir)
+                    row = {**base, "actions": act, **score_row(cell), "status": "ours"}
+                    row["diff"] = row["mean"] - p["mean"]
+                    rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- Table 3: defense
+def defense_states(game: str, episodes: int = 10, max_states: int | None = None, regime: str = "bam_adv",
+                   actions: str = STATE_ACTIONS) -> tuple[torch.Tensor, np.ndarray]:
+    """States (uint8) of ``episodes`` clean games of an agent and the game each belongs to, evenly
+    thinned to ``max_states`` if given."""
+    policy, _ = load_model(game, regime)
+    seen: list[np.ndarray] = []
+    ids: list[np.ndarray] = []
+
+    def record(obs: np.ndarray, game_ids: np.ndarray) -> None:
+        keep = game_ids >= 0
+        seen.append(obs[keep].copy())
+        ids.append(game_ids[keep])
+
+    act = policy_actions(policy, actions == "argmax", Setting(), torch.Generator().manual_seed(EVAL_SEED))
+    play_games(act, game, episodes, EVAL_SEED, min(EVAL_ENVS, episodes), record=record)
+    states, games = np.concatenate(seen), np.concatenate(ids)
+    if max_states is not None and len(states) > max_states:
+        pick = np.unique(np.linspace(0, len(states) - 1, max_states).round().astype(int))
+        states, games = states[pick], games[pick]
+    return torch.as_tensor(states), games
+
+
+def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BATCH) -> Decisions:
+    """The clean / attacked / recovered decisions on many states, in batches."""
+    return Decisions.concat([decide(policy, states[i:i + batch], setting).decisions() for i in range(0, len(states), batch)])
+
+
+def defense_cell(game: str, eps: float, variant: str = "mask", episodes: int = 10, max_states: int | None = 2000,
+                 pgd_steps: int = PGD_STEPS, regime: str = "bam_adv", states=None,
+                 results_dir: Path = RESULTS_DIR) -> dict[str, Any]:
+    """Per state: clean, attacked and recovered action, clean top-2 and game, at one epsilon (cached).
+
+    ``states`` (from ``defense_states``) may be passed to share one collection among epsilons; it is a
+    callable returning them, called only if the cell must be computed.
+    """
+    setting = Setting(eps, variant, pgd_steps)
+    key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "episodes": episodes,
+           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
+    path = Path(results_dir) / "cells" / "defense" / game / f"{regime}-{setting.slug}.json"
+
+    def compute() -> dict[str, Any]:
+        obs, games = states() if states is not None else defense_states(game, episodes, max_states, regime)
+        policy, _ = load_model(game, regime)
+        d = decisions_on(policy, obs, setting)
+        return {"clean": d.clean.tolist(), "attacked": d.attacked.tolist(), "recovered": d.recovered.tolist(),
+                "clean_top2": d.clean_top2.tolist(), "game": games.tolist()}
+
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]})
+
+
+def cell_decisions(cell: dict[str, Any]) -> Decisions:
+    return Decisions(*(np.asarray(cell[k]) for k in ("clean", "attacked", "recovered", "clean_top2")))
+
+
+def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes: int = 10,
+                  max_states: int | None = 2000, pgd_steps: int = PGD_STEPS, regime: str = "bam_adv",
+                  results_dir: Path = RESULTS_DIR) -> pd.DataFrame:
+    """Table 3 for one game: each metric at each epsilon, ours (all states, with a 95% interval over games,
+    and over successfully attacked states only) beside the paper's."""
+    ref = paper.table3().set_index(["game", "metric", "eps"])
+    if not shipped(game, regime):
+        return pd.DataFrame([{**missing_row(game, regime), "metric": m, "eps": e,
+                              "paper": ref.loc[(game, m, e), "value"]} for m in METRICS for e in eps])
+    memo: dict[str, Any] = {}
+
+    def states():
+        if "s" not in memo:
+            memo["s"] = defense_states(game, episodes, max_states, regime)
+        return memo["s"]
+
+    rows = []
+    for e in eps:
+        cell = defense_cell(game, e, variant, episodes, max_states, pgd_steps, regime, states, results_dir)
+        d, games = cell_decisions(cell), np.asarray(cell["game"])
+        rates = defense_metrics(d)
+        for name, fn in METRICS.items():
+            lo, hi = rate_ci(fn(d), games)
+            rows.append({"game": game, "regime": regime, "metric": name, "eps": e, "ours": rates[name],
+                         "ci_low": lo, "ci_high": hi, "of_successful": rates.get(f"{name}_of_successful", np.nan),
+                         "paper": ref.loc[(game, name, e), "value"] if (game, name, e) in ref.index else np.nan,
+                         "n_states": int(rates["n_states"]), "n_games": len(np.unique(games)), "status": "ours"})
+    df = pd.DataFrame(rows)
+    df["diff"] = df["ours"] - df["paper"]
+    return df
+
+
+# ---------------------------------------------------------------- Table 1: summary
+def summary_table(games=tuple(GAMES), eps: float = paper.TABLE2_EPSILON, variant: str = "mask", episodes: int = 10,
+                  actions: str = "sampled", max_steps: int = ATTACKED_MAX_STEPS,
+                  results_dir: Path = RESULTS_DIR, pgd_steps: int = PGD_STEPS) -> pd.DataFrame:
+    """Table 1: per game the best baseline under attack against BAM-CNN-Adv. + recovery under the same attack."""
+    ref = paper.table1().set_index(["game", "row"])
+    rows = []
+    for game in games:
+        attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=pgd_steps), actions, episodes, max_steps, results_dir)
+                    for r in REGIMES if shipped(game, r)}
+        base = {"game": game, "actions": actions, "paper_baseline": ref.loc[(game, "best_baseline"), "mean"],
+                "paper_recovery": ref.loc[(game, "bam_adv_recovery"), "mean"], "paper_ratio": ref.loc[(game, "ratio"), "mean"],
+                "regimes_compared": len(attacked)}
+        if not shipped(game, "bam_adv"):
+            rows.append({**base, **missing_row(game, "bam_adv")})
+            continue
+        best = max(attacked, key=lambda r: attacked[r]["mean"])
+        rec = reward_cell(game, "bam_adv", Setting(eps, variant, pgd_steps), actions, episodes, max_steps, results_dir)
+        b, r = attacked[best], rec
+        lo, hi = ratio_ci(r["scores"], b["scores"])
+        rows.append({**base, "best_baseline": best, "baseline_mean": b["mean"], "baseline_std": b["std"],
+                     "recovery_mean": r["mean"], "recovery_std": r["std"],
+                     "ratio": r["mean"] / b["mean"] if b["mean"] > 0 else np.nan, "ratio_ci_low": lo, "ratio_ci_high": hi,
+                     "status": "ours" if len(attacked) == len(REGIMES) else f"ours ({len(attacked)} of 4 baselines shipped)"})
+    return pd.DataFrame(rows)

@@ -1,0 +1,96 @@
+"""Verdicts on the paper's claims, computed from our tables: each returns Markdown lines.
+
+A verdict is "holds", "does not hold" or "pending" (the agents it needs are not trained yet), and says
+which numbers decided it. Intervals are 95% bootstrap intervals over evaluation games; all of it is for
+one training seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from barrel_lib.paper import REGIME_LABELS, METRIC_LABELS
+
+
+def _ours(df: pd.DataFrame) -> pd.DataFrame:
+    return df[df["status"].astype(str).str.startswith("ours")]
+
+
+def _fmt(x: float, d: int = 1) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{d}f}"
+
+
+def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
+    """Table 2's claims: attacks hurt every regime; BAM and adversarial training cost nothing clean."""
+    out = []
+    ours = _ours(df)
+    ours = ours[ours["actions"] == actions]
+    for game, g in ours.groupby("game"):
+        for regime, r in g.groupby("regime"):
+            d, a = r[r.env == "default"].iloc[0], r[r.env == "attacked"].iloc[0]
+            holds = a["ci_high"] < d["ci_low"]
+            out.append(f"- **{game} {REGIME_LABELS[regime]}: attacked play scores worse: "
+                       f"{'holds' if holds else 'does not hold'}.** Default {_fmt(d['mean'])} "
+                       f"[{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}], attacked {_fmt(a['mean'])} "
+                       f"[{_fmt(a['ci_low'])}, {_fmt(a['ci_high'])}] ({actions} actions).")
+        clean = g[g.env == "default"].set_index("regime")
+        for better, base in (("bam", "nature"), ("nature_adv", "nature"), ("bam_adv", "bam"), ("bam_adv", "nature_adv")):
+            if better in clean.index and base in clean.index:
+                b, n = clean.loc[better], clean.loc[base]
+                holds = b["ci_high"] >= n["ci_low"]  # not clearly worse
+                out.append(f"- **{game}: {REGIME_LABELS[better]} does not lose clean performance against "
+                           f"{REGIME_LABELS[base]}: {'holds' if holds else 'does not hold'}.** "
+                           f"{_fmt(b['mean'])} [{_fmt(b['ci_low'])}, {_fmt(b['ci_high'])}] against "
+                           f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
+    missing = df[df["status"] == "not trained yet"][["game", "regime"]].drop_duplicates()
+    if len(missing):
+        out.append(f"- **Pending:** {len(missing)} of {df[['game', 'regime']].drop_duplicates().shape[0]} agents are "
+                   "not trained yet; their claims are open.")
+    return out
+
+
+def defense_verdicts(df: pd.DataFrame) -> list[str]:
+    """Table 3's claims: attacks flip most actions even at small eps; recovery reverses some of them."""
+    ours = _ours(df)
+    if ours.empty:
+        return [f"- **Pending:** {df['game'].iloc[0]} BAM-CNN-Adv. is not trained yet (`{df['command'].iloc[0]}`)."]
+    out = []
+    game = ours["game"].iloc[0]
+    s = ours[ours.metric == "successful_attacks"].set_index("eps")
+    t1 = ours[ours.metric == "reversed_top1"].set_index("eps")
+    most = (s["ours"] > 50).all()
+    out.append(f"- **{game}: attacks switch the action in most states at every epsilon: "
+               f"{'holds' if most else 'does not hold'}.** Successful attacks: "
+               + ", ".join(f"{_fmt(v)}% at {e:g}" for e, v in s["ours"].items()) + ".")
+    for e in t1.index:
+        no_recovery = 100 - s.loc[e, "ours"]  # what Reversed-TOP-1 is if recovery changes nothing
+        helps = t1.loc[e, "ci_low"] > no_recovery
+        out.append(f"- **eps {e:g}: recovery restores more clean actions than no recovery does: "
+                   f"{'holds' if helps else 'does not hold'}.** Reversed-TOP-1 {_fmt(t1.loc[e, 'ours'])}% "
+                   f"[{_fmt(t1.loc[e, 'ci_low'])}, {_fmt(t1.loc[e, 'ci_high'])}] against {_fmt(no_recovery)}% "
+                   f"without recovery (the failed attacks); the paper reports {_fmt(t1.loc[e, 'paper'], 2)}%.")
+    inside = ours[(ours.paper >= ours.ci_low) & (ours.paper <= ours.ci_high)]
+    out.append(f"- **Agreement with the paper's numbers:** {len(inside)} of {len(ours)} of the paper's cells lie in "
+               "our 95% interval.")
+    return out
+
+
+def summary_verdicts(df: pd.DataFrame) -> list[str]:
+    """Table 1's claim: BAM-CNN-Adv. + recovery beats the best baseline under attack."""
+    out = []
+    for _, r in df.iterrows():
+        if not str(r.get("status", "")).startswith("ours"):
+            out.append(f"- **{r['game']}: pending** (`{r['command']}`).")
+            continue
+        holds = r["ratio_ci_low"] > 1
+        out.append(f"- **{r['game']}: recovery beats the best baseline under attack: "
+                   f"{'holds' if holds else 'does not hold'}.** {_fmt(r['recovery_mean'])} against "
+                   f"{_fmt(r['baseline_mean'])} ({REGIME_LABELS[r['best_baseline']]}), ratio {_fmt(r['ratio'], 2)} "
+                   f"[{_fmt(r['ratio_ci_low'], 2)}, {_fmt(r['ratio_ci_high'], 2)}]; the paper reports "
+                   f"x{_fmt(r['paper_ratio'], 2)}. Baselines compared: {r['regimes_compared']} of 4.")
+    return out
+
+
+def metric_label(name: str) -> str:
+    return METRIC_LABELS.get(name, name)

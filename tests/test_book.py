@@ -1,0 +1,67 @@
+"""The book: every notebook executes (tiny parameters), the site builds, and each page says what it should."""
+
+import json
+import re
+import shutil
+from html import unescape
+
+import pytest
+
+from barrel_lib import book
+from barrel_lib.checkpoints import REPO_ROOT
+
+
+def text(path):
+    return unescape(re.sub(r"<[^>]+>", " ", path.read_text()))
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = tmp_path_factory.mktemp("book")
+    for f in ("_config.yml", "_toc.yml", "intro.md", "readings.md"):
+        shutil.copy(REPO_ROOT / "book" / f, root / f)
+    failures = book.build(quick=True, results_dir=root / "results", book_dir=root)
+    return root, failures
+
+
+def test_every_page_executes_and_the_site_builds(built):
+    root, failures = built
+    assert failures == []
+    html = root / "_build" / "html"
+    for name in list(book.PAGES) + ["status"]:
+        assert (html / "pages" / f"{name}.html").exists(), name
+    assert (html / "intro.html").exists() and (html / "readings.html").exists()
+
+
+def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built):
+    root, _ = built
+    pages = root / "_build" / "html" / "pages"
+    t3 = text(pages / "defense_MsPacman.html")
+    assert "Reversed-TOP-1" in t3 and "34.63" in t3 and re.search(r"(holds|does not hold)\.", t3)
+    t2 = text(pages / "reward_table.html")
+    assert "not trained yet" in t2 and "python -m barrel_lib.train --game SpaceInvaders --arch bam" in t2
+    assert "1826.0" in t2  # the paper's MsPacman BAM-CNN-Adv. score beside ours
+    t1 = text(pages / "summary_table.html")
+    assert "ratio" in t1 and "pending" in t1  # Breakout BAM-CNN-Adv. is not trained
+    assert "Pending" in text(pages / "defense_SpaceInvaders.html")
+    assert "2,246,416" in text(pages / "architecture.html")
+    status = text(pages / "status.html")
+    assert status.count("not started") + status.count("partial") + status.count("done") >= 12
+
+
+def test_results_carry_provenance(built):
+    root, _ = built
+    meta = json.loads((root / "results" / "table3_defense_MsPacman.json").read_text())
+    assert {"git_commit", "date", "package_versions", "checkpoints", "parameters", "cpu"} <= set(meta)
+    assert meta["parameters"]["max_states"] == 16 and len(meta["checkpoints"]["MsPacman/bam_adv"]) == 64
+    for fig in ("figure1_architecture", "figure2_MsPacman", "training_curves"):
+        assert (root / "results" / f"{fig}.png").exists() and (root / "results" / f"{fig}.svg").exists()
+
+
+def test_a_failing_notebook_keeps_the_last_good_page(tmp_path):
+    page = tmp_path / "pages" / "defense_X.ipynb"
+    page.parent.mkdir()
+    page.write_text("last good page")
+    err = book.execute("defense_table", page, {"game": "Pong", "results_dir": str(tmp_path / "r")})
+    assert err is not None and "unknown game" in err
+    assert page.read_text() == "last good page" and not list(tmp_path.glob("pages/.*"))
