@@ -24,9 +24,9 @@ from barrel_lib.envs import GAMES  # noqa: E402
 from barrel_lib.metrics import polarization  # noqa: E402
 from barrel_lib.models import build_policy, count_parameters, parameter_counts  # noqa: E402
 from barrel_lib.recovery import recovered_activations  # noqa: E402
+from barrel_lib.reference import zoo_at, zoo_curve  # noqa: E402,F401
 from barrel_lib.training import TRAINING_DIR  # noqa: E402
 
-ZOO_DIR = REPO_ROOT / "data" / "reference" / "rl-zoo-ppo"
 # Resume points of MsPacman bam_adv parked in git history (commit, steps): attention over training.
 BAM_ADV_SNAPSHOTS = (("75a456c", 520_000), ("a888a4d", 1_080_000), ("8ddb8e4", 1_740_000))
 
@@ -164,18 +164,6 @@ def snapshot_policy(commit: str, game: str = "MsPacman", regime: str = "bam_adv"
 
 
 # ---------------------------------------------------------------- learning curves
-def zoo_curve(game: str) -> pd.DataFrame:
-    """The RL Zoo PPO agent's evaluations (mean over its evaluation games) against agent steps."""
-    d = np.load(ZOO_DIR / f"{GAMES[game]}" / "evaluations.npz")
-    return pd.DataFrame({"timesteps": d["timesteps"], "score": d["results"].mean(axis=1)})
-
-
-def zoo_at(game: str, lo: float = 1.9e6, hi: float = 2.1e6) -> float:
-    """The zoo agent's mean evaluation score between ``lo`` and ``hi`` steps (our budget)."""
-    z = zoo_curve(game)
-    return float(z[(z.timesteps >= lo) & (z.timesteps <= hi)].score.mean())
-
-
 def our_curve(game: str, regime: str) -> pd.DataFrame | None:
     path = TRAINING_DIR / game / f"{regime}.csv"
     return pd.read_csv(path) if path.exists() else None

@@ -193,7 +193,8 @@ def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes
             rows.append({"game": game, "regime": regime, "metric": name, "eps": e, "ours": rates[name],
                          "ci_low": lo, "ci_high": hi, "of_successful": rates.get(f"{name}_of_successful", np.nan),
                          "paper": ref.loc[(game, name, e), "value"] if (game, name, e) in ref.index else np.nan,
-                         "n_states": int(rates["n_states"]), "n_games": len(np.unique(games)), "status": "ours"})
+                         "n_states": int(rates["n_states"]), "n_games": len(np.unique(games)), "status": "ours",
+                         "recovered_is_attacked": 100.0 * float(np.mean(d.recovered == d.attacked))})
     df = pd.DataFrame(rows)
     df["diff"] = df["ours"] - df["paper"]
     return df

@@ -70,6 +70,11 @@ def defense_verdicts(df: pd.DataFrame) -> list[str]:
                    f"{'holds' if helps else 'does not hold'}.** Reversed-TOP-1 {_fmt(t1.loc[e, 'ours'])}% "
                    f"[{_fmt(t1.loc[e, 'ci_low'])}, {_fmt(t1.loc[e, 'ci_high'])}] against {_fmt(no_recovery)}% "
                    f"without recovery (the failed attacks); the paper reports {_fmt(t1.loc[e, 'paper'], 2)}%.")
+    same = ours[ours.metric == "successful_attacks"].set_index("eps")["recovered_is_attacked"]
+    out.append("- **What decides it:** the recovered action is the attacked action in "
+               + ", ".join(f"{_fmt(v)}% of states at eps {e:g}" for e, v in same.items())
+               + ". Where that share is near 100%, recovery changes no decision, whatever the attention map does "
+               "to the activations (see the attention page for how polarized the maps are).")
     inside = ours[(ours.paper >= ours.ci_low) & (ours.paper <= ours.ci_high)]
     out.append(f"- **Agreement with the paper's numbers:** {len(inside)} of {len(ours)} of the paper's cells lie in "
                "our 95% interval.")

@@ -11,16 +11,22 @@ import time
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_atari_env
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecFrameStack
 
 from barrel_lib.envs import gym_env_id
+from barrel_lib.precision import choose_precision, cpu_name
 from barrel_lib.training import N_ENVS, PPO_HYPERPARAMS, make_ppo, make_train_env
 
 
 def stock_model(game: str, seed: int) -> PPO:
-    """Stock SB3: CnnPolicy on make_atari_env + VecFrameStack with the same hyperparameters."""
+    """Stock SB3: CnnPolicy on make_atari_env + VecFrameStack with the same hyperparameters and schedules
+    (learning rate and clip range annealed linearly to zero over each ``learn`` call, as ours)."""
     env = VecFrameStack(make_atari_env(gym_env_id(game), n_envs=N_ENVS, seed=seed), n_stack=4)
-    return PPO("CnnPolicy", env, seed=seed, device="cpu", **PPO_HYPERPARAMS)
+    hp = dict(PPO_HYPERPARAMS)
+    hp["learning_rate"] = LinearSchedule(hp["learning_rate"], 0.0, 1.0)
+    hp["clip_range"] = LinearSchedule(hp["clip_range"], 0.0, 1.0)
+    return PPO("CnnPolicy", env, seed=seed, device="cpu", **hp)
 
 
 def steps_per_second(model: PPO, steps: int) -> float:
@@ -65,11 +71,13 @@ def main() -> None:
     parser.add_argument("--adv", action="store_true", help="also time the adversarial regime")
     args = parser.parse_args()
     torch.set_num_threads(2)
+    precision, why = choose_precision("auto")
+    print(f"machine: {cpu_name()}; precision chosen for ours: {precision} ({why})", flush=True)
     stock = stock_model(args.game, 0)
-    ours = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu")
+    ours = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu", precision=precision)
     models = {"stock": stock, "ours": ours}
     if args.adv:
-        models["ours_adv"] = make_ppo(make_train_env(args.game, 0, True), args.arch, 0, device="cpu")
+        models["ours_adv"] = make_ppo(make_train_env(args.game, 0, True), args.arch, 0, device="cpu", precision=precision)
     for model in models.values():
         model.learn(PPO_HYPERPARAMS["n_steps"] * N_ENVS)  # warm-up: one rollout and update
     rates: dict[str, list[float]] = {name: [] for name in models}
@@ -81,7 +89,7 @@ def main() -> None:
     best = {name: max(r) for name, r in rates.items()}
     for name, rate in best.items():
         print(f"{name} (best of {args.rounds}): {rate:.0f} steps/s")
-    print(f"limit (network alone, {args.arch}, float32 channels-last): {limit:.0f} steps/s")
+    print(f"limit (network alone, {args.arch}, {precision} channels-last): {limit:.0f} steps/s")
     print(f"ratio vs stock: {best['ours'] / best['stock']:.2f}")
     print(f"fraction of limit: {best['ours'] / limit:.2f}")
     if args.adv:

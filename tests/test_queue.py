@@ -83,3 +83,14 @@ def test_the_cli_prints_the_queue_and_asks_for_a_cell(tmp_path, capsys):
         cli.main([])
     with pytest.raises(SystemExit):
         cli.main(["--game", "MsPacman", "--arch", "bam", "--precision", "fp16"])
+
+
+def test_the_models_readme_lists_every_cell_with_its_state_and_command(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False),
+                                     dict(game="SpaceInvaders", arch="bam", adversarial=True)])
+    kw = dict(timesteps=1024, **folders(tmp_path))
+    q.run_queue(**kw)
+    text = (tmp_path / "models" / "README.md").read_text()
+    rows = [l for l in text.splitlines() if l.startswith("| MsPacman") or l.startswith("| SpaceInvaders")]
+    assert len(rows) == 2 and all(r.count("|") == 13 for r in rows)
+    assert "| done |" in rows[0] and "+-" in rows[0] and "--timesteps 1024" in rows[0]
