@@ -16,7 +16,12 @@ $(STAMP): environment.lock pyproject.toml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-test: $(STAMP)
+# Debian's Chromium for the page test (tests/test_book.py opens the built book headless).
+CHROMIUM := /usr/bin/chromium
+$(CHROMIUM):
+	command -v chromium >/dev/null || { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; }
+
+test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest -q tests
 
 # Execute every notebook (papermill, reusing data/results/ for the shipped checkpoints) and build the site.

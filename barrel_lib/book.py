@@ -54,8 +54,28 @@ def execute(notebook: str, page: Path, parameters: dict[str, Any]) -> str | None
     except Exception as err:  # papermill raises PapermillExecutionError with the cell's traceback
         tmp.unlink(missing_ok=True)
         return f"{type(err).__name__}: {str(err)[-2000:]}"
+    for_the_book(tmp, parameters.get("game"))
     tmp.replace(page)
     return None
+
+
+def for_the_book(path: Path, game: str | None = None) -> None:
+    """Tag every code cell ``hide-input`` (the page shows tables, figures and verdicts, code on a click) and
+    name the game in the title of a page executed for one game."""
+    import nbformat
+
+    nb = nbformat.read(path, as_version=4)
+    titled = game is None
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            tags = cell.metadata.setdefault("tags", [])
+            if "hide-input" not in tags:
+                tags.append("hide-input")
+        elif not titled and cell.source.startswith("# "):
+            head, _, rest = cell.source.partition("\n")
+            cell.source = f"{head}: {game}\n{rest}"
+            titled = True
+    nbformat.write(nb, path)
 
 
 def status_page(path: Path) -> Path:
@@ -102,7 +122,7 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
                          f"`python -m barrel_lib.book --only {name}`.\n")
     if html:
         jb = Path(sys.executable).with_name("jupyter-book")
-        out = subprocess.run([str(jb), "build", str(book_dir)], capture_output=True, text=True)
+        out = subprocess.run([str(jb), "build", "-W", "-n", "--keep-going", str(book_dir)], capture_output=True, text=True)
         print(out.stdout[-1500:], flush=True)
         if out.returncode != 0:
             failures.append(f"jupyter-book build: exit {out.returncode}: {out.stderr[-1500:]}")

@@ -54,11 +54,15 @@ def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_env
     games: list[list[dict[str, Any]]] = [[] for _ in range(n_envs)]
     first = np.r_[0, np.cumsum(quota)[:-1]]  # index of each env's first game in the returned list
     obs = env.reset()
+    actions = np.zeros(n_envs, dtype=np.int64)
     while any(len(g) < q for g, q in zip(games, quota)):
+        played = np.array([len(g) for g in games])
+        active = played < quota  # an env that has played its quota idles on no-op: no forward pass, no attack
         if record is not None:
-            done = np.array([len(g) for g in games])
-            record(obs, np.where(done < quota, first + done, -1))
-        obs, _, _, infos = env.step(act(torch.as_tensor(obs)))
+            record(obs, np.where(active, first + played, -1))
+        actions[:] = 0
+        actions[active] = act(torch.as_tensor(obs[active]))
+        obs, _, _, infos = env.step(actions)
         for i, info in enumerate(infos):
             if "episode" in info and len(games[i]) < quota[i]:
                 games[i].append({"r": float(info["episode"]["r"]), "l": int(info["episode"]["l"]), "env": i,

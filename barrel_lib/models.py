@@ -13,7 +13,6 @@ from torch import nn
 from barrel_lib.precision import autocast, check_precision
 
 ARCHITECTURES = ("nature", "bam")
-PAPER_PARAMETER_COUNTS = {"nature": 2_246_416, "bam": 2_248_409}
 
 
 class ChannelGate(nn.Module):
@@ -164,11 +163,13 @@ def build_policy(arch: str, n_actions: int) -> ActorCriticPolicy:
 
 def parameter_counts(arch: str, n_actions: int) -> dict[str, int]:
     """Our counts (feature extractor, whole SB3 actor-critic policy) beside the paper's reported total."""
+    from barrel_lib.paper import parameter_totals  # data/paper holds the paper's numbers, once
+
     policy = build_policy(arch, n_actions)
     return {
         "features_extractor": count_parameters(policy.features_extractor),
         "policy": count_parameters(policy),
-        "paper": PAPER_PARAMETER_COUNTS[arch],
+        "paper": parameter_totals()[arch],
     }
 
 

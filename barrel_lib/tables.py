@@ -225,3 +225,42 @@ def summary_table(games=tuple(GAMES), eps: float = paper.TABLE2_EPSILON, variant
                      "ratio": r["mean"] / b["mean"] if b["mean"] > 0 else np.nan, "ratio_ci_low": lo, "ratio_ci_high": hi,
                      "status": "ours" if len(attacked) == len(REGIMES) else f"ours ({len(attacked)} of 4 baselines shipped)"})
     return pd.DataFrame(rows)
+
+
+def check_parameters(**params: Any) -> None:
+    """Validate a notebook's parameters before anything runs, with a message that says what to do.
+
+    Knows ``game``/``games``, ``eps`` (a number or a list), ``variant``, ``actions``, ``episodes``,
+    ``max_states``, ``n_states``, ``max_steps``, ``attacked_max_steps``, ``pgd_steps``. A shipped
+    checkpoint that the page needs is verified (sha256 against its sidecar); an agent that is not
+    trained yet is no error: its rows say so.
+    """
+    from barrel_lib.attacks import check_epsilon
+    from barrel_lib.checkpoints import CheckpointError, load_checkpoint
+    from barrel_lib.envs import check_game
+    from barrel_lib.recovery import VARIANTS
+
+    games = [params["game"]] if "game" in params else list(params.get("games", []))
+    for g in games:
+        check_game(g)
+    eps = params.get("eps")
+    for e in (eps if isinstance(eps, (list, tuple)) else [eps] if eps is not None else []):
+        check_epsilon(float(e))
+    if params.get("variant") is not None and params["variant"] not in VARIANTS:
+        raise ValueError(f"unknown recovery variant {params['variant']!r}; valid: {', '.join(VARIANTS)}")
+    acts = params.get("actions")
+    for a in ([acts] if isinstance(acts, str) else acts or []):
+        if a not in ACTIONS:
+            raise ValueError(f"unknown actions {a!r}; valid: {', '.join(ACTIONS)}")
+    for name in ("episodes", "max_states", "n_states", "max_steps", "attacked_max_steps", "pgd_steps"):
+        v = params.get(name)
+        if v is not None and (not isinstance(v, int) or v < 1):
+            raise ValueError(f"{name} must be a whole number of at least 1, got {v!r}")
+    for g in games:
+        for regime in REGIMES:
+            path = checkpoint_path(g, regime)
+            if path.exists() or path.with_suffix(".json").exists():
+                try:
+                    load_checkpoint(path, REGIMES[regime][0], train_command(g, regime))
+                except CheckpointError as err:
+                    raise CheckpointError(f"{err}; restore it with `git checkout -- {path.parent}` or retrain it") from err

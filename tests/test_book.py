@@ -3,6 +3,7 @@
 import json
 import re
 import shutil
+import subprocess
 from html import unescape
 
 import pytest
@@ -65,3 +66,25 @@ def test_a_failing_notebook_keeps_the_last_good_page(tmp_path):
     err = book.execute("defense_table", page, {"game": "Pong", "results_dir": str(tmp_path / "r")})
     assert err is not None and "unknown game" in err
     assert page.read_text() == "last good page" and not list(tmp_path.glob("pages/.*"))
+
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def test_the_built_index_and_defense_page_render_in_a_headless_browser(built, tmp_path):
+    root, _ = built
+    assert shutil.which(CHROMIUM), "no chromium: `make test` installs Debian's chromium before the tests"
+    html = root / "_build" / "html"
+    run = lambda *args: subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}", *args],
+                                       capture_output=True, text=True, timeout=120)
+    dom = run("--dump-dom", (html / "pages" / "defense_MsPacman.html").as_uri()).stdout
+    tables = re.findall(r"<table.*?</table>", dom, flags=re.S)
+    assert any("Reversed-TOP-1" in t and "eps=0.05" in t for t in tables), "the Table 3 grid did not render"
+    index = run("--dump-dom", (html / "intro.html").as_uri()).stdout
+    assert "BARReL, replicated" in index and "defense_MsPacman.html" in index
+    shot = REPO_ROOT / "build" / "screenshots" / "defense_MsPacman.png"
+    shot.parent.mkdir(parents=True, exist_ok=True)
+    run(f"--screenshot={shot}", "--window-size=1280,1800", (html / "pages" / "defense_MsPacman.html").as_uri())
+    assert shot.exists() and shot.stat().st_size > 10_000  # kept for a look: build/screenshots/

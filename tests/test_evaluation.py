@@ -15,6 +15,7 @@ def test_play_gives_each_env_its_quota_of_whole_games():
 
     scores = play(act, "MsPacman", n_episodes=3, n_envs=2)
     assert len(scores) == 3 and calls[0] == (2, 4, 84, 84)
+    assert calls[-1] == (1, 4, 84, 84)  # the env that played its one game no longer asks the agent
     assert np.all(scores >= 0) and np.all(scores % 10 == 0)  # raw MsPacman points, not clipped rewards
 
 

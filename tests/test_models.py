@@ -2,21 +2,25 @@ import gymnasium as gym
 import pytest
 import torch
 
-from barrel_lib.models import BAM, NatureCNN, PAPER_PARAMETER_COUNTS, count_parameters, parameter_counts, policy_kwargs
+from stable_baselines3.common.policies import ActorCriticCnnPolicy
+
+from barrel_lib import paper
+from barrel_lib.models import BAM, NatureCNN, count_parameters, parameter_counts, policy_kwargs
 
 OBS = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
 
 
-def test_bam_has_the_papers_1993_parameters():
-    assert count_parameters(BAM(32)) == 1993
-    assert PAPER_PARAMETER_COUNTS["bam"] - PAPER_PARAMETER_COUNTS["nature"] == 1993
-
-
-def test_parameter_counts_match_sb3_cnn_policy():
+def test_bam_adds_exactly_the_difference_of_the_papers_two_totals():
+    totals = paper.parameter_totals()
+    assert count_parameters(BAM(32)) == totals["bam"] - totals["nature"]
     nature, bam = parameter_counts("nature", 4), parameter_counts("bam", 4)
-    assert nature["policy"] == 1_686_693  # SB3 CnnPolicy on Breakout's 4 actions
-    assert bam["policy"] - nature["policy"] == 1993
-    assert nature["paper"] == 2_246_416
+    assert bam["policy"] - nature["policy"] == totals["bam"] - totals["nature"]
+
+
+@pytest.mark.parametrize("n_actions", [4, 6, 9])
+def test_our_nature_cnn_policy_has_as_many_parameters_as_stock_sb3_cnn_policy(n_actions):
+    stock = ActorCriticCnnPolicy(OBS, gym.spaces.Discrete(n_actions), lambda _: 0.0)
+    assert parameter_counts("nature", n_actions)["policy"] == count_parameters(stock)
 
 
 def test_nature_cnn_layers_and_shapes():
