@@ -25,8 +25,9 @@ test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest -q tests
 
 # Execute every notebook (papermill, reusing data/results/ for the shipped checkpoints) and build the site.
+# QUICK=1: every notebook with tiny parameters into a temporary folder (minutes; data/results untouched).
 book: $(STAMP)
-	$(PY) -m barrel_lib.book
+	$(PY) -m barrel_lib.book $(if $(QUICK),--quick)
 
 # The training queue: every unfinished cell in priority order, resumable; a second start refuses.
 train: $(STAMP)

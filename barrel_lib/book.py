@@ -10,13 +10,14 @@ whole pipeline in a few minutes, into a separate results folder).
 from __future__ import annotations
 
 import argparse
-import shutil
+import re
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
-from barrel_lib.checkpoints import REPO_ROOT
+from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.envs import GAMES
 from barrel_lib.queue import cells, cell_state
 from barrel_lib.results import RESULTS_DIR, write_atomic
@@ -32,13 +33,6 @@ PAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "summary_table": ("summary_table", {}),
     "qualitative": ("qualitative", {}),
     "attention": ("attention", {}),
-}
-QUICK = {  # tiny parameters per notebook: every code path, minutes not hours
-    "reward_table": {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2},
-    "defense_table": {"episodes": 1, "max_states": 16, "pgd_steps": 2},
-    "summary_table": {"episodes": 2, "max_steps": 50, "pgd_steps": 2},
-    "qualitative": {"n_states": 2},
-    "attention": {"episodes": 1, "max_states": 16},
 }
 
 
@@ -78,6 +72,57 @@ def for_the_book(path: Path, game: str | None = None) -> None:
     nbformat.write(nb, path)
 
 
+SHA_RE = re.compile(r"`([A-Za-z]+/[a-z_]+)` sha256 `([0-9a-f]{64})`")
+
+
+def page_checkpoints(page: Path) -> dict[str, str]:
+    """The checkpoints (``Game/regime`` -> sha256) an executed page says it was computed from."""
+    import nbformat
+
+    found: dict[str, str] = {}
+    for cell in nbformat.read(page, as_version=4).cells:
+        for out in cell.get("outputs", []):
+            found.update(SHA_RE.findall(str(out.get("data", {}).get("text/markdown", ""))))
+    return found
+
+
+def stale_pages(pages: Path) -> list[str]:
+    """Pages computed from a checkpoint that has changed since, or shipped agents they do not include yet."""
+    out = []
+    shipped = {f"{c.game}/{c.regime}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.is_done()}
+    for page in sorted(Path(pages).glob("*.ipynb")):
+        used = page_checkpoints(page)
+        for key, sha in used.items():
+            if shipped.get(key) != sha:
+                out.append(f"{page.stem}: computed from {key} {sha[:12]}, shipped is {str(shipped.get(key))[:12]}")
+    return out
+
+
+def missing_agents(pages: Path) -> list[str]:
+    """Shipped agents that no executed page includes yet (the book is older than the agent)."""
+    used = set()
+    for page in Path(pages).glob("*.ipynb"):
+        used |= set(page_checkpoints(page))
+    return [f"{c.game}/{c.regime}" for c in cells() if c.is_done() and f"{c.game}/{c.regime}" not in used]
+
+
+def claims_page(path: Path, results_dir: Path) -> Path:
+    """The claims, each marked from our numbers, and the shipped agents the built pages do not include."""
+    from barrel_lib.verdicts import claims
+
+    df = claims(results_dir)
+    counts = df.status.value_counts().to_dict() if len(df) else {}
+    lines = ["# The paper's claims, checked", "",
+             "Each claim is marked from the numbers on its page (95% intervals over evaluation games, one training "
+             "seed): **reproduced**, **partly** (holds for the agents trained so far, or at some epsilons), **not "
+             "reproduced**, or **not yet trained**. Generated at build time from `data/results/`.", "",
+             "Tally: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + ".", "",
+             df.assign(page=df.page.map(lambda p: f"[{p}]({p}.ipynb)")).to_markdown(index=False) if len(df) else ""]
+    missing = missing_agents(path.parent)
+    lines += ["", "Shipped agents this build's pages do not include yet: " + (", ".join(missing) if missing else "none") + "."]
+    return write_atomic(path, "\n".join(lines) + "\n")
+
+
 def status_page(path: Path) -> Path:
     """The training status as a Markdown page, from the queue (computed at build time)."""
     lines = ["# Training status", "", "The twelve agents of the paper's grid, in the training queue's order "
@@ -102,7 +147,7 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
     for name, (notebook, params) in PAGES.items():
         if only and name not in only:
             continue
-        p = {**params, **(QUICK.get(notebook, {}) if quick else {})}
+        p = {**params, **({"quick": True} if quick else {})}
         if results_dir is not None:
             p["results_dir"] = str(results_dir)
         print(f"book: executing {name} ({notebook}, {p or 'defaults'})", flush=True)
@@ -114,6 +159,7 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
             failures.append(f"{name}: {culprit.strip()} ({kept})")
             print(f"book: {name} FAILED ({kept}):\n{err}", file=sys.stderr, flush=True)
     status_page(pages / "status.md")
+    claims_page(pages / "claims.md", Path(results_dir) if results_dir is not None else RESULTS_DIR)
     for name in PAGES:  # a page that never ran still needs a file for the table of contents
         if (pages / f"{name}.ipynb").exists():
             (pages / f"{name}.md").unlink(missing_ok=True)
@@ -138,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-html", action="store_true", help="execute the pages but do not build the site")
     a = parser.parse_args(argv)
     if a.quick and a.results_dir is None:
-        raise SystemExit("book: --quick writes tiny-parameter results; give --results-dir so data/results keeps the real ones")
+        a.results_dir = Path(tempfile.mkdtemp(prefix="barrel-quick-"))  # data/results keeps the real ones
     failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html)
     if failures:
         raise SystemExit("book: these pages failed:\n" + "\n".join(failures))

@@ -71,3 +71,15 @@ def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR) -> list[Path]:
         tmp.replace(path)
         paths.append(path)
     return paths
+
+
+def provenance_note(checkpoints: dict[str, str]) -> str:
+    """The last line of every page: which checkpoints (sha256), commit, date and CPU computed it.
+
+    ``barrel_lib.book.page_checkpoints`` reads the checkpoints back from an executed page, so a test can
+    tell a committed page computed from a checkpoint that has changed since.
+    """
+    p = provenance({}, checkpoints)
+    ck = "; ".join(f"`{k}` sha256 `{v}`" for k, v in sorted(checkpoints.items())) or "no checkpoint"
+    return (f"**Computed from:** {ck}. Commit `{p['git_commit'][:12]}`, {p['date']}, {p['cpu']}, float32. "
+            "Results with full provenance in `data/results/`.")

@@ -264,3 +264,19 @@ def check_parameters(**params: Any) -> None:
                     load_checkpoint(path, REGIMES[regime][0], train_command(g, regime))
                 except CheckpointError as err:
                     raise CheckpointError(f"{err}; restore it with `git checkout -- {path.parent}` or retrain it") from err
+
+
+QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes (the tests' profile)
+    "reward_table": {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2},
+    "defense_table": {"episodes": 1, "max_states": 16, "pgd_steps": 2},
+    "summary_table": {"episodes": 2, "max_steps": 50, "pgd_steps": 2},
+    "qualitative": {"n_states": 2},
+    "attention": {"episodes": 1, "max_states": 16},
+}
+
+
+def quick_profile(notebook: str, results_dir: str | None = None) -> dict[str, Any]:
+    """The quick profile's parameters of a notebook, with a temporary results folder unless one is given."""
+    import tempfile
+
+    return {**QUICK.get(notebook, {}), "results_dir": results_dir or tempfile.mkdtemp(prefix="barrel-quick-")}

@@ -99,3 +99,70 @@ def summary_verdicts(df: pd.DataFrame) -> list[str]:
 
 def metric_label(name: str) -> str:
     return METRIC_LABELS.get(name, name)
+
+
+def claims(results_dir) -> pd.DataFrame:
+    """The paper's claims, each marked reproduced / partly / not reproduced / not yet trained from the
+    tables the pages wrote to ``results_dir`` (95% intervals over games, one training seed)."""
+    from pathlib import Path
+
+    from barrel_lib.envs import GAMES
+
+    r = Path(results_dir)
+    read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
+    rows = []
+    t1 = read("table1_summary.csv")
+    for game in GAMES:
+        row = t1[t1.game == game].iloc[0] if t1 is not None and (t1.game == game).any() else None
+        if row is None or not str(row.get("status", "")).startswith("ours"):
+            status, ev = "not yet trained", "BAM-CNN-Adv. not shipped"
+        else:
+            status = ("undetermined (the baseline scored 0)" if np.isnan(row.ratio) else "reproduced" if row.ratio_ci_low > 1
+                      else "partly" if row.ratio > 1 else "not reproduced")
+            if "of 4" in str(row.status) and status == "reproduced":
+                status = "partly"
+            ev = (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper x{row.paper_ratio:.2f};"
+                  f" {int(row.regimes_compared)} of 4 baselines")
+        rows.append({"claim": f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack",
+                     "page": "summary_table", "status": status, "evidence": ev})
+    t2 = read("table2_reward.csv")
+    for game in GAMES:
+        g = t2[(t2.game == game) & (t2.status == "ours") & (t2.actions == "sampled")] if t2 is not None else pd.DataFrame()
+        n = g.regime.nunique() if len(g) else 0
+        if n == 0:
+            status, ev = "not yet trained", "no agent shipped"
+        else:
+            worse = [r_ for r_, x in g.groupby("regime")
+                     if x[x.env == "attacked"].ci_high.iloc[0] < x[x.env == "default"].ci_low.iloc[0]]
+            status = "not reproduced" if len(worse) < n else "reproduced" if n == 4 else "partly"
+            ev = f"attacked clearly worse for {len(worse)} of {n} shipped regimes (of 4)"
+        rows.append({"claim": f"Table 2, {game}: every agent scores noticeably worse under attack",
+                     "page": "reward_table", "status": status, "evidence": ev})
+    for game in GAMES:
+        t3 = read(f"table3_defense_{game}.csv")
+        ours = t3[t3.status == "ours"] if t3 is not None and "status" in t3 else pd.DataFrame()
+        if ours.empty:
+            rows += [{"claim": f"Table 3, {game}: {c}", "page": f"defense_{game}", "status": "not yet trained",
+                      "evidence": "BAM-CNN-Adv. not shipped"} for c in ("attacks switch most actions", "recovery restores clean actions")]
+            continue
+        s = ours[ours.metric == "successful_attacks"].set_index("eps")
+        t1_ = ours[ours.metric == "reversed_top1"].set_index("eps")
+        most = int((s.ours > 50).sum())
+        rows.append({"claim": f"Table 3, {game}: attacks switch most actions, even at small eps", "page": f"defense_{game}",
+                     "status": "reproduced" if most == len(s) else "partly" if most else "not reproduced",
+                     "evidence": f"success > 50% at {most} of {len(s)} epsilons"})
+        helps = [e for e in t1_.index if t1_.loc[e, "ci_low"] > 100 - s.loc[e, "ours"]]
+        rows.append({"claim": f"Table 3, {game}: recovery restores clean actions the attack switched", "page": f"defense_{game}",
+                     "status": "reproduced" if len(helps) == len(t1_) else "partly" if helps else "not reproduced",
+                     "evidence": f"Reversed-TOP-1 clearly above no recovery at eps {', '.join(f'{e:g}' for e in helps) or 'none'}"
+                                 f" of {len(t1_)}"})
+    for game in GAMES:
+        a = read(f"attention_{game}.csv")
+        if a is None or a.empty:
+            continue
+        final = a[(a.states == "clean") & a.get("snapshot", pd.Series(index=a.index, dtype=object)).isna()]
+        for _, x in final.iterrows():
+            rows.append({"claim": f"Attention, {game} {x.regime}: the maps are highly polarized", "page": "attention",
+                         "status": "reproduced" if x.polarization > 0.8 else "not reproduced",
+                         "evidence": f"polarization {x.polarization:.3f} (1 = binary; our bar 0.8)"})
+    return pd.DataFrame(rows)

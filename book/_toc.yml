@@ -3,6 +3,7 @@ root: intro
 parts:
   - caption: The paper's results
     chapters:
+      - file: pages/claims
       - file: pages/summary_table
       - file: pages/reward_table
       - file: pages/defense_MsPacman

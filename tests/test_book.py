@@ -50,6 +50,30 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     assert status.count("not started") + status.count("partial") + status.count("done") >= 12
 
 
+def test_the_claims_page_marks_every_claim_from_the_numbers(built):
+    root, _ = built
+    claims = (root / "pages" / "claims.md").read_text()
+    rows = [l for l in claims.splitlines() if l.startswith("| Table") or l.startswith("| Attention")]
+    assert len(rows) >= 12
+    marks = ("reproduced", "partly", "not reproduced", "not yet trained")
+    status = [[c.strip() for c in r.split("|")][3] for r in rows]
+    assert all(s in marks or s.startswith("undetermined") for s in status), status
+    assert "Table 3, SpaceInvaders" in claims and "not yet trained" in claims
+
+
+def test_pages_name_the_checkpoints_they_were_computed_from(built):
+    root, _ = built
+    used = book.page_checkpoints(root / "pages" / "defense_MsPacman.ipynb")
+    assert set(used) == {"MsPacman/bam_adv"} and book.stale_pages(root / "pages") == []
+    assert book.missing_agents(root / "pages") == []
+
+
+def test_committed_pages_were_computed_from_the_shipped_checkpoints():
+    pages = REPO_ROOT / "book" / "pages"
+    assert sorted(p.stem for p in pages.glob("*.ipynb")) == sorted(book.PAGES), "run `make book` and commit book/pages"
+    assert book.stale_pages(pages) == [], "a shipped checkpoint changed since the book was built: run `make book`"
+
+
 def test_results_carry_provenance(built):
     root, _ = built
     meta = json.loads((root / "results" / "table3_defense_MsPacman.json").read_text())
