@@ -133,7 +133,7 @@ def status_page(path: Path) -> Path:
         s = cell_state(cfg)
         rate = f"{s['steps_per_s']} steps/s on {s.get('cpu')}" if s.get("steps_per_s") else ""
         ev = f"{s['evaluation']:.1f}" if s["state"] == "done" else ""
-        lines.append(f"| {cfg.game} | {cfg.regime} | {s['state']} | {s['steps']:,} | {rate} | {s.get('precision', '')} | {ev} |")
+        lines.append(f"| {cfg.game} | {cfg.name} | {s['state']} | {s['steps']:,} | {rate} | {s.get('precision', '')} | {ev} |")
     lines += ["", "Train the rest with `make train` (resumable; one queue at a time)."]
     return write_atomic(path, "\n".join(lines) + "\n")
 

@@ -110,7 +110,7 @@ def load_checkpoint(path: Path, arch: str | None = None, train_cmd: str = "") ->
         raise CheckpointError(f"checkpoint {path} is corrupted: its sha256 does not match the sidecar{hint}")
     if arch is not None and meta.get("architecture") != arch:
         raise CheckpointError(f"checkpoint {path} holds architecture {meta.get('architecture')!r}, not {arch!r}{hint}")
-    policy = build_policy(meta["architecture"], meta["n_actions"])
+    policy = build_policy(meta["architecture"], meta["n_actions"], meta.get("bam_form", "sum"))
     try:
         missing, unexpected = policy.load_state_dict(load_file(str(path)), strict=False)
     except (RuntimeError, OSError) as err:

@@ -101,8 +101,7 @@ def evaluate(
            "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
     if setting != Setting():
         out["setting"] = setting.slug
-    if max_steps != MAX_EPISODE_STEPS or any(g["truncated"] for g in games):
-        out.update(max_steps=max_steps, lengths=[g["l"] for g in games], truncated=sum(g["truncated"] for g in games))
+    out.update(lengths=[g["l"] for g in games], max_steps=max_steps, truncated=sum(g["truncated"] for g in games))
     return out
 
 

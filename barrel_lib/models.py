@@ -13,6 +13,10 @@ from torch import nn
 from barrel_lib.precision import autocast, check_precision
 
 ARCHITECTURES = ("nature", "bam")
+# How BAM combines its two gates: the BAM paper (Park et al. 2018) writes M = sigmoid(Mc + Ms); BAM's public
+# code computes sigmoid(Mc * Ms). Both give the output F + F * M and, with r = 4 and no batch-norm, the
+# same 1,993 parameters, so the paper's count cannot tell which BARReL used.
+BAM_FORMS = ("sum", "product")
 
 
 class ChannelGate(nn.Module):
@@ -51,16 +55,22 @@ class SpatialGate(nn.Module):
 
 
 class BAM(nn.Module):
-    """Bottleneck Attention Module (Park et al. 2018) without batch-norm: F -> F + F * sigmoid(Mc(F) + Ms(F))."""
+    """Bottleneck Attention Module (Park et al. 2018) without batch-norm: F -> F + F * M(F), with
+    M = sigmoid(Mc(F) + Ms(F)) (``form="sum"``, the BAM paper) or sigmoid(Mc(F) * Ms(F)) (``"product"``,
+    BAM's public code)."""
 
-    def __init__(self, channels: int, reduction: int = 4, dilation: int = 4) -> None:
+    def __init__(self, channels: int, reduction: int = 4, dilation: int = 4, form: str = "sum") -> None:
         super().__init__()
+        if form not in BAM_FORMS:
+            raise ValueError(f"unknown BAM form {form!r}; valid: {', '.join(BAM_FORMS)}")
+        self.form = form
         self.channel = ChannelGate(channels, reduction)
         self.spatial = SpatialGate(channels, reduction, dilation)
 
     def attention(self, f: torch.Tensor) -> torch.Tensor:
         """The attention map M(F) in (0, 1), broadcast to the shape of F."""
-        return torch.sigmoid(self.channel(f) + self.spatial(f))
+        mc, ms = self.channel(f), self.spatial(f)
+        return torch.sigmoid(mc + ms if self.form == "sum" else mc * ms)
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
         return f + f * self.attention(f)
@@ -92,12 +102,13 @@ class NatureCNN(BaseFeaturesExtractor):
         features_dim: int = 512,
         bam: bool = False,
         precision: str = "float32",
+        bam_form: str = "sum",
     ) -> None:
         super().__init__(observation_space, features_dim)
         self.precision = check_precision(precision, allow_auto=False)
         n_input_channels = observation_space.shape[0]
         self.conv1 = nn.Sequential(nn.Conv2d(n_input_channels, 32, kernel_size=8, stride=4), nn.ReLU())
-        self.bam = BAM(32) if bam else None
+        self.bam = BAM(32, form=bam_form) if bam else None
         self.rest = nn.Sequential(
             nn.Conv2d(32, 64, kernel_size=4, stride=2),
             nn.ReLU(),
@@ -141,12 +152,15 @@ def check_arch(arch: str) -> str:
     return arch
 
 
-def policy_kwargs(arch: str, precision: str = "float32") -> dict:
+def policy_kwargs(arch: str, precision: str = "float32", bam_form: str = "sum") -> dict:
     """SB3 ``policy_kwargs`` that put the named architecture into ``CnnPolicy``."""
+    extractor = {"bam": check_arch(arch) == "bam", "precision": precision}
+    if bam_form != "sum":  # recorded only where it differs, so older resume points and sidecars read as "sum"
+        extractor["bam_form"] = bam_form
     return {
         "net_arch": [],  # SB3's CnnPolicy default for its NatureCNN: the heads sit directly on the 512 features
         "features_extractor_class": NatureCNN,
-        "features_extractor_kwargs": {"bam": check_arch(arch) == "bam", "precision": precision},
+        "features_extractor_kwargs": extractor,
     }
 
 
@@ -155,10 +169,11 @@ def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-def build_policy(arch: str, n_actions: int) -> ActorCriticPolicy:
-    """A fresh SB3 ``CnnPolicy``-equivalent actor-critic with the named feature extractor."""
+def build_policy(arch: str, n_actions: int, bam_form: str = "sum") -> ActorCriticPolicy:
+    """A fresh SB3 ``CnnPolicy``-equivalent actor-critic with the named feature extractor (float32)."""
     obs_space = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
-    return ActorCriticPolicy(obs_space, gym.spaces.Discrete(n_actions), lambda _: 0.0, **policy_kwargs(arch))
+    return ActorCriticPolicy(obs_space, gym.spaces.Discrete(n_actions), lambda _: 0.0,
+                             **policy_kwargs(arch, bam_form=bam_form))
 
 
 def parameter_counts(arch: str, n_actions: int) -> dict[str, int]:

@@ -29,6 +29,8 @@ QUEUE: list[dict[str, Any]] = [
     dict(game="SpaceInvaders", arch="nature", adversarial=False),
     dict(game="SpaceInvaders", arch="bam", adversarial=False),
     dict(game="SpaceInvaders", arch="nature", adversarial=True),
+    # beyond the paper: BAM as its public code computes the gate (issue 12), same budget
+    dict(game="MsPacman", arch="bam", adversarial=True, bam_form="product"),
 ]
 
 
@@ -104,7 +106,7 @@ def models_readme(**overrides: Any) -> str:
     for cfg in cells(**overrides):
         s = cell_state(cfg)
         zoo = zoo_at(cfg.game)
-        row = [cfg.game, cfg.regime, s["state"], f"{s['steps']:,}", s.get("precision", "")]
+        row = [cfg.game, cfg.name, s["state"], f"{s['steps']:,}", s.get("precision", "")]
         if s["state"] == "done":
             meta = read_sidecar(cfg.checkpoint)
             ev, am = meta["evaluation"], meta.get("evaluation_argmax")

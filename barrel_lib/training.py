@@ -27,7 +27,7 @@ from barrel_lib.attacks import check_epsilon, pgd_policy
 from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, read_sidecar, regime_name, save_checkpoint, weights
 from barrel_lib.envs import Backend, check_game, gym_env_id, make_vec_env
 from barrel_lib.evaluation import evaluate
-from barrel_lib.models import build_policy, check_arch, policy_kwargs
+from barrel_lib.models import BAM_FORMS, build_policy, check_arch, policy_kwargs
 from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16, cpu_name
 
 # Run folders live outside the work tree, so a work tree laid anew keeps them; BARREL_RUNS_DIR moves them.
@@ -90,13 +90,13 @@ def make_train_env(game: str, seed: int, adversarial: bool, backend: Backend = "
 
 
 def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboard_log: str | None = None,
-             precision: str = "float32") -> PPO:
+             precision: str = "float32", bam_form: str = "sum") -> PPO:
     """SB3 PPO with the RL Zoo Atari hyperparameters (linear decay of lr and clip range) and our CNN."""
     hp = dict(PPO_HYPERPARAMS)
     hp["learning_rate"] = LinearSchedule(hp["learning_rate"], 0.0, 1.0)
     hp["clip_range"] = LinearSchedule(hp["clip_range"], 0.0, 1.0)
     model = PPO("CnnPolicy", env, seed=seed, device=device, tensorboard_log=tensorboard_log,
-                policy_kwargs=policy_kwargs(arch, precision), **hp)
+                policy_kwargs=policy_kwargs(arch, precision, bam_form), **hp)
     if isinstance(env, AdversarialObservations):
         env.policy = model.policy
     return model
@@ -270,6 +270,7 @@ class TrainConfig:
     adv_period: int = ADV_PERIOD
     adv_epsilon: float = ADV_EPSILON
     adv_steps: int = ADV_STEPS
+    bam_form: str = field(default="sum", metadata={"help": "BAM's gate: sum (BAM paper) or product (BAM's code)"})
     device: str = field(default="auto", metadata={"help": "auto (CUDA if present), cpu or cuda"})
     precision: str = field(default="auto", metadata={"help": "auto (per machine), float32 or bfloat16"})
     save_every: int = field(default=50_000, metadata={"help": "steps between resume points"})
@@ -279,12 +280,16 @@ class TrainConfig:
     training_dir: Path = TRAINING_DIR
     parked_dir: Path = PARKED_DIR
 
-    IDENTITY = ("game", "arch", "adversarial", "seed", "timesteps", "adv_period", "adv_epsilon", "adv_steps")
+    IDENTITY = ("game", "arch", "adversarial", "seed", "timesteps", "adv_period", "adv_epsilon", "adv_steps", "bam_form")
 
     def __post_init__(self) -> None:
         check_game(self.game)
         check_arch(self.arch)
         check_precision(self.precision)
+        if self.bam_form not in BAM_FORMS:
+            raise ValueError(f"unknown BAM form {self.bam_form!r}; valid: {', '.join(BAM_FORMS)}")
+        if self.bam_form != "sum" and self.arch != "bam":
+            raise ValueError("bam_form applies to --arch bam only")
         for name in ("timesteps", "save_every", "eval_episodes", "adv_period", "adv_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
@@ -312,6 +317,8 @@ class TrainConfig:
             parts.append(f"t{self.timesteps}")
         if self.adversarial and (self.adv_period, self.adv_epsilon, self.adv_steps) != (ADV_PERIOD, ADV_EPSILON, ADV_STEPS):
             parts.append(f"pgd{self.adv_period}x{self.adv_epsilon:g}x{self.adv_steps}")
+        if self.bam_form != "sum":
+            parts.append(f"bam{self.bam_form}")
         return "-".join(parts)
 
     @property
@@ -408,9 +415,9 @@ def resume_precision(model: PPO, requested: str) -> str:
     return stored
 
 
-def float32_policy(model: PPO, arch: str):
+def float32_policy(model: PPO, arch: str, bam_form: str = "sum"):
     """A float32 copy of a model's policy in eval mode: what is exported and evaluated."""
-    policy = build_policy(arch, int(model.action_space.n))
+    policy = build_policy(arch, int(model.action_space.n), bam_form)
     policy.load_state_dict(weights(model.policy), strict=False)
     return policy.eval()
 
@@ -447,7 +454,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             precision, why = choose_precision(cfg.precision, "cuda" if cfg.device == "cuda" else "cpu")
             print(f"precision {precision}: {why}", flush=True)
             env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, **cfg.adv)
-            model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), precision)
+            model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), precision, cfg.bam_form)
         remaining = cfg.timesteps - model.num_timesteps
         if remaining > 0:
             callback = TrainingLog(run_dir, cfg.timesteps, cfg.save_every)
@@ -459,7 +466,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
 
 def export(cfg: TrainConfig, model: PPO) -> Path:
     """Evaluate a trained model in float32 (sampled and argmax actions) and write checkpoint, sidecar, curve."""
-    policy = float32_policy(model, cfg.arch)
+    policy = float32_policy(model, cfg.arch, cfg.bam_form)
     seed = cfg.seed + 1000
     history = RunHistory(cfg.run_dir)
     meta = {
@@ -469,6 +476,7 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
         "hyperparameters": {**PPO_HYPERPARAMS, "n_envs": N_ENVS, "learning_rate_schedule": "linear",
                             "clip_range_schedule": "linear", **({"adversarial": cfg.adv} if cfg.adversarial else {})},
         "precision": model.policy.features_extractor.precision,
+        **({"bam_form": cfg.bam_form} if cfg.arch == "bam" else {}),
         "training": {**history.summary(), "segments": history.segments},
         "command": cfg.command(),
         "evaluation": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed),
@@ -487,6 +495,8 @@ def sidecar_mismatches(cfg: TrainConfig, meta: dict[str, Any]) -> list[str]:
             "hyperparameters": {**PPO_HYPERPARAMS, "n_envs": N_ENVS, "learning_rate_schedule": "linear",
                                 "clip_range_schedule": "linear", **({"adversarial": cfg.adv} if cfg.adversarial else {})}}
     out = [f"{k}: sidecar {meta.get(k)!r}, cell {v!r}" for k, v in want.items() if meta.get(k) != v]
+    if cfg.arch == "bam" and meta.get("bam_form", "sum") != cfg.bam_form:
+        out.append(f"bam_form: sidecar {meta.get('bam_form', 'sum')!r}, cell {cfg.bam_form!r}")
     if meta.get("timesteps", 0) < cfg.timesteps:
         out.append(f"timesteps: sidecar {meta.get('timesteps')}, cell budget {cfg.timesteps}")
     return out

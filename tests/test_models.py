@@ -61,3 +61,15 @@ def test_nature_cnn_has_no_attention():
 def test_unknown_architecture_lists_valid_ones():
     with pytest.raises(ValueError, match="nature, bam"):
         policy_kwargs("resnet")
+
+
+def test_the_two_bam_forms_share_parameters_but_not_the_gate():
+    f = torch.rand(2, 32, 20, 20)
+    s, p = BAM(32, form="sum"), BAM(32, form="product")
+    p.load_state_dict(s.state_dict())
+    assert count_parameters(p) == count_parameters(s) == 1993
+    mc, ms = s.channel(f), s.spatial(f)
+    assert torch.allclose(s.attention(f), torch.sigmoid(mc + ms)) and torch.allclose(p.attention(f), torch.sigmoid(mc * ms))
+    assert not torch.allclose(s(f), p(f))
+    with pytest.raises(ValueError, match="unknown BAM form"):
+        BAM(32, form="max")

@@ -19,7 +19,10 @@ def folders(tmp_path):
 
 def test_the_queue_holds_the_twelve_cells_of_the_paper_once_each_in_the_issue_order():
     names = [(c.game, c.name) for c in q.cells()]
-    assert len(set(names)) == 12
+    assert len(set(names)) == len(names)
+    paper = [(c.game, c.regime) for c in q.cells() if c.name == c.regime]
+    assert len(set(paper)) == 12 and len(paper) == 12
+    assert names[-1] == ("MsPacman", "bam_adv-bamproduct")  # beyond the paper, after its twelve
     assert names[:5] == [("MsPacman", "bam_adv"), ("Breakout", "nature"), ("MsPacman", "nature_adv"),
                          ("MsPacman", "nature"), ("MsPacman", "bam")]
     assert names[5:7] == [("Breakout", "bam_adv"), ("SpaceInvaders", "bam_adv")]
@@ -78,7 +81,7 @@ def test_the_cli_prints_the_queue_and_asks_for_a_cell(tmp_path, capsys):
     cli.main(["--status", "--runs-dir", str(tmp_path / "runs"), "--models-dir", str(tmp_path / "m"),
               "--parked-dir", str(tmp_path / "p")])
     out = capsys.readouterr().out
-    assert out.count("not started") == 12 and "SpaceInvaders nature_adv" in out
+    assert out.count("not started") == len(q.QUEUE) and "SpaceInvaders nature_adv" in out
     with pytest.raises(SystemExit, match="--game and --arch"):
         cli.main([])
     with pytest.raises(SystemExit):

@@ -85,6 +85,16 @@ def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
     assert (cfg.run_dir / "latest.zip").exists() and cfg.curve.exists()
 
 
+def test_the_bam_form_is_a_cell_of_its_own_and_recorded_in_the_sidecar(tmp_path):
+    cfg = tiny(tmp_path, arch="bam", adversarial=True, bam_form="product")
+    assert cfg.name == "bam_adv-t1024-pgd10x0.1x2-bamproduct" and "--bam-form product" in cfg.command()
+    policy, meta = load_checkpoint(train(cfg), "bam")
+    assert meta["bam_form"] == "product" and policy.features_extractor.bam.form == "product"
+    assert sidecar_mismatches(cfg, meta) == [] and sidecar_mismatches(cfg.replace(bam_form="sum"), meta) != []
+    with pytest.raises(ValueError, match="--arch bam only"):
+        TrainConfig("MsPacman", "nature", bam_form="product")
+
+
 def test_a_cell_is_named_by_its_regime_plus_what_differs_from_the_paper():
     assert TrainConfig("MsPacman", "bam", True).name == "bam_adv"
     assert TrainConfig("MsPacman", "bam", True, seed=1, timesteps=10_000_000).name == "bam_adv-seed1-t10000000"
