@@ -52,6 +52,9 @@ def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_env
     quota = np.array([n_episodes // n_envs + (i < n_episodes % n_envs) for i in range(n_envs)])
     env = make_vec_env(game, n_envs=n_envs, seed=seed, training=False, backend=backend, max_episode_steps=max_steps)
     games: list[list[dict[str, Any]]] = [[] for _ in range(n_envs)]
+    from tqdm.std import tqdm  # on stderr: the book's pages drop it, a terminal shows it
+
+    bar = tqdm(total=n_episodes, desc=f"{game}: games", leave=False, disable=n_episodes < 2)
     first = np.r_[0, np.cumsum(quota)[:-1]]  # index of each env's first game in the returned list
     obs = env.reset()
     actions = np.zeros(n_envs, dtype=np.int64)
@@ -67,6 +70,8 @@ def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_env
             if "episode" in info and len(games[i]) < quota[i]:
                 games[i].append({"r": float(info["episode"]["r"]), "l": int(info["episode"]["l"]), "env": i,
                                  "truncated": bool(info.get("TimeLimit.truncated", False))})
+                bar.update(1)
+    bar.close()
     env.close()
     return [x for g in games for x in g]
 

@@ -136,8 +136,11 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
 
 
 def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BATCH) -> Decisions:
-    """The clean / attacked / recovered decisions on many states, in batches."""
-    return Decisions.concat([decide(policy, states[i:i + batch], setting).decisions() for i in range(0, len(states), batch)])
+    """The clean / attacked / recovered decisions on many states, in batches (progress on stderr)."""
+    from tqdm.std import tqdm
+
+    starts = tqdm(range(0, len(states), batch), desc=f"{setting.slug}: batches of {batch} states", leave=False)
+    return Decisions.concat([decide(policy, states[i:i + batch], setting).decisions() for i in starts])
 
 
 def defense_cell(game: str, eps: float, variant: str = "mask", episodes: int = 10, max_states: int | None = 2000,

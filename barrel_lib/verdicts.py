@@ -89,7 +89,7 @@ def summary_verdicts(df: pd.DataFrame) -> list[str]:
             out.append(f"- **{r['game']}: pending** (`{r['command']}`).")
             continue
         holds = r["ratio_ci_low"] > 1
-        out.append(f"- **{r['game']}: recovery beats the best baseline under attack: "
+        out.append(f"- **{r['game']} ({r['actions']} actions): recovery beats the best baseline under attack: "
                    f"{'holds' if holds else 'does not hold'}.** {_fmt(r['recovery_mean'])} against "
                    f"{_fmt(r['baseline_mean'])} ({REGIME_LABELS[r['best_baseline']]}), ratio {_fmt(r['ratio'], 2)} "
                    f"[{_fmt(r['ratio_ci_low'], 2)}, {_fmt(r['ratio_ci_high'], 2)}]; the paper reports "
@@ -112,6 +112,8 @@ def claims(results_dir) -> pd.DataFrame:
     read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
     rows = []
     t1 = read("table1_summary.csv")
+    if t1 is not None and "actions" in t1:
+        t1 = t1[t1.actions == "sampled"]
     for game in GAMES:
         row = t1[t1.game == game].iloc[0] if t1 is not None and (t1.game == game).any() else None
         if row is None or not str(row.get("status", "")).startswith("ours"):

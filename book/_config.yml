@@ -10,6 +10,7 @@ sphinx:
     smartquotes: false  # keep "--" in the printed train commands as typed
     suppress_warnings: ["myst.header", "mystnb.unknown_mime_type"]
     nb_merge_streams: true
+    nb_output_stderr: remove  # progress bars and warnings stay out of the pages
     nb_render_markdown_format: myst  # Markdown outputs hold pipe tables
 html:
   use_repository_button: false
