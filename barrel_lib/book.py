@@ -138,8 +138,11 @@ def status_page(path: Path) -> Path:
     return write_atomic(path, "\n".join(lines) + "\n")
 
 
+CACHED_ONLY = ("reward_table", "defense_table", "summary_table")  # notebooks with a cached_only parameter
+
+
 def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path = BOOK_DIR,
-          only: list[str] | None = None, html: bool = True) -> list[str]:
+          only: list[str] | None = None, html: bool = True, cached_only: bool = False) -> list[str]:
     """Execute the pages (all, or ``only``) and build the site; returns the failures."""
     book_dir = Path(book_dir)
     pages = book_dir / "pages"
@@ -147,7 +150,8 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
     for name, (notebook, params) in PAGES.items():
         if only and name not in only:
             continue
-        p = {**params, **({"quick": True} if quick else {})}
+        p = {**params, **({"quick": True} if quick else {}),
+             **({"cached_only": True} if cached_only and notebook in CACHED_ONLY else {})}
         if results_dir is not None:
             p["results_dir"] = str(results_dir)
         print(f"book: executing {name} ({notebook}, {p or 'defaults'})", flush=True)
@@ -182,10 +186,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--book-dir", type=Path, default=BOOK_DIR)
     parser.add_argument("--only", nargs="*", choices=list(PAGES), help="execute only these pages")
     parser.add_argument("--no-html", action="store_true", help="execute the pages but do not build the site")
+    parser.add_argument("--cached-only", action="store_true",
+                        help="render only the cells data/results holds (rows say which are missing); no PGD games")
     a = parser.parse_args(argv)
     if a.quick and a.results_dir is None:
         a.results_dir = Path(tempfile.mkdtemp(prefix="barrel-quick-"))  # data/results keeps the real ones
-    failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html)
+    failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only)
     if failures:
         raise SystemExit("book: these pages failed:\n" + "\n".join(failures))
     print(f"book: built {a.book_dir / '_build' / 'html' / 'index.html'}")

@@ -40,13 +40,16 @@ def write_atomic(path: Path, text: str) -> Path:
 
 
 def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]],
-           checkpoints: dict[str, str] | None = None) -> dict[str, Any]:
-    """The stored result at ``path`` if it was computed for ``key``, else ``compute()``, stored with provenance."""
+           checkpoints: dict[str, str] | None = None, allow_compute: bool = True) -> dict[str, Any] | None:
+    """The stored result at ``path`` if it was computed for ``key``, else ``compute()``, stored with provenance
+    (or None without computing, if ``allow_compute`` is False)."""
     path = Path(path)
     if path.exists():
         old = json.loads(path.read_text())
         if old.get("key") == key:
             return old
+    if not allow_compute:
+        return None
     record = {"key": key, "provenance": provenance(key, checkpoints), **compute()}
     write_atomic(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
     return record

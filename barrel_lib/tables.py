@@ -67,8 +67,10 @@ def missing_row(game: str, regime: str) -> dict[str, Any]:
 
 # ---------------------------------------------------------------- Table 2: rewards
 def reward_cell(game: str, regime: str, setting: Setting, actions: str, episodes: int = 10,
-                max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR) -> dict[str, Any]:
-    """Raw scores of ``episodes`` games of a shipped agent in a setting (cached)."""
+                max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
+                cached_only: bool = False) -> dict[str, Any] | None:
+    """Raw scores of ``episodes`` games of a shipped agent in a setting (cached; None if ``cached_only``
+    and not computed yet)."""
     if actions not in ACTIONS:
         raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
     key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "actions": actions,
@@ -80,7 +82,10 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, episodes
         return evaluate(policy, game, episodes, EVAL_SEED, setting, deterministic=actions == "argmax",
                         n_envs=min(EVAL_ENVS, episodes), max_steps=max_steps)
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]})
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only)
+
+
+NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}
 
 
 def score_row(cell: dict[str, Any]) -> dict[str, Any]:
@@ -91,7 +96,8 @@ def score_row(cell: dict[str, Any]) -> dict[str, Any]:
 
 def reward_table(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABLE2_EPSILON, actions=ACTIONS,
                  max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
-                 pgd_steps: int = PGD_STEPS, attacked_max_steps: int = ATTACKED_MAX_STEPS) -> pd.DataFrame:
+                 pgd_steps: int = PGD_STEPS, attacked_max_steps: int = ATTACKED_MAX_STEPS,
+                 cached_only: bool = False) -> pd.DataFrame:
     """Table 2: every regime on the default and the attacked env (every step PGD at ``eps``)."""
     ref = paper.table2().set_index(["game", "regime", "env"])
     rows = []
@@ -105,7 +111,10 @@ def reward_table(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABL
                     rows.append({**base, **missing_row(game, regime)})
                     continue
                 for act in actions:
-                    cell = reward_cell(game, regime, setting, act, episodes, cap, results_dir)
+                    cell = reward_cell(game, regime, setting, act, episodes, cap, results_dir, cached_only)
+                    if cell is None:
+                        rows.append({**base, "actions": act, **NOT_COMPUTED})
+                        continue
                     row = {**base, "actions": act, **score_row(cell), "status": "ours"}
                     row["diff"] = row["mean"] - p["mean"]
                     rows.append(row)
@@ -145,7 +154,7 @@ def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BA
 
 def defense_cell(game: str, eps: float, variant: str = "mask", episodes: int = 10, max_states: int | None = 2000,
                  pgd_steps: int = PGD_STEPS, regime: str = "bam_adv", states=None,
-                 results_dir: Path = RESULTS_DIR) -> dict[str, Any]:
+                 results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> dict[str, Any] | None:
     """Per state: clean, attacked and recovered action, clean top-2 and game, at one epsilon (cached).
 
     ``states`` (from ``defense_states``) may be passed to share one collection among epsilons; it is a
@@ -163,7 +172,7 @@ def defense_cell(game: str, eps: float, variant: str = "mask", episodes: int = 1
         return {"clean": d.clean.tolist(), "attacked": d.attacked.tolist(), "recovered": d.recovered.tolist(),
                 "clean_top2": d.clean_top2.tolist(), "game": games.tolist()}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]})
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only)
 
 
 def cell_decisions(cell: dict[str, Any]) -> Decisions:
@@ -172,7 +181,7 @@ def cell_decisions(cell: dict[str, Any]) -> Decisions:
 
 def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes: int = 10,
                   max_states: int | None = 2000, pgd_steps: int = PGD_STEPS, regime: str = "bam_adv",
-                  results_dir: Path = RESULTS_DIR) -> pd.DataFrame:
+                  results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
     """Table 3 for one game: each metric at each epsilon, ours (all states, with a 95% interval over games,
     and over successfully attacked states only) beside the paper's."""
     ref = paper.table3().set_index(["game", "metric", "eps"])
@@ -188,7 +197,11 @@ def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes
 
     rows = []
     for e in eps:
-        cell = defense_cell(game, e, variant, episodes, max_states, pgd_steps, regime, states, results_dir)
+        cell = defense_cell(game, e, variant, episodes, max_states, pgd_steps, regime, states, results_dir, cached_only)
+        if cell is None:
+            rows += [{"game": game, "regime": regime, "metric": name, "eps": e, "ours": np.nan, "ci_low": np.nan,
+                      "ci_high": np.nan, "paper": ref.loc[(game, name, e), "value"], **NOT_COMPUTED} for name in METRICS]
+            continue
         d, games = cell_decisions(cell), np.asarray(cell["game"])
         rates = defense_metrics(d)
         for name, fn in METRICS.items():
@@ -206,21 +219,25 @@ def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes
 # ---------------------------------------------------------------- Table 1: summary
 def summary_table(games=tuple(GAMES), eps: float = paper.TABLE2_EPSILON, variant: str = "mask", episodes: int = 10,
                   actions: str = "sampled", max_steps: int = ATTACKED_MAX_STEPS,
-                  results_dir: Path = RESULTS_DIR, pgd_steps: int = PGD_STEPS) -> pd.DataFrame:
+                  results_dir: Path = RESULTS_DIR, pgd_steps: int = PGD_STEPS, cached_only: bool = False) -> pd.DataFrame:
     """Table 1: per game the best baseline under attack against BAM-CNN-Adv. + recovery under the same attack."""
     ref = paper.table1().set_index(["game", "row"])
     rows = []
     for game in games:
-        attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=pgd_steps), actions, episodes, max_steps, results_dir)
-                    for r in REGIMES if shipped(game, r)}
         base = {"game": game, "actions": actions, "paper_baseline": ref.loc[(game, "best_baseline"), "mean"],
-                "paper_recovery": ref.loc[(game, "bam_adv_recovery"), "mean"], "paper_ratio": ref.loc[(game, "ratio"), "mean"],
-                "regimes_compared": len(attacked)}
+                "paper_recovery": ref.loc[(game, "bam_adv_recovery"), "mean"], "paper_ratio": ref.loc[(game, "ratio"), "mean"]}
         if not shipped(game, "bam_adv"):
-            rows.append({**base, **missing_row(game, "bam_adv")})
+            rows.append({**base, "regimes_compared": 0, **missing_row(game, "bam_adv")})
             continue
+        attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=pgd_steps), actions, episodes, max_steps, results_dir,
+                                   cached_only) for r in REGIMES if shipped(game, r)}
+        rec = reward_cell(game, "bam_adv", Setting(eps, variant, pgd_steps), actions, episodes, max_steps, results_dir,
+                          cached_only)
+        if rec is None or any(c is None for c in attacked.values()):
+            rows.append({**base, "regimes_compared": len(attacked), **NOT_COMPUTED})
+            continue
+        base["regimes_compared"] = len(attacked)
         best = max(attacked, key=lambda r: attacked[r]["mean"])
-        rec = reward_cell(game, "bam_adv", Setting(eps, variant, pgd_steps), actions, episodes, max_steps, results_dir)
         b, r = attacked[best], rec
         lo, hi = ratio_ci(r["scores"], b["scores"])
         rows.append({**base, "best_baseline": best, "baseline_mean": b["mean"], "baseline_std": b["std"],

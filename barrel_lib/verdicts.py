@@ -53,6 +53,8 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
 def defense_verdicts(df: pd.DataFrame) -> list[str]:
     """Table 3's claims: attacks flip most actions even at small eps; recovery reverses some of them."""
     ours = _ours(df)
+    if ours.empty and (df["status"] == "not computed yet").any():
+        return ["- **Not computed yet:** `make book` computes these cells (the page was rendered with `cached_only`)."]
     if ours.empty:
         return [f"- **Pending:** {df['game'].iloc[0]} BAM-CNN-Adv. is not trained yet (`{df['command'].iloc[0]}`)."]
     out = []
@@ -86,7 +88,8 @@ def summary_verdicts(df: pd.DataFrame) -> list[str]:
     out = []
     for _, r in df.iterrows():
         if not str(r.get("status", "")).startswith("ours"):
-            out.append(f"- **{r['game']}: pending** (`{r['command']}`).")
+            out.append(f"- **{r['game']} ({r['actions']} actions): {'pending' if r['status'] == 'not trained yet' else r['status']}**"
+                       f" (`{r['command']}`).")
             continue
         holds = r["ratio_ci_low"] > 1
         out.append(f"- **{r['game']} ({r['actions']} actions): recovery beats the best baseline under attack: "
@@ -116,7 +119,9 @@ def claims(results_dir) -> pd.DataFrame:
         t1 = t1[t1.actions == "sampled"]
     for game in GAMES:
         row = t1[t1.game == game].iloc[0] if t1 is not None and (t1.game == game).any() else None
-        if row is None or not str(row.get("status", "")).startswith("ours"):
+        if row is not None and row.get("status") == "not computed yet":
+            status, ev = "not computed yet", "run `make book`"
+        elif row is None or not str(row.get("status", "")).startswith("ours"):
             status, ev = "not yet trained", "BAM-CNN-Adv. not shipped"
         else:
             status = ("undetermined (the baseline scored 0)" if np.isnan(row.ratio) else "reproduced" if row.ratio_ci_low > 1
@@ -144,8 +149,10 @@ def claims(results_dir) -> pd.DataFrame:
         t3 = read(f"table3_defense_{game}.csv")
         ours = t3[t3.status == "ours"] if t3 is not None and "status" in t3 else pd.DataFrame()
         if ours.empty:
-            rows += [{"claim": f"Table 3, {game}: {c}", "page": f"defense_{game}", "status": "not yet trained",
-                      "evidence": "BAM-CNN-Adv. not shipped"} for c in ("attacks switch most actions", "recovery restores clean actions")]
+            computed = t3 is not None and (t3.status == "not computed yet").any()
+            rows += [{"claim": f"Table 3, {game}: {c}", "page": f"defense_{game}",
+                      "status": "not computed yet" if computed else "not yet trained",
+                      "evidence": "run `make book`" if computed else "BAM-CNN-Adv. not shipped"} for c in ("attacks switch most actions", "recovery restores clean actions")]
             continue
         s = ours[ours.metric == "successful_attacks"].set_index("eps")
         t1_ = ours[ours.metric == "reversed_top1"].set_index("eps")

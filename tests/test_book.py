@@ -112,3 +112,17 @@ def test_the_built_index_and_defense_page_render_in_a_headless_browser(built, tm
     shot.parent.mkdir(parents=True, exist_ok=True)
     run(f"--screenshot={shot}", "--window-size=1280,1800", (html / "pages" / "defense_MsPacman.html").as_uri())
     assert shot.exists() and shot.stat().st_size > 10_000  # kept for a look: build/screenshots/
+
+
+def test_cached_only_renders_missing_cells_as_rows_and_computes_nothing(tmp_path):
+    page = tmp_path / "pages" / "reward_table.ipynb"
+    err = book.execute("reward_table", page, {"quick": True, "cached_only": True, "results_dir": str(tmp_path / "r"),
+                                              "games": ["MsPacman"]})
+    assert err is None
+    assert "not computed yet" in page.read_text() and not (tmp_path / "r" / "cells").exists()
+
+
+def test_a_bad_epsilon_stops_in_the_first_cell_with_what_to_do(tmp_path):
+    err = book.execute("defense_table", tmp_path / "p.ipynb", {"eps": [0.05, 25.5], "results_dir": str(tmp_path / "r")})
+    assert err is not None and "outside (0, 1]" in err and "25.5 grey levels" in err
+    assert not (tmp_path / "r").exists()
