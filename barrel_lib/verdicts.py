@@ -115,23 +115,26 @@ def claims(results_dir) -> pd.DataFrame:
     read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
     rows = []
     t1 = read("table1_summary.csv")
-    if t1 is not None and "actions" in t1:
-        t1 = t1[t1.actions == "sampled"]
     for game in GAMES:
-        row = t1[t1.game == game].iloc[0] if t1 is not None and (t1.game == game).any() else None
-        if row is not None and row.get("status") == "not computed yet":
-            status, ev = "not computed yet", "run `make book`"
-        elif row is None or not str(row.get("status", "")).startswith("ours"):
-            status, ev = "not yet trained", "BAM-CNN-Adv. not shipped"
-        else:
-            status = ("undetermined (the baseline scored 0)" if np.isnan(row.ratio) else "reproduced" if row.ratio_ci_low > 1
-                      else "partly" if row.ratio > 1 else "not reproduced")
-            if "of 4" in str(row.status) and status == "reproduced":
-                status = "partly"
-            ev = (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper x{row.paper_ratio:.2f};"
-                  f" {int(row.regimes_compared)} of 4 baselines")
-        rows.append({"claim": f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack",
-                     "page": "summary_table", "status": status, "evidence": ev})
+        for actions in ("sampled", "argmax"):
+            sel = t1[(t1.game == game) & (t1.actions == actions)] if t1 is not None and "actions" in t1 else None
+            row = sel.iloc[0] if sel is not None and len(sel) else None
+            if row is None and actions == "argmax":
+                continue
+            if row is not None and row.get("status") == "not computed yet":
+                status, ev = "not computed yet", "run `make book`"
+            elif row is None or not str(row.get("status", "")).startswith("ours"):
+                status, ev = "not yet trained", "BAM-CNN-Adv. not shipped"
+            else:
+                status = ("undetermined (the baseline scored 0)" if np.isnan(row.ratio) else "reproduced"
+                          if row.ratio_ci_low > 1 else "not reproduced")  # a ratio whose interval includes 1 is not shown
+                if "of 4" in str(row.status) and status == "reproduced":
+                    status = "partly"
+                ev = (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper "
+                      f"x{row.paper_ratio:.2f}; {int(row.regimes_compared)} of 4 baselines")
+            label = "" if actions == "sampled" else " (argmax actions: the control, does recovery change decisions?)"
+            rows.append({"claim": f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack{label}",
+                         "page": "summary_table", "status": status, "evidence": ev})
     t2 = read("table2_reward.csv")
     for game in GAMES:
         g = t2[(t2.game == game) & (t2.status == "ours") & (t2.actions == "sampled")] if t2 is not None else pd.DataFrame()
