@@ -6,7 +6,6 @@ from __future__ import annotations
 import io
 import subprocess
 import zipfile
-from pathlib import Path
 from typing import Any
 
 import matplotlib

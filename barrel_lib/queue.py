@@ -8,7 +8,6 @@ runs. ``--status`` prints the queue.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -129,12 +128,6 @@ def write_models_readme(**overrides: Any) -> Path:
 
     probe = TrainConfig(**{**QUEUE[0], **overrides})
     return write_atomic(probe.models_dir / "README.md", models_readme(**overrides))
-
-
-def parked_steps(cfg: TrainConfig) -> int:
-    """Steps of the parked copy of a cell (0 if none)."""
-    marker = cfg.parked / "latest.json"
-    return json.loads(marker.read_text())["num_timesteps"] if marker.exists() else 0
 
 
 if __name__ == "__main__":

@@ -3,13 +3,12 @@
 import shutil
 
 import pytest
-import torch
 
 import barrel_lib.queue as q
 import barrel_lib.training as training
 from barrel_lib import train as cli
 from barrel_lib.checkpoints import load_checkpoint
-from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, train
+from barrel_lib.training import PrecisionUnavailable, RunLocked, exclusive, train
 
 
 def folders(tmp_path):
