@@ -86,6 +86,8 @@ def pgd(
     return AttackResult(adversarial=adversarial.detach(), success=success.detach())
 
 
-def pgd_policy(policy: nn.Module, obs: torch.Tensor, epsilon: float, steps: int = 40) -> AttackResult:
-    """PGD against an SB3 policy's action logits (its parameter gradients switched off meanwhile)."""
-    return pgd(lambda o: obs_logits(policy, o), obs, epsilon, steps=steps, network=policy)
+def pgd_policy(policy: nn.Module, obs: torch.Tensor, epsilon: float, steps: int = 40,
+               labels: torch.Tensor | None = None) -> AttackResult:
+    """PGD against an SB3 policy's action logits (its parameter gradients switched off meanwhile);
+    ``labels`` default to the clean argmax actions."""
+    return pgd(lambda o: obs_logits(policy, o), obs, epsilon, steps=steps, labels=labels, network=policy)

@@ -75,7 +75,8 @@ def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting) -> Ou
         out = Outcome(clean=obs_logits(policy, x))
     seen = x
     if setting.epsilon is not None:
-        out.adversarial = seen = pgd_policy(policy, x, setting.epsilon, setting.pgd_steps).adversarial
+        labels = out.clean.argmax(1)  # the clean argmax action, already computed: no second clean forward
+        out.adversarial = seen = pgd_policy(policy, x, setting.epsilon, setting.pgd_steps, labels).adversarial
         with torch.no_grad():
             out.attacked = obs_logits(policy, seen)
     if setting.recovery is not None:
