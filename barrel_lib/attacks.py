@@ -1,7 +1,15 @@
-"""Foolbox 3 L-inf PGD against any logits function, batched over states (the paper's attack)."""
+"""Attacks on any logits function, batched over states: Foolbox 3's L-inf PGD (the paper's attack), and for
+the chapters beyond the paper FGSM, L2 PGD and uniform noise of the same size, with random restarts.
+
+Budgets are per observation value, in units of observations scaled to [0, 1], for every kind: L-inf
+attacks and noise move each value by at most ``epsilon``; L2 PGD gets the L2 radius ``epsilon * sqrt(d)``
+(d = 4 * 84 * 84 values), the norm of a perturbation that moves every value by ``epsilon``, which is where
+L-inf PGD's sign steps put nearly all values (``AttackResult.l2`` lets a page show how near).
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from contextlib import contextmanager
 from typing import Callable, Iterator
@@ -16,12 +24,21 @@ LogitsFn = Callable[[torch.Tensor], torch.Tensor]
 """Maps observations in [0, 1], float (N, 4, 84, 84), to action logits (N, n_actions)."""
 
 
+ATTACKS = ("linf_pgd", "fgsm", "l2_pgd", "noise")
+"""Attack kinds: L-inf PGD (the paper's), FGSM (one signed-gradient step of size eps), L2 PGD, uniform noise."""
+
+
 @dataclass
 class AttackResult:
     """Adversarial observations in [0, 1] and, per state, whether the argmax action changed."""
 
     adversarial: torch.Tensor
     success: torch.Tensor
+
+    def norms(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Per state, the L-inf and L2 norms of the perturbation from ``obs`` (in [0, 1])."""
+        delta = (self.adversarial - obs.float()).flatten(1)
+        return {"linf": delta.abs().amax(1), "l2": delta.norm(dim=1)}
 
 
 class _LogitsModule(nn.Module):
@@ -58,6 +75,75 @@ def check_epsilon(epsilon: float) -> float:
     return epsilon
 
 
+def check_attack(kind: str) -> str:
+    """Return ``kind`` if it is a known attack, else raise an error listing them."""
+    if kind not in ATTACKS:
+        raise ValueError(f"unknown attack {kind!r}; valid: {', '.join(ATTACKS)}")
+    return kind
+
+
+def _foolbox_attack(kind: str, steps: int, rel_stepsize: float | None, random_start: bool):
+    if kind == "linf_pgd":
+        return fb.attacks.LinfPGD(rel_stepsize=0.01 / 0.3 if rel_stepsize is None else rel_stepsize, steps=steps,
+                                  random_start=random_start)
+    if kind == "l2_pgd":
+        return fb.attacks.L2PGD(rel_stepsize=0.025 if rel_stepsize is None else rel_stepsize, steps=steps,
+                                random_start=random_start)
+    return fb.attacks.FGSM()  # one step of size epsilon from the clean state
+
+
+def attack(
+    kind: str,
+    logits_fn: LogitsFn,
+    obs: torch.Tensor,
+    epsilon: float,
+    steps: int = 40,
+    labels: torch.Tensor | None = None,
+    network: nn.Module | None = None,
+    restarts: int = 1,
+    rel_stepsize: float | None = None,
+    random_start: bool = True,
+) -> AttackResult:
+    """Untargeted attack of ``kind`` on observations in [0, 1]; the label defaults to the clean argmax action.
+
+    With ``restarts`` > 1 the attack runs again from new random starts (new noise for ``noise``) on the
+    states it has not yet fooled, and a state counts as fooled if any run fooled it. ``network``, the module
+    behind ``logits_fn``, gets its parameter gradients switched off during the attack: Foolbox calls
+    ``loss.backward()``, which would otherwise also compute (and accumulate) them, about 30% of the
+    attack's time. The adversarial examples are the same either way.
+    """
+    check_attack(kind)
+    check_epsilon(epsilon)
+    if restarts < 1:
+        raise ValueError(f"restarts must be at least 1, got {restarts}")
+    obs = obs.float()
+    with torch.no_grad():
+        if labels is None:
+            labels = logits_fn(obs).argmax(dim=1)
+    fmodel = fb.PyTorchModel(_LogitsModule(logits_fn).eval(), bounds=(0.0, 1.0), device=obs.device)
+    radius = epsilon * math.sqrt(obs[0].numel()) if kind == "l2_pgd" else epsilon
+    best: AttackResult | None = None
+    for _ in range(restarts if kind != "fgsm" else 1):  # FGSM is deterministic: a restart repeats it
+        todo = slice(None) if best is None else ~best.success
+        x, y = obs[todo], labels[todo]
+        if kind == "noise":
+            adv = (x + torch.empty_like(x).uniform_(-epsilon, epsilon)).clamp(0.0, 1.0)
+            with torch.no_grad():
+                ok = logits_fn(adv).argmax(1) != y
+        else:
+            with frozen(network):
+                _, adv, ok = _foolbox_attack(kind, steps, rel_stepsize, random_start)(fmodel, x, y, epsilons=radius)
+        adv, ok = adv.detach(), ok.detach()
+        if best is None:
+            best = AttackResult(adversarial=adv, success=ok)
+        else:
+            best.adversarial[todo] = torch.where(ok[:, None, None, None], adv, best.adversarial[todo])
+            best.success[todo] = ok
+        if bool(best.success.all()):
+            break
+    return best
+
+
 def pgd(
     logits_fn: LogitsFn,
     obs: torch.Tensor,
@@ -68,22 +154,9 @@ def pgd(
     labels: torch.Tensor | None = None,
     network: nn.Module | None = None,
 ) -> AttackResult:
-    """Untargeted L-inf PGD on observations in [0, 1]; the label defaults to the clean argmax action.
-
-    ``network``, the module behind ``logits_fn``, gets its parameter gradients switched off during the
-    attack: Foolbox calls ``loss.backward()``, which would otherwise also compute (and accumulate) them,
-    about 30% of the attack's time. The adversarial examples are the same either way.
-    """
-    check_epsilon(epsilon)
-    obs = obs.float()
-    with torch.no_grad():
-        if labels is None:
-            labels = logits_fn(obs).argmax(dim=1)
-    fmodel = fb.PyTorchModel(_LogitsModule(logits_fn).eval(), bounds=(0.0, 1.0), device=obs.device)
-    attack = fb.attacks.LinfPGD(rel_stepsize=rel_stepsize, steps=steps, random_start=random_start)
-    with frozen(network):
-        _, adversarial, success = attack(fmodel, obs, labels, epsilons=epsilon)
-    return AttackResult(adversarial=adversarial.detach(), success=success.detach())
+    """Untargeted L-inf PGD on observations in [0, 1] (the paper's attack; see ``attack``)."""
+    return attack("linf_pgd", logits_fn, obs, epsilon, steps, labels, network, rel_stepsize=rel_stepsize,
+                  random_start=random_start)
 
 
 def pgd_policy(policy: nn.Module, obs: torch.Tensor, epsilon: float, steps: int = 40,

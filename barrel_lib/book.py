@@ -33,6 +33,11 @@ PAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "summary_table": ("summary_table", {}),
     "qualitative": ("qualitative", {}),
     "attention": ("attention", {}),
+    **{f"beyond_sweep_{g}": ("attack_sweep", {"game": g}) for g in GAMES},
+    "beyond_strength": ("attack_strength", {}),
+    "beyond_adaptive": ("adaptive_attack", {}),
+    "beyond_ablation": ("recovery_ablation", {}),
+    "beyond_inference": ("inference_cost", {}),
 }
 
 
@@ -138,7 +143,8 @@ def status_page(path: Path) -> Path:
     return write_atomic(path, "\n".join(lines) + "\n")
 
 
-CACHED_ONLY = ("reward_table", "defense_table", "summary_table")  # notebooks with a cached_only parameter
+CACHED_ONLY = ("reward_table", "defense_table", "summary_table", "attack_sweep", "attack_strength", "adaptive_attack",
+               "recovery_ablation")  # notebooks with a cached_only parameter
 
 
 def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path = BOOK_DIR,

@@ -5,27 +5,40 @@ Evaluation (whole games) and the defense tables (states) both call ``decide``; n
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.attacks import check_epsilon, pgd_policy
+from barrel_lib.attacks import attack, check_attack, check_epsilon
 from barrel_lib.metrics import Decisions
+from barrel_lib.metrics import polarization_per_state
 from barrel_lib.models import obs_logits
 from barrel_lib.recovery import VARIANTS, recover
 
 PGD_STEPS = 40  # "PGD-40"; the step size is Foolbox's default for LinfPGD (0.01/0.3 of epsilon), not the paper's
 
 
+SLUG_PREFIX = {"linf_pgd": "pgd", "fgsm": "fgsm", "l2_pgd": "l2pgd", "noise": "noise"}
+
+
 @dataclass(frozen=True)
 class Setting:
-    """How the agent decides: attacked with L-inf PGD at ``epsilon`` (None: clean), then recovered with
-    Algorithm 1's ``recovery`` reading (None: the plain policy acts)."""
+    """How the agent decides: attacked at ``epsilon`` (None: clean), then recovered with Algorithm 1's
+    ``recovery`` reading (None: the plain policy acts).
+
+    The paper's setting is the default attack, L-inf PGD-40 (``attack="linf_pgd"``) against the plain
+    policy. Beyond the paper: another ``attack`` kind (``barrel_lib.attacks.ATTACKS``; ``epsilon`` is per
+    observation value for every kind), ``restarts`` of the attack, and ``adaptive``: the attack aims at
+    the recovered policy itself (PGD through Algorithm 1), so the defender's recovery is what it fools.
+    """
 
     epsilon: float | None = None
     recovery: str | None = None
     pgd_steps: int = PGD_STEPS
+    attack: str = "linf_pgd"
+    restarts: int = 1
+    adaptive: bool = False
 
     def __post_init__(self) -> None:
         if self.epsilon is not None:
@@ -34,13 +47,22 @@ class Setting:
             raise ValueError(f"unknown recovery variant {self.recovery!r}; valid: {', '.join(VARIANTS)}")
         if self.pgd_steps < 1:
             raise ValueError(f"pgd_steps must be at least 1, got {self.pgd_steps}")
+        check_attack(self.attack)
+        if self.restarts < 1:
+            raise ValueError(f"restarts must be at least 1, got {self.restarts}")
+        if self.adaptive and (self.recovery is None or self.epsilon is None):
+            raise ValueError("an adaptive attack aims at the recovered policy: give both epsilon and recovery")
 
     @property
     def slug(self) -> str:
-        """A file-name label: ``clean``, ``pgd0.05``, ``pgd0.05-mask``, ``clean-mask`` (+ ``-s10`` if not PGD-40)."""
-        s = "clean" if self.epsilon is None else f"pgd{self.epsilon:g}"
+        """A file-name label: ``clean``, ``pgd0.05``, ``pgd0.05-mask``, ``clean-mask`` (+ ``-s10`` if not PGD-40;
+        ``fgsm0.05``, ``l2pgd0.05``, ``noise0.05`` for other attacks, ``-r3`` restarts, ``-adaptive``)."""
+        s = "clean" if self.epsilon is None else f"{SLUG_PREFIX[self.attack]}{self.epsilon:g}"
         s += f"-{self.recovery}" if self.recovery else ""
-        return s + (f"-s{self.pgd_steps}" if self.epsilon is not None and self.pgd_steps != PGD_STEPS else "")
+        if self.epsilon is not None and self.attack in ("linf_pgd", "l2_pgd") and self.pgd_steps != PGD_STEPS:
+            s += f"-s{self.pgd_steps}"
+        s += f"-r{self.restarts}" if self.restarts > 1 else ""
+        return s + ("-adaptive" if self.adaptive else "")
 
 
 @dataclass
@@ -51,24 +73,30 @@ class Outcome:
     attacked: torch.Tensor | None = None
     recovered: torch.Tensor | None = None
     adversarial: torch.Tensor | None = None
+    recovered_by: dict[str, torch.Tensor] = field(default_factory=dict)  # every reading asked for
+    polarization: torch.Tensor | None = None  # per state, of BAM's attention map on the state acted on
 
     @property
     def acted(self) -> torch.Tensor:
         """The logits the agent acts on in this setting."""
         return next(t for t in (self.recovered, self.attacked, self.clean) if t is not None)
 
-    def decisions(self) -> Decisions:
-        """The per-state actions the defense metrics count (needs an attacked and recovered outcome)."""
-        if self.attacked is None or self.recovered is None:
-            raise ValueError("defense metrics need an attacked and recovered setting (epsilon and recovery)")
-        return Decisions.from_logits(self.clean, self.attacked, self.recovered)
+    def decisions(self, reading: str | None = None) -> Decisions:
+        """The per-state actions the defense metrics count. Without an attack the attacked action is the
+        clean one; without recovery the recovered action is the attacked one (the plain policy acts).
+        ``reading`` picks one of ``recovered_by``."""
+        attacked = self.clean if self.attacked is None else self.attacked
+        recovered = self.recovered_by[reading] if reading is not None else self.recovered
+        return Decisions.from_logits(self.clean, attacked, attacked if recovered is None else recovered)
 
 
-def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting) -> Outcome:
+def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting, readings: tuple[str, ...] = ()) -> Outcome:
     """Logits for observations (uint8 or [0, 255] float, (N, 4, 84, 84)) under ``setting``.
 
     The attack's label is the clean argmax action; recovery acts on the attacked observations (on the clean
-    ones when nothing is attacked, which measures what recovery costs).
+    ones when nothing is attacked, which measures what recovery costs). ``readings``: also recover with
+    these readings of Algorithm 1 from the same attacked states (``Outcome.recovered_by``), one attack for
+    all of them; a BAM policy also reports the polarization of its attention map on those states.
     """
     x = obs.to(policy.device).float() / 255.0
     with torch.no_grad():
@@ -76,10 +104,17 @@ def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting) -> Ou
     seen = x
     if setting.epsilon is not None:
         labels = out.clean.argmax(1)  # the clean argmax action, already computed: no second clean forward
-        out.adversarial = seen = pgd_policy(policy, x, setting.epsilon, setting.pgd_steps, labels).adversarial
+        target = (lambda o: recover(policy, o, setting.recovery)) if setting.adaptive else (lambda o: obs_logits(policy, o))
+        out.adversarial = seen = attack(setting.attack, target, x, setting.epsilon, setting.pgd_steps, labels,
+                                        network=policy, restarts=setting.restarts).adversarial
         with torch.no_grad():
             out.attacked = obs_logits(policy, seen)
-    if setting.recovery is not None:
-        with torch.no_grad():
-            out.recovered = recover(policy, seen, setting.recovery)
+    with torch.no_grad():
+        for reading in dict.fromkeys(((setting.recovery,) if setting.recovery else ()) + tuple(readings)):
+            out.recovered_by[reading] = recover(policy, seen, reading)
+        if setting.recovery is not None:
+            out.recovered = out.recovered_by[setting.recovery]
+        extractor = policy.features_extractor
+        if getattr(extractor, "bam", None) is not None and (setting.recovery or readings):
+            out.polarization = polarization_per_state(extractor.bam.attention(extractor.conv1_activations(seen)))
     return out

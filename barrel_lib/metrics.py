@@ -94,3 +94,8 @@ def polarization(m: torch.Tensor | np.ndarray) -> float:
     """
     m = torch.as_tensor(m, dtype=torch.float64)
     return float((2 * m - 1).abs().mean())
+
+
+def polarization_per_state(m: torch.Tensor) -> torch.Tensor:
+    """``polarization`` of each state's attention map in a batch (N, ...): the mean of |2M - 1| per state."""
+    return (2 * m.detach().double() - 1).abs().flatten(1).mean(1)

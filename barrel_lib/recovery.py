@@ -1,11 +1,16 @@
 """Algorithm 1 of the paper: recover a policy from an attacked state with BAM's attention map.
 
-F = psi[1:l-1](s_A) are the first-conv activations, M = BAM's attention map of F. Readings of
-``f_rec = f^(l-1) * f^BAM`` followed by ``psi[l:N](f_rec)``:
+F = psi[1:l-1](s_A) are the first-conv activations, M = BAM's attention map of F. Algorithm 1 writes
+``f^BAM = psi[1:l](s_A)``, ``f_rec = f^(l-1) * f^BAM`` and ``pi~ = psi[l:N](f_rec)``, which admits two
+choices, each two ways: f^BAM is the attention map M (what the text's "applying element-wise
+multiplication [of the maps] allows us to prune" describes) or BAM's output F + F * M (what psi[1:l]
+literally computes); and psi[l:N] starts at the BAM layer (index l, so BAM runs again on f_rec) or after
+it. The four readings:
 
 - ``mask`` (default): F_rec = F * M, then the network from the BAM layer on (BAM, conv2, conv3, fc).
 - ``mask-skip``: F_rec = F * M fed straight to conv2, skipping BAM.
 - ``literal``: F_rec = F * (F + F * M), F times BAM's output, then the network from the BAM layer on.
+- ``literal-skip``: F_rec = F * (F + F * M) fed straight to conv2.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.models import NatureCNN, policy_logits
 
-VARIANTS = ("mask", "mask-skip", "literal")
+VARIANTS = ("mask", "mask-skip", "literal", "literal-skip")
 
 
 def recovered_activations(extractor: NatureCNN, obs: torch.Tensor, variant: str = "mask") -> torch.Tensor:
@@ -24,16 +29,17 @@ def recovered_activations(extractor: NatureCNN, obs: torch.Tensor, variant: str 
         raise ValueError(f"unknown recovery variant {variant!r}; valid: {', '.join(VARIANTS)}")
     if extractor.bam is None:
         raise ValueError("recovery needs a BAM-CNN; this feature extractor has no BAM layer")
-    parts = extractor.intermediates(obs)
-    if variant == "literal":
-        return parts.F * parts.bam_out
-    return parts.F * parts.M
+    f = extractor.conv1_activations(obs)  # F; not ``intermediates``, which also runs the rest of the network
+    m = extractor.bam.attention(f)
+    if variant.startswith("literal"):
+        return f * (f + f * m)  # F times BAM's output
+    return f * m
 
 
 def recover_features(extractor: NatureCNN, obs: torch.Tensor, variant: str = "mask") -> torch.Tensor:
     """The 512 features psi[l:N](F_rec) of the recovered activations."""
     f_rec = recovered_activations(extractor, obs, variant)
-    return extractor.after_bam(f_rec) if variant == "mask-skip" else extractor.after_conv1(f_rec)
+    return extractor.after_bam(f_rec) if variant.endswith("-skip") else extractor.after_conv1(f_rec)
 
 
 def recover(policy: ActorCriticPolicy, obs: torch.Tensor, variant: str = "mask") -> torch.Tensor:

@@ -86,3 +86,23 @@ def provenance_note(checkpoints: dict[str, str]) -> str:
     ck = "; ".join(f"`{k}` sha256 `{v}`" for k, v in sorted(checkpoints.items())) or "no checkpoint"
     return (f"**Computed from:** {ck}. Commit `{p['git_commit'][:12]}`, {p['date']}, {p['cpu']}, float32. "
             "Results with full provenance in `data/results/`.")
+
+
+def page_table(df: pd.DataFrame, columns: list[str]) -> str:
+    """Markdown of a page's table: the rows computed (``status`` "ours") in ``columns``, whole numbers shown
+    as such, then the rows not computed or not trained yet, with the command that fills them in."""
+    has = "status" in df
+    ours = df[df.status == "ours"] if has else df.iloc[0:0]
+    ours = ours[[c for c in columns if c in ours]].copy()
+    for c in ours.columns:  # counts that pandas made float (NaN rows elsewhere) print as whole numbers
+        if ours[c].dtype.kind == "f" and ours[c].notna().all() and (ours[c] % 1 == 0).all() and c in INTEGER_COLUMNS:
+            ours[c] = ours[c].astype(int)
+    text = ours.to_markdown(index=False, floatfmt=".2f") if len(ours) else "Nothing computed yet."
+    todo = df[df.status != "ours"] if has else df.iloc[0:0]
+    if len(todo):
+        cols = [c for c in ("game", "regime", "status", "command") if c in todo]
+        text += "\n\nNot yet:\n\n" + todo[cols].drop_duplicates().to_markdown(index=False)
+    return text
+
+
+INTEGER_COLUMNS = {"steps", "restarts", "n_states", "n", "n_games", "bin", "truncated", "batch"}

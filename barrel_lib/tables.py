@@ -144,39 +144,72 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
     return torch.as_tensor(states), games
 
 
-def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BATCH) -> Decisions:
-    """The clean / attacked / recovered decisions on many states, in batches (progress on stderr)."""
+def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
+                  batch: int = BATCH) -> dict[str, Any]:
+    """``decide`` on many states in batches (progress on stderr): per state the clean, attacked and recovered
+    action, the clean top-2, the action of every extra recovery reading, the attention map's polarization
+    (BAM policies, when recovering) and the perturbation's L-inf and L2 norms (when attacked)."""
     from tqdm.std import tqdm
 
+    out: dict[str, list] = {}
     starts = tqdm(range(0, len(states), batch), desc=f"{setting.slug}: batches of {batch} states", leave=False)
-    return Decisions.concat([decide(policy, states[i:i + batch], setting).decisions() for i in starts])
+    for i in starts:
+        o = decide(policy, states[i:i + batch], setting, readings)
+        d = o.decisions()
+        part = {"clean": d.clean, "attacked": d.attacked, "recovered": d.recovered, "clean_top2": d.clean_top2,
+                **{f"recovered_by/{r}": o.recovered_by[r].argmax(1).numpy() for r in readings}}
+        if o.polarization is not None:
+            part["polarization"] = o.polarization.numpy()
+        if o.adversarial is not None:
+            delta = (o.adversarial - states[i:i + batch].float() / 255.0).flatten(1)
+            part["linf"], part["l2"] = delta.abs().amax(1).numpy(), delta.norm(dim=1).numpy()
+        for k, v in part.items():
+            out.setdefault(k, []).append(v)
+    return {k: np.concatenate(v).tolist() for k, v in out.items()}
+
+
+def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BATCH) -> Decisions:
+    """The clean / attacked / recovered decisions on many states, in batches."""
+    return cell_decisions(decide_states(policy, states, setting, batch=batch))
+
+
+def state_cell(game: str, regime: str, setting: Setting, episodes: int = 10, max_states: int | None = 2000,
+               states=None, readings: tuple[str, ...] = (), results_dir: Path = RESULTS_DIR,
+               cached_only: bool = False) -> dict[str, Any] | None:
+    """Per state of an agent's own clean play: everything ``decide_states`` reports in ``setting`` (cached),
+    and the game each state belongs to. Table 3 and every state-level chapter beyond the paper use it.
+
+    ``states`` (from ``defense_states``) may be passed to share one collection among settings; it is a
+    callable returning them, called only if the cell must be computed.
+    """
+    key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "episodes": episodes,
+           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
+    if readings:
+        key["readings"] = list(readings)
+    path = Path(results_dir) / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
+    if max_states != 2000:  # Table 3's cells keep their names; other state counts live beside them
+        path = path.with_name(f"{path.stem}-n{max_states}.json")
+
+    def compute() -> dict[str, Any]:
+        obs, games = states() if states is not None else defense_states(game, episodes, max_states, regime)
+        policy, _ = load_model(game, regime)
+        return {**decide_states(policy, obs, setting, readings), "game": games.tolist()}
+
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only)
 
 
 def defense_cell(game: str, eps: float, variant: str = "mask", episodes: int = 10, max_states: int | None = 2000,
                  pgd_steps: int = PGD_STEPS, regime: str = "bam_adv", states=None,
                  results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> dict[str, Any] | None:
-    """Per state: clean, attacked and recovered action, clean top-2 and game, at one epsilon (cached).
-
-    ``states`` (from ``defense_states``) may be passed to share one collection among epsilons; it is a
-    callable returning them, called only if the cell must be computed.
-    """
-    setting = Setting(eps, variant, pgd_steps)
-    key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "episodes": episodes,
-           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
-    path = Path(results_dir) / "cells" / "defense" / game / f"{regime}-{setting.slug}.json"
-
-    def compute() -> dict[str, Any]:
-        obs, games = states() if states is not None else defense_states(game, episodes, max_states, regime)
-        policy, _ = load_model(game, regime)
-        d = decisions_on(policy, obs, setting)
-        return {"clean": d.clean.tolist(), "attacked": d.attacked.tolist(), "recovered": d.recovered.tolist(),
-                "clean_top2": d.clean_top2.tolist(), "game": games.tolist()}
-
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only)
+    """Table 3's cell: per state, clean, attacked and recovered action, clean top-2 and game, at one epsilon."""
+    return state_cell(game, regime, Setting(eps, variant, pgd_steps), episodes, max_states, states,
+                      results_dir=results_dir, cached_only=cached_only)
 
 
-def cell_decisions(cell: dict[str, Any]) -> Decisions:
-    return Decisions(*(np.asarray(cell[k]) for k in ("clean", "attacked", "recovered", "clean_top2")))
+def cell_decisions(cell: dict[str, Any], reading: str | None = None) -> Decisions:
+    """The decisions of a state cell; ``reading``: those of one of its extra recovery readings."""
+    recovered = cell[f"recovered_by/{reading}"] if reading else cell["recovered"]
+    return Decisions(*(np.asarray(x) for x in (cell["clean"], cell["attacked"], recovered, cell["clean_top2"])))
 
 
 def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes: int = 10,
@@ -251,7 +284,8 @@ def check_parameters(**params: Any) -> None:
     """Validate a notebook's parameters before anything runs, with a message that says what to do.
 
     Knows ``game``/``games``, ``eps`` (a number or a list), ``variant``, ``actions``, ``episodes``,
-    ``max_states``, ``n_states``, ``max_steps``, ``attacked_max_steps``, ``pgd_steps``. A shipped
+    ``max_states``, ``n_states``, ``max_steps``, ``attacked_max_steps``, ``pgd_steps``, and the lists
+    ``regimes``, ``attacks``, ``readings``, ``steps``, ``restarts``, ``batches``. A shipped
     checkpoint that the page needs is verified (sha256 against its sidecar); an agent that is not
     trained yet is no error: its rows say so.
     """
@@ -276,6 +310,16 @@ def check_parameters(**params: Any) -> None:
         v = params.get(name)
         if v is not None and (not isinstance(v, int) or v < 1):
             raise ValueError(f"{name} must be a whole number of at least 1, got {v!r}")
+    from barrel_lib.attacks import ATTACKS
+
+    for name, valid in (("regimes", REGIMES), ("attacks", ATTACKS), ("readings", VARIANTS)):
+        for v in params.get(name) or []:
+            if v not in valid:
+                raise ValueError(f"unknown {name[:-1]} {v!r} in {name}; valid: {', '.join(valid)}")
+    for name in ("steps", "restarts", "batches"):
+        for v in params.get(name) or []:
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"every entry of {name} must be a whole number of at least 1, got {v!r}")
     for g in games:
         for regime in REGIMES:
             path = checkpoint_path(g, regime)
@@ -292,6 +336,12 @@ QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes
     "summary_table": {"episodes": 2, "max_steps": 50, "pgd_steps": 2},
     "qualitative": {"n_states": 2},
     "attention": {"episodes": 1, "max_states": 16},
+    "attack_sweep": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.01, 0.1]},
+    "attack_strength": {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]},
+    "adaptive_attack": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100,
+                        "attacked_max_steps": 30},
+    "recovery_ablation": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100},
+    "inference_cost": {"repeats": 2},
 }
 
 

@@ -12,6 +12,15 @@ parts:
       - file: pages/qualitative
       - file: pages/attention
       - file: pages/architecture
+  - caption: Beyond the paper
+    chapters:
+      - file: pages/beyond_adaptive
+      - file: pages/beyond_sweep_MsPacman
+      - file: pages/beyond_sweep_Breakout
+      - file: pages/beyond_sweep_SpaceInvaders
+      - file: pages/beyond_strength
+      - file: pages/beyond_ablation
+      - file: pages/beyond_inference
   - caption: How we got there
     chapters:
       - file: readings

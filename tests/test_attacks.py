@@ -1,7 +1,9 @@
 import pytest
 import torch
 
-from barrel_lib.attacks import check_epsilon, pgd
+import math
+
+from barrel_lib.attacks import ATTACKS, attack, check_epsilon, pgd
 from barrel_lib.models import obs_logits
 
 
@@ -44,3 +46,51 @@ def test_freezing_the_network_gives_the_same_examples_and_leaves_no_gradients(na
     fast = pgd(fn, x, 0.05, steps=5, network=nature_policy).adversarial
     torch.testing.assert_close(fast, plain)
     assert all(p.requires_grad and p.grad is None for p in nature_policy.parameters())
+
+
+@pytest.mark.parametrize("kind", ATTACKS)
+def test_every_attack_stays_in_its_budget_and_reports_success_honestly(nature_policy, kind):
+    torch.manual_seed(0)
+    x = torch.rand(8, 4, 84, 84)
+    fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
+    result = attack(kind, fn, x, 0.05, steps=5, network=nature_policy)
+    norms = result.norms(x)
+    if kind == "l2_pgd":  # radius eps * sqrt(d): the norm of moving every value by eps
+        assert norms["l2"].max() <= 0.05 * math.sqrt(x[0].numel()) * (1 + 1e-4)
+    else:
+        assert norms["linf"].max() <= 0.05 + 1e-6
+    assert result.adversarial.min() >= 0.0 and result.adversarial.max() <= 1.0
+    with torch.no_grad():
+        changed = fn(result.adversarial).argmax(1) != fn(x).argmax(1)
+    assert torch.equal(changed, result.success)
+
+
+def test_noise_is_weaker_than_pgd_and_fgsm_moves_every_value_by_epsilon(nature_policy):
+    torch.manual_seed(0)
+    x = torch.rand(32, 4, 84, 84) * 0.5 + 0.25  # away from the bounds, so no value is clipped
+    fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
+    noise = attack("noise", fn, x, 0.05).success.float().mean()
+    strong = attack("linf_pgd", fn, x, 0.05, steps=10).success.float().mean()
+    assert strong > noise
+    fgsm = attack("fgsm", fn, x, 0.05).adversarial
+    torch.testing.assert_close((fgsm - x).abs(), torch.full_like(x, 0.05), atol=1e-5, rtol=0)
+
+
+def test_restarts_only_add_successes(nature_policy):
+    x = torch.rand(16, 4, 84, 84)
+    fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
+    torch.manual_seed(3)
+    one = attack("linf_pgd", fn, x, 0.003, steps=2)
+    torch.manual_seed(3)
+    three = attack("linf_pgd", fn, x, 0.003, steps=2, restarts=3)
+    assert bool((three.success >= one.success).all())  # the first run is the same; later runs only add
+    with torch.no_grad():
+        assert torch.equal(fn(three.adversarial).argmax(1) != fn(x).argmax(1), three.success)
+
+
+@pytest.mark.parametrize("bad,match", [(dict(kind="cw"), "unknown attack"), (dict(restarts=0), "restarts")])
+def test_bad_attack_arguments_are_refused(nature_policy, bad, match):
+    args = dict(kind="linf_pgd", restarts=1) | bad
+    with pytest.raises(ValueError, match=match):
+        attack(args["kind"], lambda o: obs_logits(nature_policy, o), torch.rand(1, 4, 84, 84), 0.1,
+               restarts=args["restarts"])

@@ -34,12 +34,16 @@ def test_recovery_without_attack_acts_on_the_clean_state(bam_policy, obs):
     out = decide(bam_policy, obs, Setting(recovery="mask-skip"))
     with torch.no_grad():
         assert torch.allclose(out.acted, recover(bam_policy, obs.float() / 255, "mask-skip"))
-    with pytest.raises(ValueError, match="attacked and recovered"):
-        out.decisions()
+    d = out.decisions()  # nothing attacked: the attacked action is the clean one, recovery acts on it
+    assert (d.attacked == d.clean).all()
+    assert (d.recovered == out.recovered.argmax(1).numpy()).all()
 
 
 @pytest.mark.parametrize("bad,match", [(dict(epsilon=2.0), "outside"), (dict(recovery="soft"), "unknown recovery"),
-                                       (dict(epsilon=0.1, pgd_steps=0), "pgd_steps")])
+                                       (dict(epsilon=0.1, pgd_steps=0), "pgd_steps"),
+                                       (dict(epsilon=0.1, attack="cw"), "unknown attack"),
+                                       (dict(epsilon=0.1, restarts=0), "restarts"),
+                                       (dict(epsilon=0.1, adaptive=True), "adaptive")])
 def test_bad_settings_are_refused(bad, match):
     with pytest.raises(ValueError, match=match):
         Setting(**bad)
@@ -48,3 +52,36 @@ def test_bad_settings_are_refused(bad, match):
 def test_slugs_name_the_setting():
     assert Setting().slug == "clean" and Setting(0.05).slug == "pgd0.05"
     assert Setting(0.1, "mask").slug == "pgd0.1-mask" and Setting(0.1, pgd_steps=10).slug == "pgd0.1-s10"
+    assert Setting(0.1, attack="fgsm", pgd_steps=10).slug == "fgsm0.1"
+    assert Setting(0.1, "mask", restarts=3, adaptive=True).slug == "pgd0.1-mask-r3-adaptive"
+    assert Setting(0.05, attack="l2_pgd").slug == "l2pgd0.05" and Setting(0.05, attack="noise").slug == "noise0.05"
+
+
+def test_without_recovery_the_recovered_action_is_the_attacked_one(nature_policy, obs):
+    out = decide(nature_policy, obs, Setting(0.05, pgd_steps=2))
+    d = out.decisions()
+    assert (d.recovered == d.attacked).all() and out.polarization is None
+
+
+def test_all_readings_share_one_attack_and_report_polarization(bam_policy, obs):
+    from barrel_lib.recovery import VARIANTS
+
+    out = decide(bam_policy, obs, Setting(0.05, "mask", pgd_steps=2), readings=VARIANTS)
+    assert set(out.recovered_by) == set(VARIANTS)
+    with torch.no_grad():
+        for r in VARIANTS:
+            torch.testing.assert_close(out.recovered_by[r], recover(bam_policy, out.adversarial, r))
+    assert torch.equal(out.recovered, out.recovered_by["mask"])
+    assert out.polarization.shape == (6,) and bool(((out.polarization >= 0) & (out.polarization <= 1)).all())
+
+
+def test_adaptive_attack_aims_at_the_recovered_policy(bam_policy, obs):
+    torch.manual_seed(0)
+    x = obs.float() / 255
+    plain = decide(bam_policy, obs, Setting(0.1, "mask", pgd_steps=10))
+    torch.manual_seed(0)
+    adaptive = decide(bam_policy, obs, Setting(0.1, "mask", pgd_steps=10, adaptive=True))
+    assert (adaptive.adversarial - x).abs().max() <= 0.1 + 1e-6
+    clean = plain.clean.argmax(1)
+    # the adaptive attack fools the recovered policy at least as often as the attack on the plain policy does
+    assert (adaptive.recovered.argmax(1) != clean).sum() >= (plain.recovered.argmax(1) != clean).sum()

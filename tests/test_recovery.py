@@ -27,6 +27,8 @@ def test_variants_by_hand(bam_policy):
     # mask-skip: F*M straight to conv2
     torch.testing.assert_close(recover_features(fe, x, "mask-skip"), fe.after_bam(f * m))
     torch.testing.assert_close(recover_features(fe, x, "literal"), fe.after_bam(f * (f + f * m) * (1 + m)))
+    # literal-skip: F times BAM's output straight to conv2
+    torch.testing.assert_close(recover_features(fe, x, "literal-skip"), fe.after_bam(f * (f + f * m)))
 
 
 def test_full_attention_mask_skip_is_identity_of_plain_conv_stack(bam_policy):
@@ -47,5 +49,5 @@ def test_recover_refuses_nature_cnn_and_unknown_variant(nature_policy, bam_polic
     x = torch.rand(1, 4, 84, 84)
     with pytest.raises(ValueError, match="BAM"):
         recover(nature_policy, x)
-    with pytest.raises(ValueError, match="mask, mask-skip, literal"):
+    with pytest.raises(ValueError, match="mask, mask-skip, literal, literal-skip"):
         recover(bam_policy, x, "prune")

@@ -1,0 +1,410 @@
+"""The chapters beyond the paper, computed on the same cells as the replication pages.
+
+Every number here comes from ``tables.state_cell`` (states of an agent's own clean play, decided by
+``decide`` in one ``Setting``) or ``tables.reward_cell`` (whole games), cached under the checkpoint's
+sha256 and the parameters: there is no second attack-and-recover loop.
+
+- ``sweep_table``: attack success and the clean action kept, with and without recovery, over epsilon
+  from 1/255 to 0.5, for every regime and attack kind (L-inf PGD, FGSM, L2 PGD, uniform noise).
+- ``strength_table``: has the attack converged? Success against PGD steps and random restarts.
+- ``adaptive_table`` / ``adaptive_scores``: PGD through Algorithm 1, aimed at the recovered policy.
+- ``ablation_table`` / ``ablation_scores`` / ``polarization_bins``: what decides the recovery result.
+- ``inference_cost``: forward time of Nature-CNN, BAM-CNN and BAM-CNN + recovery, as ratios in one run.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+import torch
+
+from barrel_lib import paper
+from barrel_lib.attacks import ATTACKS
+from barrel_lib.checkpoints import REGIMES
+from barrel_lib.decide import PGD_STEPS, Setting
+from barrel_lib.envs import MAX_EPISODE_STEPS
+from barrel_lib.metrics import METRICS, Decisions, defense_metrics
+from barrel_lib.recovery import VARIANTS
+from barrel_lib.results import RESULTS_DIR
+from barrel_lib.tables import (ATTACKED_MAX_STEPS, NOT_COMPUTED, cell_decisions, defense_states, missing_row,
+                               reward_cell, score_row, shipped, state_cell)
+from barrel_lib.uncertainty import rate_ci
+
+SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+ROBUST_RL_EPS = (1 / 255, 3 / 255)  # the budgets robust-RL work on Atari uses (SA-DQN, RADIAL-RL)
+OBS_VALUES = 4 * 84 * 84  # d, the number of values in one observation (L2 PGD's radius is eps * sqrt(d))
+
+
+def is_bam(regime: str) -> bool:
+    return REGIMES[regime][0] == "bam"
+
+
+def state_source(game: str, regime: str, episodes: int, max_states: int) -> Callable[[], Any]:
+    """A callable collecting an agent's states once, shared by all the cells of a table."""
+    memo: dict[str, Any] = {}
+
+    def states():
+        if "s" not in memo:
+            memo["s"] = defense_states(game, episodes, max_states, regime)
+        return memo["s"]
+
+    return states
+
+
+def rates(d: Decisions, games: np.ndarray) -> dict[str, float]:
+    """Each defense metric over all states with its 95% interval over games (``<name>_low``/``_high``)."""
+    out = {k: v for k, v in defense_metrics(d).items() if not k.endswith("_of_successful")}
+    for name, fn in METRICS.items():
+        out[f"{name}_low"], out[f"{name}_high"] = rate_ci(fn(d), games)
+    out["n_games"] = len(np.unique(games))
+    return out
+
+
+def kept_clean(d: Decisions) -> np.ndarray:
+    """Per state: the action the agent acts on is the clean one (Reversed-TOP-1; without recovery 100 - success)."""
+    return d.recovered == d.clean
+
+
+# ---------------------------------------------------------------- epsilon sweep and attack kinds
+def sweep_table(game: str, regimes=tuple(REGIMES), eps=SWEEP_EPS, attacks=ATTACKS, variant: str = "mask",
+                episodes: int = 10, max_states: int = 500, pgd_steps: int = PGD_STEPS,
+                results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+    """Per regime, attack and epsilon: % successful attacks and % of states that keep the clean action
+    without and (BAM regimes) with recovery, each with its interval over games, on the regime's own states."""
+    rows = []
+    for regime in regimes:
+        if not shipped(game, regime):
+            rows.append({"game": game, **missing_row(game, regime)})
+            continue
+        states = state_source(game, regime, episodes, max_states)
+        for kind in attacks:
+            for e in eps:
+                setting = Setting(e, variant if is_bam(regime) else None, pgd_steps, attack=kind)
+                base = {"game": game, "regime": regime, "attack": kind, "eps": e}
+                cell = state_cell(game, regime, setting, episodes, max_states, states, results_dir=results_dir,
+                                  cached_only=cached_only)
+                if cell is None:
+                    rows.append({**base, **NOT_COMPUTED})
+                    continue
+                d, games = cell_decisions(cell), np.asarray(cell["game"])
+                lo, hi = rate_ci(METRICS["successful_attacks"](d), games)
+                row = {**base, "status": "ours", "successful_attacks": 100 * float(np.mean(d.attacked != d.clean)),
+                       "success_low": lo, "success_high": hi, "n_states": len(d.clean)}
+                if is_bam(regime):
+                    lo, hi = rate_ci(kept_clean(d), games)
+                    row.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
+                if "l2" in cell:  # how much of the box the perturbation fills, in units of eps * sqrt(d)
+                    row["l2_of_box"] = float(np.mean(cell["l2"]) / (e * np.sqrt(OBS_VALUES)))
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def sweep_figure(df: pd.DataFrame):
+    """Attack success over epsilon (log axis), one panel per attack kind; dashed: with recovery (the share
+    of states whose recovered action is not the clean one). The paper's four epsilons are grey, the
+    robust-RL budgets 1/255 and 3/255 red."""
+    import matplotlib.pyplot as plt
+
+    ours = df[df.get("status", pd.Series(dtype=str)) == "ours"] if "status" in df else df.iloc[0:0]
+    kinds = [k for k in ATTACKS if k in set(ours.get("attack", []))] or ["linf_pgd"]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.4), sharey=True, squeeze=False)
+    for ax, kind in zip(axes[0], kinds):
+        for e in paper.EPSILONS:
+            ax.axvline(e, color="0.85", lw=1)
+        for e in ROBUST_RL_EPS:
+            ax.axvline(e, color="tab:red", lw=0.8, ls=":")
+        for regime, g in ours[ours.attack == kind].groupby("regime", sort=False):
+            g = g.sort_values("eps")
+            line, = ax.plot(g.eps, g.successful_attacks, marker="o", ms=3, label=paper.REGIME_LABELS.get(regime, regime))
+            ax.fill_between(g.eps, g.success_low, g.success_high, color=line.get_color(), alpha=0.15)
+            if "kept_recovered" in g and g.kept_recovered.notna().any():
+                ax.plot(g.eps, 100 - g.kept_recovered, ls="--", color=line.get_color(),
+                        label=f"{paper.REGIME_LABELS.get(regime, regime)} + recovery")
+        ax.set_xscale("log")
+        ax.set_title(kind)
+        ax.set_xlabel("epsilon (observations in [0, 1])")
+        ax.set_ylim(-2, 102)
+    axes[0][0].set_ylabel("% states whose action the attack changed")
+    axes[0][-1].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+# ---------------------------------------------------------------- attack strength
+STRENGTH_GRID = ((10, 1), (40, 1), (100, 1), (40, 3))  # (PGD steps, restarts)
+
+
+def strength_grid(steps, restarts) -> list[tuple[int, int]]:
+    """Every step count with one run, and the middle step count with each number of restarts."""
+    steps = sorted(steps)
+    return [(s, 1) for s in steps] + [(steps[len(steps) // 2], r) for r in sorted(restarts) if r > 1]
+
+
+def strength_table(game: str, regime: str = "bam_adv", eps=(0.1, 0.5), grid=STRENGTH_GRID,
+                   variant: str = "mask", episodes: int = 10, max_states: int = 500,
+                   results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+    """% successful L-inf PGD attacks per epsilon for each (steps, restarts) of ``grid``."""
+    if not shipped(game, regime):
+        return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
+    states = state_source(game, regime, episodes, max_states)
+    rows = []
+    for e in eps:
+        for n, r in grid:
+            setting = Setting(e, variant if is_bam(regime) else None, n, restarts=r)
+            base = {"game": game, "regime": regime, "eps": e, "steps": n, "restarts": r}
+            cell = state_cell(game, regime, setting, episodes, max_states, states, results_dir=results_dir,
+                              cached_only=cached_only)
+            if cell is None:
+                rows.append({**base, **NOT_COMPUTED})
+                continue
+            d, games = cell_decisions(cell), np.asarray(cell["game"])
+            lo, hi = rate_ci(d.attacked != d.clean, games)
+            rows.append({**base, "status": "ours", "successful_attacks": 100 * float(np.mean(d.attacked != d.clean)),
+                         "success_low": lo, "success_high": hi, "n_states": len(d.clean)})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- adaptive attack
+ADAPTIVE_LABELS = {False: "paper's attack (on the plain policy)", True: "adaptive (PGD through Algorithm 1)"}
+
+
+def adaptive_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes: int = 10, max_states: int = 1000,
+                   pgd_steps: int = PGD_STEPS, results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+    """Per epsilon, the paper's attack against the adaptive one on the same states of BAM-CNN-Adv.: how
+    often each changes the plain policy's action and how often the recovered action is still the clean one."""
+    if not shipped(game, "bam_adv"):
+        return pd.DataFrame([{"game": game, **missing_row(game, "bam_adv")}])
+    states = state_source(game, "bam_adv", episodes, max_states)
+    rows = []
+    for e in eps:
+        for adaptive in (False, True):
+            base = {"game": game, "eps": e, "attack": ADAPTIVE_LABELS[adaptive]}
+            cell = state_cell(game, "bam_adv", Setting(e, variant, pgd_steps, adaptive=adaptive), episodes, max_states,
+                              states, results_dir=results_dir, cached_only=cached_only)
+            if cell is None:
+                rows.append({**base, **NOT_COMPUTED})
+                continue
+            d, games = cell_decisions(cell), np.asarray(cell["game"])
+            r = rates(d, games)
+            rows.append({**base, "status": "ours", "plain_fooled": r["successful_attacks"],
+                         "plain_fooled_low": r["successful_attacks_low"], "plain_fooled_high": r["successful_attacks_high"],
+                         "recovered_fooled": 100 - r["reversed_top1"], "recovered_fooled_low": 100 - r["reversed_top1_high"],
+                         "recovered_fooled_high": 100 - r["reversed_top1_low"], "n_states": int(r["n_states"])})
+    return pd.DataFrame(rows)
+
+
+def adaptive_scores(game: str, eps: float = paper.TABLE2_EPSILON, variant: str = "mask", episodes: int = 10,
+                    actions: str = "sampled", max_steps: int = MAX_EPISODE_STEPS,
+                    attacked_max_steps: int = ATTACKED_MAX_STEPS, pgd_steps: int = PGD_STEPS,
+                    results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+    """Game scores of BAM-CNN-Adv.: clean, attacked, attacked + recovery (Table 1's cell), and under the
+    adaptive attack with recovery, each over ``episodes`` games."""
+    if not shipped(game, "bam_adv"):
+        return pd.DataFrame([{"game": game, **missing_row(game, "bam_adv")}])
+    settings = {"clean": Setting(), f"attacked (eps {eps:g})": Setting(eps, pgd_steps=pgd_steps),
+                "attacked + recovery (Table 1)": Setting(eps, variant, pgd_steps),
+                "adaptive attack + recovery": Setting(eps, variant, pgd_steps, adaptive=True)}
+    rows = []
+    for label, setting in settings.items():
+        cap = attacked_max_steps if setting.epsilon is not None else max_steps
+        cell = reward_cell(game, "bam_adv", setting, actions, episodes, cap, results_dir, cached_only)
+        base = {"game": game, "setting": label, "actions": actions}
+        rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- why recovery works or does not
+def ablation_table(game: str, regimes=("bam_adv", "bam"), eps=paper.EPSILONS, readings=VARIANTS, episodes: int = 10,
+                   max_states: int = 1000, pgd_steps: int = PGD_STEPS, results_dir: Path = RESULTS_DIR,
+                   cached_only: bool = False) -> pd.DataFrame:
+    """Every reading of Algorithm 1 on the same attacked states (one attack per epsilon shared by all
+    readings), and on the clean states (``eps`` None: what recovery costs when nothing is attacked)."""
+    rows = []
+    for regime in regimes:
+        if not shipped(game, regime):
+            rows.append({"game": game, **missing_row(game, regime)})
+            continue
+        states = state_source(game, regime, episodes, max_states)
+        for e in (None, *eps):
+            cell = state_cell(game, regime, Setting(e, readings[0], pgd_steps), episodes, max_states, states,
+                              readings=tuple(readings), results_dir=results_dir, cached_only=cached_only)
+            for reading in readings:
+                base = {"game": game, "regime": regime, "eps": np.nan if e is None else e, "reading": reading}
+                if cell is None:
+                    rows.append({**base, **NOT_COMPUTED})
+                    continue
+                d, games = cell_decisions(cell, reading), np.asarray(cell["game"])
+                rows.append({**base, **rates(d, games), "status": "ours"})
+    return pd.DataFrame(rows)
+
+
+def ablation_scores(game: str, regime: str = "bam_adv", readings=VARIANTS, episodes: int = 10,
+                    actions: str = "sampled", max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
+                    cached_only: bool = False) -> pd.DataFrame:
+    """Clean game scores with recovery applied at every step, per reading, beside the plain policy's."""
+    if not shipped(game, regime):
+        return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
+    rows = []
+    for reading in (None, *readings):
+        cell = reward_cell(game, regime, Setting(recovery=reading), actions, episodes, max_steps, results_dir, cached_only)
+        base = {"game": game, "regime": regime, "reading": reading or "none (plain policy)", "actions": actions}
+        rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
+    return pd.DataFrame(rows)
+
+
+def polarization_bins(game: str, eps: float = 0.1, regime: str = "bam_adv", reading: str = "mask", bins: int = 5,
+                      readings=VARIANTS, episodes: int = 10, max_states: int = 1000, pgd_steps: int = PGD_STEPS,
+                      results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+    """Attacked states in ``bins`` quantile bins of their attention map's polarization: per bin, the share of
+    successful attacks and of successfully attacked states whose clean action recovery restores."""
+    if not shipped(game, regime):
+        return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
+    cell = state_cell(game, regime, Setting(eps, readings[0], pgd_steps), episodes, max_states,
+                      state_source(game, regime, episodes, max_states), readings=tuple(readings),
+                      results_dir=results_dir, cached_only=cached_only)
+    if cell is None:
+        return pd.DataFrame([{"game": game, "regime": regime, **NOT_COMPUTED}])
+    d, pol = cell_decisions(cell, reading), np.asarray(cell["polarization"])
+    edges = np.unique(np.quantile(pol, np.linspace(0, 1, bins + 1)))
+    which = np.clip(np.searchsorted(edges, pol, side="right") - 1, 0, len(edges) - 2)
+    hit = d.attacked != d.clean
+    rows = []
+    for b in range(len(edges) - 1):
+        sel = which == b
+        rows.append({"game": game, "regime": regime, "eps": eps, "reading": reading, "bin": b + 1,
+                     "polarization_from": edges[b], "polarization_to": edges[b + 1], "n_states": int(sel.sum()),
+                     "successful_attacks": 100 * float(hit[sel].mean()) if sel.any() else np.nan,
+                     "reversed_top1_of_successful": 100 * float((d.recovered == d.clean)[sel & hit].mean())
+                     if (sel & hit).any() else np.nan, "status": "ours"})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- inference cost
+def inference_cost(batches=(1, 64), repeats: int = 30, n_actions: int = 9, readings=VARIANTS,
+                   seed: int = 0) -> pd.DataFrame:
+    """Forward time per batch of Nature-CNN, BAM-CNN and BAM-CNN + recovery (each reading), float32 on this
+    CPU, measured interleaved in one run (every repeat times each model once, in turn), as ms and as a ratio
+    to Nature-CNN. Random weights: the cost of a forward pass does not depend on them."""
+    from barrel_lib.models import build_policy, obs_logits
+    from barrel_lib.recovery import recover
+
+    torch.manual_seed(seed)
+    nature, bam = build_policy("nature", n_actions).eval(), build_policy("bam", n_actions).eval()
+    models: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+        "Nature-CNN": lambda x: obs_logits(nature, x), "BAM-CNN": lambda x: obs_logits(bam, x),
+        **{f"BAM-CNN + recovery ({r})": (lambda x, r=r: recover(bam, x, r)) for r in readings}}
+    rows = []
+    for n in batches:
+        x = torch.rand(n, 4, 84, 84)
+        times: dict[str, list[float]] = {k: [] for k in models}
+        with torch.no_grad():
+            for fn in models.values():  # warm-up
+                fn(x)
+            for _ in range(repeats):
+                for name, fn in models.items():
+                    t = time.perf_counter()
+                    fn(x)
+                    times[name].append(time.perf_counter() - t)
+        base, bam_t = float(np.median(times["Nature-CNN"])), float(np.median(times["BAM-CNN"]))
+        for name, ts in times.items():
+            rows.append({"batch": n, "model": name, "ms_median": 1000 * float(np.median(ts)),
+                         "ms_p90": 1000 * float(np.quantile(ts, 0.9)), "ratio_to_nature": float(np.median(ts)) / base,
+                         "ratio_to_bam": float(np.median(ts)) / bam_t})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- findings, computed from the tables
+def _ci(v: float, lo: float, hi: float) -> str:
+    return f"{v:.1f}% [{lo:.1f}, {hi:.1f}]"
+
+
+def _ours(df: pd.DataFrame) -> pd.DataFrame:
+    return df[df["status"] == "ours"] if "status" in df else df.iloc[0:0]
+
+
+def sweep_findings(df: pd.DataFrame) -> list[str]:
+    """Per regime: the smallest epsilon at which L-inf PGD changes at least half the actions; noise against
+    PGD at the paper's epsilons; how much recovery keeps."""
+    ours, out = _ours(df), []
+    if ours.empty:
+        return ["No shipped agent of this game yet: the sweep fills in when one ships."]
+    for regime, g in ours[ours.attack == "linf_pgd"].groupby("regime", sort=False):
+        half = g[g.successful_attacks >= 50].eps
+        label = paper.REGIME_LABELS[regime]
+        out.append(f"- **{label}**: L-inf PGD-40 changes half the actions or more from eps = {half.min():.4g} on"
+                   if len(half) else f"- **{label}**: L-inf PGD-40 changes fewer than half the actions at every epsilon")
+        at = g.set_index("eps")
+        small = [e for e in ROBUST_RL_EPS if e in at.index]
+        if small:
+            out[-1] += "; at the robust-RL budgets " + ", ".join(
+                f"{e * 255:.0f}/255: {_ci(at.loc[e, 'successful_attacks'], at.loc[e, 'success_low'], at.loc[e, 'success_high'])}"
+                for e in small)
+        noise = ours[(ours.regime == regime) & (ours.attack == "noise")].set_index("eps")
+        if 0.05 in noise.index and 0.05 in at.index:
+            out[-1] += (f". Uniform noise of the same size (eps 0.05) changes {noise.loc[0.05, 'successful_attacks']:.1f}% "
+                        f"against PGD's {at.loc[0.05, 'successful_attacks']:.1f}%")
+        if "kept_recovered" in at and at["kept_recovered"].notna().any() and 0.05 in at.index:
+            out[-1] += (f". With recovery the clean action is kept on {at.loc[0.05, 'kept_recovered']:.1f}% of states at "
+                        f"eps 0.05 (without: {100 - at.loc[0.05, 'successful_attacks']:.1f}%)")
+        out[-1] += "."
+    return out
+
+
+def strength_findings(df: pd.DataFrame) -> list[str]:
+    """Whether more steps or restarts still add successes (an unconverged attack), per agent and epsilon."""
+    ours, out = _ours(df), []
+    for (game, regime, e), g in ours.groupby(["game", "regime", "eps"], sort=False):
+        one = g[g.restarts == 1].set_index("steps").successful_attacks
+        best = g.successful_attacks.max()
+        ref = one.get(PGD_STEPS, one.iloc[len(one) // 2])
+        gain = best - ref
+        out.append(f"- {game} {paper.REGIME_LABELS[regime]}, eps {e:g}: PGD-{PGD_STEPS} succeeds on {ref:.1f}%; the strongest "
+                   f"attack in the grid on {best:.1f}% ({'converged: ' if gain < 1 else ''}{gain:+.1f} points).")
+    for (game, regime), g in ours[ours.restarts == 1].groupby(["game", "regime"], sort=False):
+        at = g[g.steps == PGD_STEPS].set_index("eps").successful_attacks
+        if len(at) > 1 and at.is_monotonic_increasing is False:
+            out.append(f"- {game} {paper.REGIME_LABELS[regime]}: success falls as epsilon grows, as in the paper's Breakout column.")
+    return out or ["No shipped agent to attack yet."]
+
+
+def adaptive_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
+    """How much of recovery's effect survives an attacker who knows about it."""
+    out = []
+    for (game, e), g in _ours(states).groupby(["game", "eps"], sort=False):
+        p, a = g.set_index("attack").loc[ADAPTIVE_LABELS[False]], g.set_index("attack").loc[ADAPTIVE_LABELS[True]]
+        out.append(f"- {game}, eps {e:g}: the recovered action is not the clean one on "
+                   f"{_ci(p.recovered_fooled, p.recovered_fooled_low, p.recovered_fooled_high)} of states under the paper's attack, "
+                   f"{_ci(a.recovered_fooled, a.recovered_fooled_low, a.recovered_fooled_high)} under the adaptive attack.")
+    for game, g in _ours(scores).groupby("game", sort=False):
+        s = g.set_index("setting")["mean"]
+        if "adaptive attack + recovery" in s and "attacked + recovery (Table 1)" in s:
+            out.append(f"- {game} game score with recovery: {s['attacked + recovery (Table 1)']:.1f} under the paper's attack, "
+                       f"{s['adaptive attack + recovery']:.1f} under the adaptive one (clean {s.get('clean', np.nan):.1f}).")
+    return out or ["No BAM-CNN-Adv. shipped for these games yet."]
+
+
+def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
+    """Per regime: which reading reverses most at each epsilon and what each costs on clean states."""
+    out = []
+    ours = _ours(df)
+    for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
+        label = paper.REGIME_LABELS[regime]
+        clean = g[g.eps.isna()].set_index("reading")
+        out.append(f"- {game} {label}, clean states: the recovered action equals the plain policy's on "
+                   + ", ".join(f"{r}: {clean.loc[r, 'reversed_top1']:.1f}%" for r in clean.index) + ".")
+        for e, h in g[g.eps.notna()].groupby("eps"):
+            h = h.set_index("reading")
+            bar = 100 - h.successful_attacks.iloc[0]
+            best = h.reversed_top1.idxmax()
+            out.append(f"- {game} {label}, eps {e:g}: Reversed-TOP-1 " + ", ".join(
+                f"{r}: {h.loc[r, 'reversed_top1']:.1f}" for r in h.index) +
+                f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery.")
+    for (game, regime), g in _ours(scores).groupby(["game", "regime"], sort=False):
+        s = g.set_index("reading")
+        out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +
+                   ", ".join(f"{r}: {s.loc[r, 'mean']:.1f} [{s.loc[r, 'ci_low']:.0f}, {s.loc[r, 'ci_high']:.0f}]" for r in s.index) + ".")
+    return out or ["No BAM agent shipped for these games yet."]
