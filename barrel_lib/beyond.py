@@ -24,7 +24,7 @@ import torch
 
 from barrel_lib import paper
 from barrel_lib.attacks import ATTACKS
-from barrel_lib.checkpoints import REGIMES
+from barrel_lib.checkpoints import REGIMES, regime_arch
 from barrel_lib.decide import PGD_STEPS, Setting
 from barrel_lib.envs import MAX_EPISODE_STEPS
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
@@ -40,7 +40,7 @@ OBS_VALUES = 4 * 84 * 84  # d, the number of values in one observation (L2 PGD's
 
 
 def is_bam(regime: str) -> bool:
-    return REGIMES[regime][0] == "bam"
+    return regime_arch(regime)[0] == "bam"
 
 
 def state_source(game: str, regime: str, episodes: int, max_states: int) -> Callable[[], Any]:
@@ -283,6 +283,43 @@ def polarization_bins(game: str, eps: float = 0.1, regime: str = "bam_adv", read
     return pd.DataFrame(rows)
 
 
+# ---------------------------------------------------------------- BAM's gate: sum or product
+BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # model name -> BAM form
+
+
+def bam_form_parameters(n_actions: int = 9) -> pd.DataFrame:
+    """Parameters BAM adds to Nature-CNN in each form (the count cannot tell the forms apart)."""
+    from barrel_lib.models import build_policy, count_parameters
+
+    nature = count_parameters(build_policy("nature", n_actions))
+    totals = paper.parameter_totals()
+    return pd.DataFrame([{"form": form, "bam_parameters": count_parameters(build_policy("bam", n_actions, form)) - nature,
+                          "paper_bam_parameters": totals["bam"] - totals["nature"]} for form in BAM_FORM_MODELS.values()])
+
+
+def bam_form_table(game: str = "MsPacman", models=tuple(BAM_FORM_MODELS), eps=paper.EPSILONS, variant: str = "mask",
+                   episodes: int = 10, max_states: int = 500, pgd_steps: int = PGD_STEPS,
+                   results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+    """Per BAM form: the attention maps' polarization on clean and attacked states and the defense metrics,
+    each on the model's own states (``eps`` NaN: clean states)."""
+    rows = []
+    for model in models:
+        if not shipped(game, model):
+            rows.append({"game": game, "form": BAM_FORM_MODELS.get(model, "?"), **missing_row(game, model)})
+            continue
+        states = state_source(game, model, episodes, max_states)
+        for e in (None, *eps):
+            base = {"game": game, "regime": model, "form": BAM_FORM_MODELS.get(model, "?"), "eps": np.nan if e is None else e}
+            cell = state_cell(game, model, Setting(e, variant, pgd_steps), episodes, max_states, states,
+                              results_dir=results_dir, cached_only=cached_only)
+            if cell is None:
+                rows.append({**base, **NOT_COMPUTED})
+                continue
+            d, games = cell_decisions(cell), np.asarray(cell["game"])
+            rows.append({**base, **rates(d, games), "polarization": float(np.mean(cell["polarization"])), "status": "ours"})
+    return pd.DataFrame(rows)
+
+
 # ---------------------------------------------------------------- inference cost
 def inference_cost(batches=(1, 64), repeats: int = 30, n_actions: int = 9, readings=VARIANTS,
                    seed: int = 0) -> pd.DataFrame:
@@ -323,7 +360,14 @@ def _ci(v: float, lo: float, hi: float) -> str:
 
 
 def _ours(df: pd.DataFrame) -> pd.DataFrame:
-    return df[df["status"] == "ours"] if "status" in df else df.iloc[0:0]
+    """The computed rows of a table (an empty frame with the table's columns if none)."""
+    return df[df["status"] == "ours"] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
+
+
+def _groups(df: pd.DataFrame, keys: list[str]):
+    """``df.groupby(keys)`` over the computed rows, nothing when there are none."""
+    ours = _ours(df)
+    return [] if ours.empty or any(k not in ours for k in keys) else ours.groupby(keys, sort=False)
 
 
 def sweep_findings(df: pd.DataFrame) -> list[str]:
@@ -356,15 +400,15 @@ def sweep_findings(df: pd.DataFrame) -> list[str]:
 
 def strength_findings(df: pd.DataFrame) -> list[str]:
     """Whether more steps or restarts still add successes (an unconverged attack), per agent and epsilon."""
-    ours, out = _ours(df), []
-    for (game, regime, e), g in ours.groupby(["game", "regime", "eps"], sort=False):
+    out = []
+    for (game, regime, e), g in _groups(df, ["game", "regime", "eps"]):
         one = g[g.restarts == 1].set_index("steps").successful_attacks
         best = g.successful_attacks.max()
         ref = one.get(PGD_STEPS, one.iloc[len(one) // 2])
         gain = best - ref
         out.append(f"- {game} {paper.REGIME_LABELS[regime]}, eps {e:g}: PGD-{PGD_STEPS} succeeds on {ref:.1f}%; the strongest "
                    f"attack in the grid on {best:.1f}% ({'converged: ' if gain < 1 else ''}{gain:+.1f} points).")
-    for (game, regime), g in ours[ours.restarts == 1].groupby(["game", "regime"], sort=False):
+    for (game, regime), g in _groups(df[df["restarts"] == 1] if "restarts" in df else df.iloc[0:0], ["game", "regime"]):
         at = g[g.steps == PGD_STEPS].set_index("eps").successful_attacks
         if len(at) > 1 and at.is_monotonic_increasing is False:
             out.append(f"- {game} {paper.REGIME_LABELS[regime]}: success falls as epsilon grows, as in the paper's Breakout column.")
@@ -374,12 +418,12 @@ def strength_findings(df: pd.DataFrame) -> list[str]:
 def adaptive_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
     """How much of recovery's effect survives an attacker who knows about it."""
     out = []
-    for (game, e), g in _ours(states).groupby(["game", "eps"], sort=False):
+    for (game, e), g in _groups(states, ["game", "eps"]):
         p, a = g.set_index("attack").loc[ADAPTIVE_LABELS[False]], g.set_index("attack").loc[ADAPTIVE_LABELS[True]]
         out.append(f"- {game}, eps {e:g}: the recovered action is not the clean one on "
                    f"{_ci(p.recovered_fooled, p.recovered_fooled_low, p.recovered_fooled_high)} of states under the paper's attack, "
                    f"{_ci(a.recovered_fooled, a.recovered_fooled_low, a.recovered_fooled_high)} under the adaptive attack.")
-    for game, g in _ours(scores).groupby("game", sort=False):
+    for game, g in _groups(scores, ["game"]):
         s = g.set_index("setting")["mean"]
         if "adaptive attack + recovery" in s and "attacked + recovery (Table 1)" in s:
             out.append(f"- {game} game score with recovery: {s['attacked + recovery (Table 1)']:.1f} under the paper's attack, "
@@ -391,7 +435,7 @@ def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
     """Per regime: which reading reverses most at each epsilon and what each costs on clean states."""
     out = []
     ours = _ours(df)
-    for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
+    for (game, regime), g in _groups(df, ["game", "regime"]):
         label = paper.REGIME_LABELS[regime]
         clean = g[g.eps.isna()].set_index("reading")
         out.append(f"- {game} {label}, clean states: the recovered action equals the plain policy's on "
@@ -403,7 +447,7 @@ def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
             out.append(f"- {game} {label}, eps {e:g}: Reversed-TOP-1 " + ", ".join(
                 f"{r}: {h.loc[r, 'reversed_top1']:.1f}" for r in h.index) +
                 f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery.")
-    for (game, regime), g in _ours(scores).groupby(["game", "regime"], sort=False):
+    for (game, regime), g in _groups(scores, ["game", "regime"]):
         s = g.set_index("reading")
         out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +
                    ", ".join(f"{r}: {s.loc[r, 'mean']:.1f} [{s.loc[r, 'ci_low']:.0f}, {s.loc[r, 'ci_high']:.0f}]" for r in s.index) + ".")

@@ -14,6 +14,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ PAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "beyond_strength": ("attack_strength", {}),
     "beyond_adaptive": ("adaptive_attack", {}),
     "beyond_ablation": ("recovery_ablation", {}),
+    "beyond_bam_form": ("bam_form", {}),
     "beyond_inference": ("inference_cost", {}),
 }
 
@@ -77,7 +79,7 @@ def for_the_book(path: Path, game: str | None = None) -> None:
     nbformat.write(nb, path)
 
 
-SHA_RE = re.compile(r"`([A-Za-z]+/[a-z_]+)` sha256 `([0-9a-f]{64})`")
+SHA_RE = re.compile(r"`([A-Za-z]+/[a-z0-9_-]+)` sha256 `([0-9a-f]{64})`")
 
 
 def page_checkpoints(page: Path) -> dict[str, str]:
@@ -94,7 +96,7 @@ def page_checkpoints(page: Path) -> dict[str, str]:
 def stale_pages(pages: Path) -> list[str]:
     """Pages computed from a checkpoint that has changed since, or shipped agents they do not include yet."""
     out = []
-    shipped = {f"{c.game}/{c.regime}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.is_done()}
+    shipped = {f"{c.game}/{c.name}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.is_done()}
     for page in sorted(Path(pages).glob("*.ipynb")):
         used = page_checkpoints(page)
         for key, sha in used.items():
@@ -108,7 +110,7 @@ def missing_agents(pages: Path) -> list[str]:
     used = set()
     for page in Path(pages).glob("*.ipynb"):
         used |= set(page_checkpoints(page))
-    return [f"{c.game}/{c.regime}" for c in cells() if c.is_done() and f"{c.game}/{c.regime}" not in used]
+    return [f"{c.game}/{c.name}" for c in cells() if c.is_done() and f"{c.game}/{c.name}" not in used]
 
 
 def claims_page(path: Path, results_dir: Path) -> Path:
@@ -143,8 +145,25 @@ def status_page(path: Path) -> Path:
     return write_atomic(path, "\n".join(lines) + "\n")
 
 
+def record_time(results_dir: Path, page: str, seconds: float, mode: str) -> None:
+    """Keep the last execution time of each page (and how it ran, on which CPU) in ``build_times.csv``: the
+    README's per-notebook timings come from there. A full-mode time covers whatever the cache lacked."""
+    import datetime as dt
+
+    import pandas as pd
+
+    from barrel_lib.precision import cpu_name
+
+    path = Path(results_dir) / "build_times.csv"
+    old = pd.read_csv(path) if path.exists() else pd.DataFrame(columns=["page", "mode"])
+    row = {"page": page, "mode": mode, "seconds": round(seconds, 1), "cpu": cpu_name(),
+           "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
+    keep = old[~((old["page"] == page) & (old["mode"] == mode))]
+    write_atomic(path, pd.concat([keep, pd.DataFrame([row])], ignore_index=True).sort_values(["page", "mode"]).to_csv(index=False))
+
+
 CACHED_ONLY = ("reward_table", "defense_table", "summary_table", "attack_sweep", "attack_strength", "adaptive_attack",
-               "recovery_ablation")  # notebooks with a cached_only parameter
+               "recovery_ablation", "bam_form")  # notebooks with a cached_only parameter
 
 
 def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path = BOOK_DIR,
@@ -161,7 +180,10 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
         if results_dir is not None:
             p["results_dir"] = str(results_dir)
         print(f"book: executing {name} ({notebook}, {p or 'defaults'})", flush=True)
+        started = time.perf_counter()
         err = execute(notebook, pages / f"{name}.ipynb", p)
+        record_time(Path(results_dir) if results_dir is not None else RESULTS_DIR, name, time.perf_counter() - started,
+                    "failed" if err else ("cached-only" if p.get("cached_only") else "quick" if quick else "full"))
         if err:
             kept = "kept its last good page" if (pages / f"{name}.ipynb").exists() else "no page yet"
             lines = [l for l in err.splitlines() if l.strip()]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import subprocess
 from importlib import metadata
 from pathlib import Path
@@ -31,11 +32,32 @@ def regime_name(arch: str, adversarial: bool) -> str:
     return f"{arch}_adv" if adversarial else arch
 
 
+MODEL_OPTIONS = {r"seed(\d+)": "--seed {}", r"t(\d+)": "--timesteps {}", r"bam(product)": "--bam-form {}"}
+"""Name suffixes of cells beyond the paper's grid (``bam_adv-bamproduct``, ``nature-seed1``), as the queue's
+``TrainConfig.name`` writes them, with the training flag each stands for."""
+
+
+def _option_flag(option: str) -> str | None:
+    for pattern, flag in MODEL_OPTIONS.items():
+        m = re.fullmatch(pattern, option)
+        if m:
+            return flag.format(m.group(1))
+    return None
+
+
 def check_regime(regime: str) -> str:
-    """Return ``regime`` if valid, else raise an error listing the valid ones."""
-    if regime not in REGIMES:
-        raise ValueError(f"unknown regime {regime!r}; valid regimes: {', '.join(REGIMES)}")
+    """Return ``regime`` if valid (one of the paper's four, optionally with suffixes such as ``-bamproduct``,
+    ``-seed1``, ``-t10000000``), else raise an error listing the valid ones."""
+    base, *options = regime.split("-")
+    if base not in REGIMES or any(_option_flag(o) is None for o in options):
+        raise ValueError(f"unknown regime {regime!r}; valid regimes: {', '.join(REGIMES)}, optionally with the "
+                         "suffixes -seed<N>, -t<steps>, -bamproduct")
     return regime
+
+
+def regime_arch(regime: str) -> tuple[str, bool]:
+    """(architecture, adversarial) of a regime name."""
+    return REGIMES[check_regime(regime).split("-")[0]]
 
 
 def checkpoint_path(game: str, regime: str, root: Path = MODELS_DIR) -> Path:
@@ -45,8 +67,9 @@ def checkpoint_path(game: str, regime: str, root: Path = MODELS_DIR) -> Path:
 
 def train_command(game: str, regime: str) -> str:
     """The command that trains the checkpoint of a game and regime."""
-    arch, adversarial = REGIMES[check_regime(regime)]
-    return f"python -m barrel_lib.train --game {game} --arch {arch}" + (" --adv" if adversarial else "")
+    arch, adversarial = regime_arch(regime)
+    options = "".join(f" {_option_flag(o)}" for o in regime.split("-")[1:])
+    return f"python -m barrel_lib.train --game {game} --arch {arch}" + (" --adv" if adversarial else "") + options
 
 
 def sha256(path: Path) -> str:
@@ -123,6 +146,6 @@ def load_checkpoint(path: Path, arch: str | None = None, train_cmd: str = "") ->
 
 def load_model(game: str, regime: str, root: Path = MODELS_DIR) -> tuple[ActorCriticPolicy, dict[str, Any]]:
     """Load the shipped policy of a game and regime from ``data/models``."""
-    arch, _ = REGIMES[check_regime(regime)]
+    arch, _ = regime_arch(regime)
     return load_checkpoint(checkpoint_path(game, regime, root), arch, train_command(game, regime))
 

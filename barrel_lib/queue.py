@@ -69,25 +69,34 @@ def status(**overrides: Any) -> str:
     return "\n".join(lines)
 
 
+def train_cell(cfg: TrainConfig, who: str = "queue") -> str:
+    """Bring one cell to done: nothing if it is done, else train it (resuming its run) and export it.
+    Returns ``done already``, ``exported`` or ``skipped: <why>``. The local queue and the Ray grid both call it."""
+    label = f"{cfg.game} {cfg.name}"
+    if cfg.is_done():
+        return "done already"
+    print(f"{who}: training {label} ({cfg.command()})", flush=True)
+    try:
+        train(cfg, resume=True)
+    except (PrecisionUnavailable, RunLocked) as err:
+        print(f"{who}: skipping {label}: {err}", flush=True)
+        return f"skipped: {err}"
+    print(f"{who}: exported {label} to {cfg.checkpoint}", flush=True)
+    return "exported"
+
+
 def run_queue(**overrides: Any) -> list[str]:
     """Train every unfinished cell in order; returns what it did per cell. One queue at a time."""
     probe = TrainConfig(**{**QUEUE[0], **overrides})
     done: list[str] = []
     with exclusive(probe.runs_dir / ".queue.lock", "the training queue"):
         for cfg in cells(**overrides):
-            label = f"{cfg.game} {cfg.name}"
-            if cfg.is_done():
+            outcome = train_cell(cfg)
+            if outcome == "done already":
                 continue
-            print(f"queue: training {label} ({cfg.command()})", flush=True)
-            try:
-                train(cfg, resume=True)
-            except (PrecisionUnavailable, RunLocked) as err:
-                print(f"queue: skipping {label}: {err}", flush=True)
-                done.append(f"skipped {label}")
-                continue
-            done.append(f"exported {label}")
-            print(f"queue: exported {label} to {cfg.checkpoint}", flush=True)
-            write_models_readme(**overrides)
+            done.append(f"{outcome.split(':')[0]} {cfg.game} {cfg.name}")
+            if outcome == "exported":
+                write_models_readme(**overrides)
     return done
 
 

@@ -94,6 +94,8 @@ def page_table(df: pd.DataFrame, columns: list[str]) -> str:
     has = "status" in df
     ours = df[df.status == "ours"] if has else df.iloc[0:0]
     ours = ours[[c for c in columns if c in ours]].copy()
+    if "eps" in ours:
+        ours["eps"] = ours["eps"].map(eps_label)
     for c in ours.columns:  # counts that pandas made float (NaN rows elsewhere) print as whole numbers
         if ours[c].dtype.kind == "f" and ours[c].notna().all() and (ours[c] % 1 == 0).all() and c in INTEGER_COLUMNS:
             ours[c] = ours[c].astype(int)
@@ -103,6 +105,15 @@ def page_table(df: pd.DataFrame, columns: list[str]) -> str:
         cols = [c for c in ("game", "regime", "status", "command") if c in todo]
         text += "\n\nNot yet:\n\n" + todo[cols].drop_duplicates().to_markdown(index=False)
     return text
+
+
+def eps_label(e: float) -> str:
+    """An epsilon as a reader knows it: ``1/255``, ``3/255`` for whole grey levels below 0.02, else ``0.05``;
+    "clean" for none."""
+    if e is None or e != e:
+        return "clean"
+    grey = e * 255
+    return f"{round(grey)}/255" if e < 0.02 and abs(grey - round(grey)) < 1e-6 else f"{e:g}"
 
 
 INTEGER_COLUMNS = {"steps", "restarts", "n_states", "n", "n_games", "bin", "truncated", "batch"}

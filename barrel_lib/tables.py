@@ -342,6 +342,7 @@ QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes
                         "attacked_max_steps": 30},
     "recovery_ablation": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100},
     "inference_cost": {"repeats": 2},
+    "bam_form": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]},
 }
 
 

@@ -20,6 +20,7 @@ parts:
       - file: pages/beyond_sweep_SpaceInvaders
       - file: pages/beyond_strength
       - file: pages/beyond_ablation
+      - file: pages/beyond_bam_form
       - file: pages/beyond_inference
   - caption: How we got there
     chapters:

@@ -60,3 +60,23 @@ def test_layout_and_bad_names():
 
 def test_build_policy_matches_sb3_cnn_policy_layout():
     assert sum(p.numel() for p in build_policy("nature", 4).parameters()) == 1_686_693
+
+
+def test_every_cell_name_maps_back_to_its_checkpoint_and_training_command():
+    from barrel_lib.checkpoints import checkpoint_path, train_command
+    from barrel_lib.queue import cells
+    from barrel_lib.training import TrainConfig
+
+    extra = [TrainConfig(game="Breakout", arch="nature", seed=2, timesteps=10_000_000)]
+    for cfg in cells() + extra:
+        assert train_command(cfg.game, cfg.name) == cfg.command()
+        assert checkpoint_path(cfg.game, cfg.name, cfg.models_dir) == cfg.checkpoint
+
+
+def test_unknown_regime_suffix_is_refused_with_the_valid_ones():
+    import pytest as _pytest
+
+    from barrel_lib.checkpoints import check_regime
+
+    with _pytest.raises(ValueError, match="-bamproduct"):
+        check_regime("bam_adv-bamsum")

@@ -1,0 +1,213 @@
+"""The experiment grid on Ray: training cells and their evaluation cells, declared once in ``grid.toml``.
+
+    python -m barrel_lib.grid train                  # every unfinished training cell, on this machine's cores
+    python -m barrel_lib.grid evaluate               # the book's cells for every finished checkpoint
+    python -m barrel_lib.grid train --profile zoo    # the RL Zoo budget: 10M steps, seeds 0-2
+    python -m barrel_lib.grid train --address auto   # on a running Ray cluster (see the README)
+
+A training cell is the local queue's: the same ``TrainConfig``, the same is-it-done check and the same
+``queue.train_cell`` (resume, export); nothing about training is written here. Tasks are idempotent: a
+finished cell is skipped, and a task whose worker dies is retried by Ray (``max_retries``) and resumes from
+the cell's last resume point. An evaluation cell is one cached result of ``tables`` (a Table 2 score, a
+Table 3 state cell), keyed by the checkpoint's sha256, so it lands in ``data/results/cells/`` exactly as a
+notebook would compute it, and the notebooks then find it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from barrel_lib.checkpoints import REGIMES, REPO_ROOT
+from barrel_lib.envs import check_game
+from barrel_lib.training import TrainConfig
+
+GRID_FILE = REPO_ROOT / "grid.toml"
+
+
+@dataclass
+class Grid:
+    """The grid as ``grid.toml`` declares it (``[train]``, ``[evaluate]``, and ``[profiles.<name>]`` overrides)."""
+
+    games: list[str] = field(default_factory=lambda: ["MsPacman", "Breakout", "SpaceInvaders"])
+    regimes: list[str] = field(default_factory=lambda: list(REGIMES))
+    seeds: list[int] = field(default_factory=lambda: [0])
+    timesteps: int = 2_000_000
+    options: dict[str, Any] = field(default_factory=dict)  # any other TrainConfig field, for every cell
+    cpus_per_task: int = 2
+    gpus_per_task: float = 0
+    max_retries: int = 3
+    # evaluation: the book's cells per finished checkpoint
+    episodes: int = 10
+    actions: list[str] = field(default_factory=lambda: ["sampled", "argmax"])
+    table2_eps: float = 0.05
+    defense_eps: list[float] = field(default_factory=lambda: [0.01, 0.05, 0.1, 0.5])
+    max_states: int = 2000
+
+    def __post_init__(self) -> None:
+        for g in self.games:
+            check_game(g)
+        for r in self.regimes:
+            if r not in REGIMES:
+                raise ValueError(f"grid: unknown regime {r!r}; valid: {', '.join(REGIMES)}")
+        if self.cpus_per_task < 1 or self.max_retries < 0:
+            raise ValueError("grid: cpus_per_task must be at least 1 and max_retries at least 0")
+        known = {f.name for f in fields(TrainConfig)} - {"game", "arch", "adversarial", "seed", "timesteps"}
+        unknown = set(self.options) - known
+        if unknown:
+            raise ValueError(f"grid: unknown training options {sorted(unknown)}; valid: {', '.join(sorted(known))}")
+
+    def train_cells(self) -> list[TrainConfig]:
+        """Every (game, regime, seed) as the queue's config; ``TrainConfig`` validates each."""
+        return [TrainConfig(game=g, arch=REGIMES[r][0], adversarial=REGIMES[r][1], seed=s, timesteps=self.timesteps,
+                            **self.options) for g in self.games for r in self.regimes for s in self.seeds]
+
+
+def load_grid(path: Path = GRID_FILE, profile: str | None = None) -> Grid:
+    """Read ``grid.toml``; a profile's keys replace the ``[train]``/``[evaluate]`` ones."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"grid: no config file {path}; copy the repository's grid.toml and edit it")
+    raw = tomllib.loads(path.read_text())
+    values = {**raw.get("train", {}), **raw.get("evaluate", {})}
+    if profile is not None:
+        profiles = raw.get("profiles", {})
+        if profile not in profiles:
+            raise ValueError(f"grid: unknown profile {profile!r}; {path} defines: {', '.join(profiles) or 'none'}")
+        values.update(profiles[profile])
+    options = values.setdefault("options", {})
+    for key, value in options.items():  # folders relative to the grid file, wherever the workers start
+        if key.endswith("_dir") and not Path(value).is_absolute():
+            options[key] = str((path.parent / value).resolve())
+    allowed = {f.name for f in fields(Grid)}
+    unknown = set(values) - allowed
+    if unknown:
+        raise ValueError(f"grid: unknown keys {sorted(unknown)} in {path}; valid: {', '.join(sorted(allowed))}")
+    return Grid(**values)
+
+
+# ---------------------------------------------------------------- tasks (run inside Ray workers)
+def _train_task(cfg_fields: dict[str, Any], threads: int) -> str:
+    """One training cell in a Ray worker: the queue's ``train_cell``. Leaves the worker's pid in the run folder."""
+    import torch
+
+    from barrel_lib.queue import train_cell
+
+    torch.set_num_threads(threads)
+    cfg = TrainConfig(**cfg_fields)
+    cfg.run_dir.mkdir(parents=True, exist_ok=True)
+    (cfg.run_dir / "grid-worker.pid").write_text(str(os.getpid()))
+    return train_cell(cfg, who="grid")
+
+
+def evaluation_cells(grid: Grid, cfg: TrainConfig) -> list[tuple[str, dict[str, Any]]]:
+    """The book's cached cells of one finished checkpoint: Table 2's scores (default and attacked env, every
+    action mode), Table 1's recovered scores and Table 3's states (BAM-CNN-Adv.)."""
+    from barrel_lib.decide import Setting
+    from barrel_lib.tables import ATTACKED_MAX_STEPS
+    from barrel_lib.envs import MAX_EPISODE_STEPS
+
+    out = []
+    for act in grid.actions:
+        out.append(("reward", dict(setting=Setting(), actions=act, max_steps=MAX_EPISODE_STEPS)))
+        out.append(("reward", dict(setting=Setting(grid.table2_eps), actions=act, max_steps=ATTACKED_MAX_STEPS)))
+        if cfg.regime == "bam_adv":
+            out.append(("reward", dict(setting=Setting(grid.table2_eps, "mask"), actions=act, max_steps=ATTACKED_MAX_STEPS)))
+    if cfg.regime == "bam_adv":
+        out += [("defense", dict(setting=Setting(e, "mask"))) for e in grid.defense_eps]
+    return out
+
+
+def _evaluate_task(kind: str, game: str, regime: str, spec: dict[str, Any], grid_fields: dict[str, Any],
+                   threads: int) -> str:
+    """One cached evaluation cell in a Ray worker (computed only if ``data/results/cells`` lacks it)."""
+    import torch
+
+    from barrel_lib.tables import reward_cell, state_cell
+
+    torch.set_num_threads(threads)
+    grid = Grid(**grid_fields)
+    if kind == "reward":
+        reward_cell(game, regime, spec["setting"], spec["actions"], grid.episodes, spec["max_steps"])
+    else:
+        state_cell(game, regime, spec["setting"], grid.episodes, grid.max_states)
+    return f"{kind} {game} {regime} {spec['setting'].slug}"
+
+
+# ---------------------------------------------------------------- drivers
+def _init_ray(address: str | None, num_cpus: int | None):
+    import ray
+
+    if address:
+        ray.init(address=address, include_dashboard=False, log_to_driver=True)
+    else:  # local: this machine's cores, no dashboard (it would compete with training for them)
+        ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=True)
+    return ray
+
+
+def run_train(grid: Grid, address: str | None = None, num_cpus: int | None = None) -> dict[str, str]:
+    """Train every unfinished cell of the grid as Ray tasks; returns ``Game/name -> outcome``."""
+    todo = [c for c in grid.train_cells() if not c.is_done()]
+    outcomes = {f"{c.game}/{c.name}": "done already" for c in grid.train_cells() if c.is_done()}
+    if not todo:
+        return outcomes
+    ray = _init_ray(address, num_cpus)
+    try:
+        task = ray.remote(num_cpus=grid.cpus_per_task, num_gpus=grid.gpus_per_task, max_retries=grid.max_retries)(_train_task)
+        refs = {f"{c.game}/{c.name}": task.remote(asdict(c), grid.cpus_per_task) for c in todo}
+        for name, ref in refs.items():
+            outcomes[name] = ray.get(ref)
+            print(f"grid: {name}: {outcomes[name]}", flush=True)
+    finally:
+        ray.shutdown()
+    return outcomes
+
+
+def run_evaluate(grid: Grid, address: str | None = None, num_cpus: int | None = None) -> list[str]:
+    """Compute the evaluation cells of every finished checkpoint of the grid as Ray tasks."""
+    jobs = [(kind, c.game, c.name, spec) for c in grid.train_cells() if c.is_done()
+            for kind, spec in evaluation_cells(grid, c)]
+    if not jobs:
+        return []
+    ray = _init_ray(address, num_cpus)
+    try:
+        task = ray.remote(num_cpus=grid.cpus_per_task, num_gpus=grid.gpus_per_task, max_retries=grid.max_retries)(_evaluate_task)
+        refs = [task.remote(kind, g, r, spec, asdict(grid), grid.cpus_per_task) for kind, g, r, spec in jobs]
+        done = [ray.get(ref) for ref in refs]
+    finally:
+        ray.shutdown()
+    for d in done:
+        print(f"grid: {d}", flush=True)
+    return done
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m barrel_lib.grid", description=__doc__.split("\n\n")[0])
+    ap.add_argument("what", choices=("train", "evaluate"))
+    ap.add_argument("--config", type=Path, default=GRID_FILE, help="the grid file (default: grid.toml)")
+    ap.add_argument("--profile", default=None, help="a [profiles.<name>] of the grid file, e.g. zoo")
+    ap.add_argument("--address", default=None, help="a running Ray cluster (auto, or host:port); default: local")
+    ap.add_argument("--num-cpus", type=int, default=None, help="local Ray only: cores to use (default: all)")
+    a = ap.parse_args(argv)
+    try:
+        grid = load_grid(a.config, a.profile)
+    except (FileNotFoundError, ValueError) as err:
+        sys.exit(str(err))
+    if a.what == "train":
+        outcomes = run_train(grid, a.address, a.num_cpus)
+        bad = {k: v for k, v in outcomes.items() if v.startswith("skipped")}
+        print(f"grid: {len(outcomes)} cells, {sum(v == 'exported' for v in outcomes.values())} exported, "
+              f"{sum(v == 'done already' for v in outcomes.values())} done already, {len(bad)} skipped", flush=True)
+        if bad:
+            sys.exit("grid: skipped cells:\n" + "\n".join(f"{k}: {v}" for k, v in bad.items()))
+    else:
+        print(f"grid: {len(run_evaluate(grid, a.address, a.num_cpus))} evaluation cells present", flush=True)
+
+
+if __name__ == "__main__":
+    main()

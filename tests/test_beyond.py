@@ -1,0 +1,77 @@
+"""The chapters beyond the paper: tables from the same cells as the replication pages, on the shipped agent."""
+
+import pandas as pd
+import pytest
+
+from barrel_lib import beyond
+from barrel_lib.results import page_table
+from barrel_lib.tables import check_parameters
+
+TINY = dict(episodes=1, max_states=16)
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    return tmp_path_factory.mktemp("beyond-results")
+
+
+def test_strength_grid_runs_every_step_count_once_and_restarts_at_the_middle_one():
+    assert beyond.strength_grid([100, 10, 40], [1, 3]) == [(10, 1), (40, 1), (100, 1), (40, 3)]
+    assert beyond.strength_grid([2], [1]) == [(2, 1)]
+
+
+def test_sweep_marks_untrained_regimes_and_pgd_beats_noise(results):
+    df = beyond.sweep_table("MsPacman", regimes=("bam_adv", "bam"), eps=(0.1,), attacks=("linf_pgd", "noise"),
+                            pgd_steps=5, results_dir=results, **TINY)
+    assert (df[df.regime == "bam"].status == "not trained yet").all()
+    ours = df[df.status == "ours"].set_index("attack")
+    assert ours.loc["linf_pgd", "successful_attacks"] >= ours.loc["noise", "successful_attacks"]
+    assert 0 < ours.loc["linf_pgd", "l2_of_box"] <= 1 + 1e-6  # an L-inf perturbation fills at most its box
+    assert ours.n_states.eq(16).all() and ours.kept_recovered.between(0, 100).all()
+
+
+def test_ablation_on_clean_states_counts_no_attack_and_bins_partition_the_states(results):
+    df = beyond.ablation_table("MsPacman", regimes=("bam_adv",), eps=(0.1,), pgd_steps=2, results_dir=results, **TINY)
+    clean = df[df.eps.isna()]
+    assert len(clean) == 4 and (clean.successful_attacks == 0).all()  # nothing attacked: no action changed
+    attacked = df[df.eps == 0.1]
+    assert attacked.successful_attacks.nunique() == 1  # one attack shared by the four readings
+    bins = beyond.polarization_bins("MsPacman", eps=0.1, pgd_steps=2, results_dir=results, **TINY)
+    assert bins.n_states.sum() == 16
+    assert (bins.polarization_from.diff().dropna() >= 0).all() and bins.polarization_to.max() <= 1
+
+
+def test_adaptive_table_compares_both_attacks_on_the_same_states(results):
+    df = beyond.adaptive_table("MsPacman", eps=(0.1,), pgd_steps=2, results_dir=results, **TINY)
+    assert list(df.attack) == [beyond.ADAPTIVE_LABELS[False], beyond.ADAPTIVE_LABELS[True]]
+    assert df.n_states.eq(16).all() and df.recovered_fooled.between(0, 100).all()
+    assert beyond.adaptive_findings(df, pd.DataFrame({"status": []}))[0].startswith("- MsPacman, eps 0.1")
+
+
+def test_inference_cost_times_every_model_at_every_batch():
+    df = beyond.inference_cost(batches=(1, 4), repeats=2, readings=("mask",))
+    assert len(df) == 6 and (df.ms_median > 0).all()
+    assert set(df.model) == {"Nature-CNN", "BAM-CNN", "BAM-CNN + recovery (mask)"}
+
+
+def test_page_table_shows_counts_as_whole_numbers_and_lists_what_is_missing():
+    df = pd.DataFrame([{"regime": "bam_adv", "steps": 40.0, "rate": 12.345, "status": "ours"},
+                       {"regime": "bam", "steps": float("nan"), "status": "not trained yet", "command": "python -m x"}])
+    text = page_table(df, ["regime", "steps", "rate"])
+    assert "| bam_adv  |      40 |  12.35 |" in text or "|      40 |" in text
+    assert "Not yet" in text and "python -m x" in text
+
+
+@pytest.mark.parametrize("bad,match", [(dict(regimes=["nature_ad"]), "unknown regime"),
+                                       (dict(attacks=["cw"]), "unknown attack"),
+                                       (dict(readings=["prune"]), "unknown reading"),
+                                       (dict(steps=[10, 0]), "steps"), (dict(restarts=[1.5]), "restarts")])
+def test_bad_beyond_parameters_stop_with_what_is_valid(bad, match):
+    with pytest.raises(ValueError, match=match):
+        check_parameters(**bad)
+
+
+def test_epsilons_print_as_readers_know_them():
+    from barrel_lib.results import eps_label
+
+    assert [eps_label(e) for e in (1 / 255, 3 / 255, 0.01, 0.05, float("nan"))] == ["1/255", "3/255", "0.01", "0.05", "clean"]
