@@ -109,8 +109,13 @@ def sweep_figure(df: pd.DataFrame):
     robust-RL budgets 1/255 and 3/255 red."""
     import matplotlib.pyplot as plt
 
-    ours = df[df.get("status", pd.Series(dtype=str)) == "ours"] if "status" in df else df.iloc[0:0]
-    kinds = [k for k in ATTACKS if k in set(ours.get("attack", []))] or ["linf_pgd"]
+    ours = _ours(df)
+    kinds = [k for k in ATTACKS if k in set(ours.get("attack", []))]
+    if not kinds:  # nothing shipped for this game yet: an empty panel that says so
+        fig, ax = plt.subplots(figsize=(4.2, 3.4))
+        ax.text(0.5, 0.5, "no shipped agent yet", ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return fig
     fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.4), sharey=True, squeeze=False)
     for ax, kind in zip(axes[0], kinds):
         for e in paper.EPSILONS:
@@ -238,7 +243,9 @@ def ablation_table(game: str, regimes=("bam_adv", "bam"), eps=paper.EPSILONS, re
                     rows.append({**base, **NOT_COMPUTED})
                     continue
                 d, games = cell_decisions(cell, reading), np.asarray(cell["game"])
-                rows.append({**base, **rates(d, games), "status": "ours"})
+                probs = {"p_clean_plain": float(np.mean(cell["p_clean_plain"])),
+                         "p_clean_recovered": float(np.mean(cell[f"p_clean_recovered_by/{reading}"]))}
+                rows.append({**base, **rates(d, games), **probs, "status": "ours"})
     return pd.DataFrame(rows)
 
 
@@ -256,7 +263,7 @@ def ablation_scores(game: str, regime: str = "bam_adv", readings=VARIANTS, episo
     return pd.DataFrame(rows)
 
 
-def polarization_bins(game: str, eps: float = 0.1, regime: str = "bam_adv", reading: str = "mask", bins: int = 5,
+def polarization_bins(game: str, eps: float = 0.01, regime: str = "bam_adv", reading: str = "mask", bins: int = 5,
                       readings=VARIANTS, episodes: int = 10, max_states: int = 1000, pgd_steps: int = PGD_STEPS,
                       results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
     """Attacked states in ``bins`` quantile bins of their attention map's polarization: per bin, the share of
@@ -371,30 +378,37 @@ def _groups(df: pd.DataFrame, keys: list[str]):
 
 
 def sweep_findings(df: pd.DataFrame) -> list[str]:
-    """Per regime: the smallest epsilon at which L-inf PGD changes at least half the actions; noise against
-    PGD at the paper's epsilons; how much recovery keeps."""
+    """Per regime: the smallest epsilon at which L-inf PGD changes at least half the actions, the robust-RL
+    budgets, the noise control; for BAM regimes what recovery keeps, under PGD and under noise."""
+    from barrel_lib.results import eps_label
+
     ours, out = _ours(df), []
     if ours.empty:
         return ["No shipped agent of this game yet: the sweep fills in when one ships."]
     for regime, g in ours[ours.attack == "linf_pgd"].groupby("regime", sort=False):
         half = g[g.successful_attacks >= 50].eps
         label = paper.REGIME_LABELS[regime]
-        out.append(f"- **{label}**: L-inf PGD-40 changes half the actions or more from eps = {half.min():.4g} on"
-                   if len(half) else f"- **{label}**: L-inf PGD-40 changes fewer than half the actions at every epsilon")
+        line = (f"- **{label}**: L-inf PGD-40 changes half the actions or more from eps = {eps_label(half.min())} on"
+                if len(half) else f"- **{label}**: L-inf PGD-40 changes fewer than half the actions at every epsilon")
         at = g.set_index("eps")
         small = [e for e in ROBUST_RL_EPS if e in at.index]
         if small:
-            out[-1] += "; at the robust-RL budgets " + ", ".join(
-                f"{e * 255:.0f}/255: {_ci(at.loc[e, 'successful_attacks'], at.loc[e, 'success_low'], at.loc[e, 'success_high'])}"
+            line += "; at the robust-RL budgets " + ", ".join(
+                f"{eps_label(e)}: {_ci(at.loc[e, 'successful_attacks'], at.loc[e, 'success_low'], at.loc[e, 'success_high'])}"
                 for e in small)
         noise = ours[(ours.regime == regime) & (ours.attack == "noise")].set_index("eps")
         if 0.05 in noise.index and 0.05 in at.index:
-            out[-1] += (f". Uniform noise of the same size (eps 0.05) changes {noise.loc[0.05, 'successful_attacks']:.1f}% "
-                        f"against PGD's {at.loc[0.05, 'successful_attacks']:.1f}%")
-        if "kept_recovered" in at and at["kept_recovered"].notna().any() and 0.05 in at.index:
-            out[-1] += (f". With recovery the clean action is kept on {at.loc[0.05, 'kept_recovered']:.1f}% of states at "
-                        f"eps 0.05 (without: {100 - at.loc[0.05, 'successful_attacks']:.1f}%)")
-        out[-1] += "."
+            line += (f". Uniform noise of the same size changes {noise.loc[0.05, 'successful_attacks']:.1f}% at eps 0.05 "
+                     f"(PGD: {at.loc[0.05, 'successful_attacks']:.1f}%) and {noise.loc[0.5, 'successful_attacks']:.1f}% at 0.5"
+                     if 0.5 in noise.index else "")
+        out.append(line + ".")
+        if "kept_recovered" in at and at["kept_recovered"].notna().any():
+            for kind, h in (("PGD", at), ("noise", noise)):
+                pts = [e for e in (*ROBUST_RL_EPS, 0.01, 0.05) if e in h.index]
+                if pts:
+                    out.append(f"  - With recovery, under {kind}, the clean action is kept on " + ", ".join(
+                        f"{h.loc[e, 'kept_recovered']:.1f}% (without: {100 - h.loc[e, 'successful_attacks']:.1f}%) at "
+                        f"{eps_label(e)}" for e in pts) + ".")
     return out
 
 
@@ -423,7 +437,7 @@ def adaptive_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
         out.append(f"- {game}, eps {e:g}: the recovered action is not the clean one on "
                    f"{_ci(p.recovered_fooled, p.recovered_fooled_low, p.recovered_fooled_high)} of states under the paper's attack, "
                    f"{_ci(a.recovered_fooled, a.recovered_fooled_low, a.recovered_fooled_high)} under the adaptive attack.")
-    for game, g in _groups(scores, ["game"]):
+    for (game,), g in _groups(scores, ["game"]):
         s = g.set_index("setting")["mean"]
         if "adaptive attack + recovery" in s and "attacked + recovery (Table 1)" in s:
             out.append(f"- {game} game score with recovery: {s['attacked + recovery (Table 1)']:.1f} under the paper's attack, "
@@ -446,7 +460,9 @@ def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
             best = h.reversed_top1.idxmax()
             out.append(f"- {game} {label}, eps {e:g}: Reversed-TOP-1 " + ", ".join(
                 f"{r}: {h.loc[r, 'reversed_top1']:.1f}" for r in h.index) +
-                f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery.")
+                f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery."
+                + (f" Probability of the clean action: attacked {h.p_clean_plain.iloc[0]:.3f}, recovered ({best}) "
+                   f"{h.loc[best, 'p_clean_recovered']:.3f}." if "p_clean_plain" in h else ""))
     for (game, regime), g in _groups(scores, ["game", "regime"]):
         s = g.set_index("reading")
         out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +

@@ -125,6 +125,14 @@ def claims_page(path: Path, results_dir: Path) -> Path:
              "reproduced**, or **not yet trained**. Generated at build time from `data/results/`.", "",
              "Tally: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + ".", "",
              df.assign(page=df.page.map(lambda p: f"[{p}]({p}.ipynb)")).to_markdown(index=False) if len(df) else ""]
+    from barrel_lib.verdicts import beyond_findings
+
+    extra = beyond_findings(results_dir)
+    if len(extra):
+        lines += ["", "## Beyond the paper: what the extra tests found", "",
+                  "Questions the paper leaves open (its discussion names the adaptive attack); each row is a measured "
+                  "number with its 95% interval, not a verdict on a claim.", "",
+                  extra.assign(page=extra.page.map(lambda p: f"[{p}]({p}.ipynb)")).to_markdown(index=False)]
     missing = missing_agents(path.parent)
     lines += ["", "Shipped agents this build's pages do not include yet: " + (", ".join(missing) if missing else "none") + "."]
     return write_atomic(path, "\n".join(lines) + "\n")

@@ -147,8 +147,10 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
 def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
                   batch: int = BATCH) -> dict[str, Any]:
     """``decide`` on many states in batches (progress on stderr): per state the clean, attacked and recovered
-    action, the clean top-2, the action of every extra recovery reading, the attention map's polarization
-    (BAM policies, when recovering) and the perturbation's L-inf and L2 norms (when attacked)."""
+    action, the clean top-2, the action of every extra recovery reading, the probability the plain policy
+    (on the state it sees) and each extra reading give the clean action (what sampled play feels), the
+    attention map's polarization (BAM policies, when recovering) and the perturbation's L-inf and L2 norms
+    (when attacked)."""
     from tqdm.std import tqdm
 
     out: dict[str, list] = {}
@@ -158,6 +160,11 @@ def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tupl
         d = o.decisions()
         part = {"clean": d.clean, "attacked": d.attacked, "recovered": d.recovered, "clean_top2": d.clean_top2,
                 **{f"recovered_by/{r}": o.recovered_by[r].argmax(1).numpy() for r in readings}}
+        clean_action = o.clean.argmax(1, keepdim=True)
+        p_of_clean = lambda logits: logits.softmax(1).gather(1, clean_action)[:, 0].numpy()  # noqa: E731
+        part["p_clean_plain"] = p_of_clean(o.clean if o.attacked is None else o.attacked)
+        for r in readings:
+            part[f"p_clean_recovered_by/{r}"] = p_of_clean(o.recovered_by[r])
         if o.polarization is not None:
             part["polarization"] = o.polarization.numpy()
         if o.adversarial is not None:
@@ -186,6 +193,7 @@ def state_cell(game: str, regime: str, setting: Setting, episodes: int = 10, max
            "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
     if readings:
         key["readings"] = list(readings)
+        key["probabilities"] = True  # readings cells also hold the clean action's probabilities
     path = Path(results_dir) / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
     if max_states != 2000:  # Table 3's cells keep their names; other state counts live beside them
         path = path.with_name(f"{path.stem}-n{max_states}.json")

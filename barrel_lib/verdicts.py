@@ -104,6 +104,46 @@ def metric_label(name: str) -> str:
     return METRIC_LABELS.get(name, name)
 
 
+MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature-CNN forward pass
+
+
+def beyond_findings(results_dir) -> pd.DataFrame:
+    """What the chapters beyond the paper found, one row each, from their tables (no verdict on a claim the
+    paper did not make: each row says what was measured)."""
+    from pathlib import Path
+
+    r = Path(results_dir)
+    read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
+    rows = []
+    a = read("beyond_adaptive_states.csv")
+    if a is not None and "plain_fooled" in a:
+        for (game, e), g in a[a.status == "ours"].groupby(["game", "eps"]):
+            paper_attack, adaptive = (g[g.attack.str.startswith(p)].iloc[0] for p in ("paper", "adaptive"))
+            rows.append({"question": f"Adaptive attack, {game}, eps {e:g}: is the recovered action still the clean one?",
+                         "page": "beyond_adaptive",
+                         "finding": f"not clean on {adaptive.recovered_fooled:.1f}% [{adaptive.recovered_fooled_low:.1f}, "
+                                    f"{adaptive.recovered_fooled_high:.1f}] of states (paper's attack: {paper_attack.recovered_fooled:.1f}%)"})
+    ab = read("beyond_ablation.csv")
+    if ab is not None and "reading" in ab:
+        clean = ab[(ab.status == "ours") & ab.eps.isna()]
+        for (game, regime), g in clean.groupby(["game", "regime"]):
+            rows.append({"question": f"Recovery on clean states, {game} {regime}: does it keep the agent's actions?",
+                         "page": "beyond_ablation",
+                         "finding": ", ".join(f"{x.reading}: {x.reversed_top1:.1f}% kept" for x in g.itertuples())})
+    for game in ("MsPacman", "Breakout", "SpaceInvaders"):
+        sw = read(f"beyond_sweep_{game}.csv")
+        if sw is None or "attack" not in sw:
+            continue
+        pgd = sw[(sw.status == "ours") & (sw.attack == "linf_pgd")]
+        for regime, g in pgd.groupby("regime"):
+            e = g.eps.min()
+            x = g[g.eps == e].iloc[0]
+            rows.append({"question": f"Smallest budget, {game} {regime}: does PGD switch actions at eps {e * 255:.0f}/255?",
+                         "page": f"beyond_sweep_{game}",
+                         "finding": f"{x.successful_attacks:.1f}% [{x.success_low:.1f}, {x.success_high:.1f}] of actions switched"})
+    return pd.DataFrame(rows)
+
+
 def claims(results_dir) -> pd.DataFrame:
     """The paper's claims, each marked reproduced / partly / not reproduced / not yet trained from the
     tables the pages wrote to ``results_dir`` (95% intervals over games, one training seed)."""
@@ -168,6 +208,14 @@ def claims(results_dir) -> pd.DataFrame:
                      "status": "reproduced" if len(helps) == len(t1_) else "partly" if helps else "not reproduced",
                      "evidence": f"Reversed-TOP-1 clearly above no recovery at eps {', '.join(f'{e:g}' for e in helps) or 'none'}"
                                  f" of {len(t1_)}"})
+    cost = read("beyond_inference_cost.csv")
+    if cost is not None and len(cost):
+        b = cost[cost.batch == cost.batch.min()].set_index("model")
+        worst = b.loc[[m for m in b.index if "recovery" in m], "ratio_to_nature"].max()
+        rows.append({"claim": "Discussion: BAM and recovery add only marginal inference time", "page": "beyond_inference",
+                     "status": "reproduced" if worst <= MARGINAL else "not reproduced",
+                     "evidence": f"batch {b.batch.iloc[0]}: BAM-CNN {b.loc['BAM-CNN', 'ratio_to_nature']:.2f}x, BAM-CNN + recovery up "
+                                 f"to {worst:.2f}x Nature-CNN (our bar for marginal: {MARGINAL}x); parameters +1,993"})
     for game in GAMES:
         a = read(f"attention_{game}.csv")
         if a is None or a.empty:

@@ -50,6 +50,24 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     assert status.count("not started") + status.count("partial") + status.count("done") >= 12
 
 
+def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
+    root, _ = built
+    pages = root / "_build" / "html" / "pages"
+    adaptive = text(pages / "beyond_adaptive.html")
+    assert "adaptive (PGD through Algorithm 1)" in adaptive and "paper's attack (on the plain policy)" in adaptive
+    assert "adaptive attack + recovery" in adaptive  # the whole-game scores
+    sweep = text(pages / "beyond_sweep_MsPacman.html")
+    assert all(k in sweep for k in ("linf_pgd", "noise", "kept_recovered")) and re.search(r"\b0\.1\b", sweep)
+    assert "No shipped agent of this game yet" in text(pages / "beyond_sweep_SpaceInvaders.html")
+    ablation = text(pages / "beyond_ablation.html")
+    assert all(r in ablation for r in ("mask-skip", "literal-skip", "none (plain policy)"))
+    assert "python -m barrel_lib.train --game MsPacman --arch bam" in ablation  # BAM-CNN without attacks: not trained
+    assert "--bam-form product" in text(pages / "beyond_bam_form.html")
+    assert "ratio_to_nature" in text(pages / "beyond_inference.html")
+    claims = (root / "pages" / "claims.md").read_text()
+    assert "Beyond the paper" in claims and "Adaptive attack, MsPacman" in claims and "marginal inference time" in claims
+
+
 def test_the_claims_page_marks_every_claim_from_the_numbers(built):
     root, _ = built
     claims = (root / "pages" / "claims.md").read_text()
