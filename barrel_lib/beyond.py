@@ -414,13 +414,15 @@ def sweep_findings(df: pd.DataFrame) -> list[str]:
 
 def strength_findings(df: pd.DataFrame) -> list[str]:
     """Whether more steps or restarts still add successes (an unconverged attack), per agent and epsilon."""
+    from barrel_lib.results import eps_label
+
     out = []
     for (game, regime, e), g in _groups(df, ["game", "regime", "eps"]):
         one = g[g.restarts == 1].set_index("steps").successful_attacks
         best = g.successful_attacks.max()
         ref = one.get(PGD_STEPS, one.iloc[len(one) // 2])
         gain = best - ref
-        out.append(f"- {game} {paper.REGIME_LABELS[regime]}, eps {e:g}: PGD-{PGD_STEPS} succeeds on {ref:.1f}%; the strongest "
+        out.append(f"- {game} {paper.REGIME_LABELS[regime]}, eps {eps_label(e)}: PGD-{PGD_STEPS} succeeds on {ref:.1f}%; the strongest "
                    f"attack in the grid on {best:.1f}% ({'converged: ' if gain < 1 else ''}{gain:+.1f} points).")
     for (game, regime), g in _groups(df[df["restarts"] == 1] if "restarts" in df else df.iloc[0:0], ["game", "regime"]):
         at = g[g.steps == PGD_STEPS].set_index("eps").successful_attacks
