@@ -48,6 +48,9 @@ class Grid:
     table2_eps: float = 0.05
     defense_eps: list[float] = field(default_factory=lambda: [0.01, 0.05, 0.1, 0.5])
     max_states: int = 2000
+    max_steps: int = 27_000  # clean games' cap (agent steps), as the book's
+    attacked_max_steps: int = 4_500  # attacked games' cap, as the book's (tables.ATTACKED_MAX_STEPS)
+    results_dir: str = ""  # where the cells go; empty: data/results (where the notebooks look)
 
     def __post_init__(self) -> None:
         for g in self.games:
@@ -84,6 +87,8 @@ def load_grid(path: Path = GRID_FILE, profile: str | None = None) -> Grid:
     for key, value in options.items():  # folders relative to the grid file, wherever the workers start
         if key.endswith("_dir") and not Path(value).is_absolute():
             options[key] = str((path.parent / value).resolve())
+    if values.get("results_dir") and not Path(values["results_dir"]).is_absolute():
+        values["results_dir"] = str((path.parent / values["results_dir"]).resolve())
     allowed = {f.name for f in fields(Grid)}
     unknown = set(values) - allowed
     if unknown:
@@ -109,15 +114,14 @@ def evaluation_cells(grid: Grid, cfg: TrainConfig) -> list[tuple[str, dict[str, 
     """The book's cached cells of one finished checkpoint: Table 2's scores (default and attacked env, every
     action mode), Table 1's recovered scores and Table 3's states (BAM-CNN-Adv.)."""
     from barrel_lib.decide import Setting
-    from barrel_lib.tables import ATTACKED_MAX_STEPS
-    from barrel_lib.envs import MAX_EPISODE_STEPS
 
     out = []
     for act in grid.actions:
-        out.append(("reward", dict(setting=Setting(), actions=act, max_steps=MAX_EPISODE_STEPS)))
-        out.append(("reward", dict(setting=Setting(grid.table2_eps), actions=act, max_steps=ATTACKED_MAX_STEPS)))
+        out.append(("reward", dict(setting=Setting(), actions=act, max_steps=grid.max_steps)))
+        out.append(("reward", dict(setting=Setting(grid.table2_eps), actions=act, max_steps=grid.attacked_max_steps)))
         if cfg.regime == "bam_adv":
-            out.append(("reward", dict(setting=Setting(grid.table2_eps, "mask"), actions=act, max_steps=ATTACKED_MAX_STEPS)))
+            out.append(("reward", dict(setting=Setting(grid.table2_eps, "mask"), actions=act,
+                                       max_steps=grid.attacked_max_steps)))
     if cfg.regime == "bam_adv":
         out += [("defense", dict(setting=Setting(e, "mask"))) for e in grid.defense_eps]
     return out
@@ -130,12 +134,15 @@ def _evaluate_task(kind: str, game: str, regime: str, spec: dict[str, Any], grid
 
     from barrel_lib.tables import reward_cell, state_cell
 
+    from barrel_lib.results import RESULTS_DIR
+
     torch.set_num_threads(threads)
     grid = Grid(**grid_fields)
+    results = Path(grid.results_dir) if grid.results_dir else RESULTS_DIR
     if kind == "reward":
-        reward_cell(game, regime, spec["setting"], spec["actions"], grid.episodes, spec["max_steps"])
+        reward_cell(game, regime, spec["setting"], spec["actions"], grid.episodes, spec["max_steps"], results)
     else:
-        state_cell(game, regime, spec["setting"], grid.episodes, grid.max_states)
+        state_cell(game, regime, spec["setting"], grid.episodes, grid.max_states, results_dir=results)
     return f"{kind} {game} {regime} {spec['setting'].slug}"
 
 
@@ -170,6 +177,11 @@ def run_train(grid: Grid, address: str | None = None, num_cpus: int | None = Non
 
 def run_evaluate(grid: Grid, address: str | None = None, num_cpus: int | None = None) -> list[str]:
     """Compute the evaluation cells of every finished checkpoint of the grid as Ray tasks."""
+    from barrel_lib.checkpoints import MODELS_DIR
+
+    if Path(grid.options.get("models_dir", MODELS_DIR)).resolve() != MODELS_DIR.resolve():
+        raise ValueError(f"grid evaluate reads the shipped checkpoints in {MODELS_DIR} (the book's); this grid trains "
+                         "into another models_dir: copy its checkpoints there, or drop models_dir from [train.options]")
     jobs = [(kind, c.game, c.name, spec) for c in grid.train_cells() if c.is_done()
             for kind, spec in evaluation_cells(grid, c)]
     if not jobs:
@@ -196,6 +208,12 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     try:
         grid = load_grid(a.config, a.profile)
+        if a.what == "evaluate":
+            from barrel_lib.checkpoints import MODELS_DIR
+
+            if Path(grid.options.get("models_dir", MODELS_DIR)).resolve() != MODELS_DIR.resolve():
+                raise ValueError("grid evaluate reads the shipped checkpoints in data/models; drop models_dir from "
+                                 "[train.options] or copy the grid's checkpoints there")
     except (FileNotFoundError, ValueError) as err:
         sys.exit(str(err))
     if a.what == "train":

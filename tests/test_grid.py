@@ -85,3 +85,24 @@ def test_a_killed_task_is_retried_and_resumes_and_a_second_run_trains_nothing(tm
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "2 done already" in again.stdout, again.stdout[-2000:]
     assert {p: p.stat().st_mtime for p in models.glob("*/*.safetensors")} == stamps  # nothing trained twice
+
+
+def test_evaluate_computes_the_book_cells_of_a_shipped_checkpoint_once(tmp_path):
+    from barrel_lib.grid import Grid, run_evaluate
+
+    grid = Grid(games=["MsPacman"], regimes=["bam_adv"], episodes=1, actions=["sampled"], defense_eps=[0.1],
+                max_states=8, max_steps=60, attacked_max_steps=3, cpus_per_task=1, results_dir=str(tmp_path))
+    done = run_evaluate(grid, num_cpus=2)
+    assert len(done) == 4  # clean, attacked, attacked + recovery, one defense cell
+    cells = sorted(tmp_path.glob("cells/*/MsPacman/*.json"))
+    assert len(cells) == 4 and all(json.loads(c.read_text())["key"]["sha256"] for c in cells)
+    stamps = {c: c.stat().st_mtime for c in cells}
+    run_evaluate(grid, num_cpus=2)
+    assert {c: c.stat().st_mtime for c in cells} == stamps  # found in the cache, not computed again
+
+
+def test_evaluate_refuses_a_grid_that_trains_elsewhere(tmp_path):
+    from barrel_lib.grid import run_evaluate
+
+    with pytest.raises(ValueError, match="shipped checkpoints"):
+        run_evaluate(load_grid(write_grid(tmp_path)))
