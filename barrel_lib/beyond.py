@@ -30,8 +30,8 @@ from barrel_lib.envs import MAX_EPISODE_STEPS
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.recovery import VARIANTS
 from barrel_lib.results import RESULTS_DIR
-from barrel_lib.tables import (ATTACKED_MAX_STEPS, NOT_COMPUTED, cell_decisions, defense_states, missing_row,
-                               reward_cell, score_row, shipped, state_cell)
+from barrel_lib.tables import (ATTACKED_MAX_STEPS, NOT_COMPUTED, cell_decisions, missing_row, reward_cell, score_row,
+                               shipped, shipped_regimes, state_cell, state_source)
 from barrel_lib.uncertainty import rate_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -41,18 +41,6 @@ OBS_VALUES = 4 * 84 * 84  # d, the number of values in one observation (L2 PGD's
 
 def is_bam(regime: str) -> bool:
     return regime_arch(regime)[0] == "bam"
-
-
-def state_source(game: str, regime: str, episodes: int, max_states: int) -> Callable[[], Any]:
-    """A callable collecting an agent's states once, shared by all the cells of a table."""
-    memo: dict[str, Any] = {}
-
-    def states():
-        if "s" not in memo:
-            memo["s"] = defense_states(game, episodes, max_states, regime)
-        return memo["s"]
-
-    return states
 
 
 def rates(d: Decisions, games: np.ndarray) -> dict[str, float]:
@@ -75,12 +63,8 @@ def sweep_table(game: str, regimes=tuple(REGIMES), eps=SWEEP_EPS, attacks=ATTACK
                 results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
     """Per regime, attack and epsilon: % successful attacks and % of states that keep the clean action
     without and (BAM regimes) with recovery, each with its interval over games, on the regime's own states."""
-    rows = []
-    for regime in regimes:
-        if not shipped(game, regime):
-            rows.append({"game": game, **missing_row(game, regime)})
-            continue
-        states = state_source(game, regime, episodes, max_states)
+    rows: list[dict[str, Any]] = []
+    for regime, states in shipped_regimes(game, regimes, rows, episodes, max_states):
         for kind in attacks:
             for e in eps:
                 setting = Setting(e, variant if is_bam(regime) else None, pgd_steps, attack=kind)
@@ -228,12 +212,8 @@ def ablation_table(game: str, regimes=("bam_adv", "bam"), eps=paper.EPSILONS, re
                    cached_only: bool = False) -> pd.DataFrame:
     """Every reading of Algorithm 1 on the same attacked states (one attack per epsilon shared by all
     readings), and on the clean states (``eps`` None: what recovery costs when nothing is attacked)."""
-    rows = []
-    for regime in regimes:
-        if not shipped(game, regime):
-            rows.append({"game": game, **missing_row(game, regime)})
-            continue
-        states = state_source(game, regime, episodes, max_states)
+    rows: list[dict[str, Any]] = []
+    for regime, states in shipped_regimes(game, regimes, rows, episodes, max_states):
         for e in (None, *eps):
             cell = state_cell(game, regime, Setting(e, readings[0], pgd_steps), episodes, max_states, states,
                               readings=tuple(readings), results_dir=results_dir, cached_only=cached_only)

@@ -144,6 +144,27 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
     return torch.as_tensor(states), games
 
 
+def state_source(game: str, regime: str, episodes: int, max_states: int | None):
+    """A callable collecting an agent's states once (on first call), shared by all the cells of a table."""
+    memo: dict[str, Any] = {}
+
+    def states():
+        if "s" not in memo:
+            memo["s"] = defense_states(game, episodes, max_states, regime)
+        return memo["s"]
+
+    return states
+
+
+def shipped_regimes(game: str, regimes, rows: list[dict[str, Any]], episodes: int, max_states: int | None):
+    """For each shipped regime, (regime, its state source); each regime not trained yet adds its row to ``rows``."""
+    for regime in regimes:
+        if not shipped(game, regime):
+            rows.append({"game": game, **missing_row(game, regime)})
+            continue
+        yield regime, state_source(game, regime, episodes, max_states)
+
+
 def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
                   batch: int = BATCH) -> dict[str, Any]:
     """``decide`` on many states in batches (progress on stderr): per state the clean, attacked and recovered
@@ -229,13 +250,7 @@ def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes
     if not shipped(game, regime):
         return pd.DataFrame([{**missing_row(game, regime), "metric": m, "eps": e,
                               "paper": ref.loc[(game, m, e), "value"]} for m in METRICS for e in eps])
-    memo: dict[str, Any] = {}
-
-    def states():
-        if "s" not in memo:
-            memo["s"] = defense_states(game, episodes, max_states, regime)
-        return memo["s"]
-
+    states = state_source(game, regime, episodes, max_states)
     rows = []
     for e in eps:
         cell = defense_cell(game, e, variant, episodes, max_states, pgd_steps, regime, states, results_dir, cached_only)
