@@ -4,7 +4,7 @@ the chapters beyond the paper FGSM, L2 PGD and uniform noise of the same size, w
 Budgets are per observation value, in units of observations scaled to [0, 1], for every kind: L-inf
 attacks and noise move each value by at most ``epsilon``; L2 PGD gets the L2 radius ``epsilon * sqrt(d)``
 (d = 4 * 84 * 84 values), the norm of a perturbation that moves every value by ``epsilon``, which is where
-L-inf PGD's sign steps put nearly all values (``AttackResult.l2`` lets a page show how near).
+L-inf PGD's sign steps put nearly all values (``AttackResult.norms`` and the state cells' ``l2`` show how near).
 """
 
 from __future__ import annotations
