@@ -28,6 +28,10 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
     ours = ours[ours["actions"] == actions]
     for game, g in ours.groupby("game"):
         for regime, r in g.groupby("regime"):
+            if set(r.env) != {"default", "attacked"}:  # one of the two cells is not computed yet
+                out.append(f"- **{game} {REGIME_LABELS[regime]}: attacked play scores worse:** open, the "
+                           f"{'attacked' if 'default' in set(r.env) else 'default'} cell ({actions} actions) is not computed yet.")
+                continue
             d, a = r[r.env == "default"].iloc[0], r[r.env == "attacked"].iloc[0]
             holds = a["ci_high"] < d["ci_low"]
             out.append(f"- **{game} {REGIME_LABELS[regime]}: attacked play scores worse: "

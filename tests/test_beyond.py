@@ -75,3 +75,14 @@ def test_epsilons_print_as_readers_know_them():
     from barrel_lib.results import eps_label
 
     assert [eps_label(e) for e in (1 / 255, 3 / 255, 0.01, 0.05, float("nan"))] == ["1/255", "3/255", "0.01", "0.05", "clean"]
+
+
+def test_reward_verdicts_say_which_cell_is_missing_when_only_one_is_computed():
+    from barrel_lib.verdicts import reward_verdicts
+
+    df = pd.DataFrame([{"game": "Breakout", "regime": "nature", "env": "default", "actions": "argmax", "mean": 5.3,
+                        "ci_low": 4.6, "ci_high": 6.0, "status": "ours"},
+                       {"game": "Breakout", "regime": "nature", "env": "attacked", "actions": "argmax",
+                        "status": "not computed yet"}])
+    lines = reward_verdicts(df, "argmax")
+    assert lines and "attacked cell (argmax actions) is not computed yet" in lines[0]
