@@ -52,6 +52,13 @@ def rates(d: Decisions, games: np.ndarray) -> dict[str, float]:
     return out
 
 
+def success_row(d: Decisions, games: np.ndarray) -> dict[str, Any]:
+    """% successful attacks over all states with its interval over games, and the state count."""
+    lo, hi = rate_ci(METRICS["successful_attacks"](d), games)
+    return {"status": "ours", "successful_attacks": 100 * float(np.mean(METRICS["successful_attacks"](d))),
+            "success_low": lo, "success_high": hi, "n_states": len(d.clean)}
+
+
 def kept_clean(d: Decisions) -> np.ndarray:
     """Per state: the action the agent acts on is the clean one (Reversed-TOP-1; without recovery 100 - success)."""
     return d.recovered == d.clean
@@ -75,9 +82,7 @@ def sweep_table(game: str, regimes=tuple(REGIMES), eps=SWEEP_EPS, attacks=ATTACK
                     rows.append({**base, **NOT_COMPUTED})
                     continue
                 d, games = cell_decisions(cell), np.asarray(cell["game"])
-                lo, hi = rate_ci(METRICS["successful_attacks"](d), games)
-                row = {**base, "status": "ours", "successful_attacks": 100 * float(np.mean(d.attacked != d.clean)),
-                       "success_low": lo, "success_high": hi, "n_states": len(d.clean)}
+                row = {**base, **success_row(d, games)}
                 if is_bam(regime):
                     lo, hi = rate_ci(kept_clean(d), games)
                     row.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
@@ -150,10 +155,7 @@ def strength_table(game: str, regime: str = "bam_adv", eps=(0.1, 0.5), grid=STRE
             if cell is None:
                 rows.append({**base, **NOT_COMPUTED})
                 continue
-            d, games = cell_decisions(cell), np.asarray(cell["game"])
-            lo, hi = rate_ci(d.attacked != d.clean, games)
-            rows.append({**base, "status": "ours", "successful_attacks": 100 * float(np.mean(d.attacked != d.clean)),
-                         "success_low": lo, "success_high": hi, "n_states": len(d.clean)})
+            rows.append({**base, **success_row(cell_decisions(cell), np.asarray(cell["game"]))})
     return pd.DataFrame(rows)
 
 
