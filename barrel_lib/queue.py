@@ -21,8 +21,10 @@ QUEUE: list[dict[str, Any]] = [
     dict(game="MsPacman", arch="nature", adversarial=True),
     dict(game="MsPacman", arch="nature", adversarial=False),
     dict(game="MsPacman", arch="bam", adversarial=False),
-    dict(game="Breakout", arch="bam", adversarial=True),
+    # SpaceInvaders before Breakout: the Breakout cells wait for the learning-parity answer (FIRE after a
+    # life loss, issue 10); SpaceInvaders needs no FIRE to go on after a life loss
     dict(game="SpaceInvaders", arch="bam", adversarial=True),
+    dict(game="Breakout", arch="bam", adversarial=True),
     dict(game="Breakout", arch="bam", adversarial=False),
     dict(game="Breakout", arch="nature", adversarial=True),
     dict(game="SpaceInvaders", arch="nature", adversarial=False),
