@@ -21,3 +21,54 @@ def zoo_at(game: str, lo: float = 1.9e6, hi: float = 2.1e6) -> float:
     """The zoo agent's mean evaluation score between ``lo`` and ``hi`` steps (around our 2M budget)."""
     z = zoo_curve(game)
     return float(z[(z.timesteps >= lo) & (z.timesteps <= hi)].score.mean())
+
+
+ZOO_BUDGET = 10_000_000  # the zoo's n_timesteps for Atari PPO (its config.yml): both schedules anneal over their budget
+GAP_POINTS = (250_000, 500_000, 1_000_000, 1_500_000, 2_000_000)
+
+
+def lr_left(t: float, budget: float) -> float:
+    """The fraction of its initial learning rate (and clip range) a linear schedule over ``budget`` has at step ``t``."""
+    return max(0.0, 1.0 - t / budget)
+
+
+def gap_over_training(game: str, curve: pd.DataFrame, budget: float, points=GAP_POINTS,
+                      half_window: float = 100_000) -> pd.DataFrame:
+    """Our training games (``curve``: timesteps, score, games) against the zoo's evaluations around each point.
+
+    Beside each: the learning-rate fraction each schedule has left there. If the gap opens only as our
+    schedule anneals faster than the zoo's, the schedule explains it; a gap already there while both
+    schedules are near their start points at something else (the env adapter, say).
+    """
+    z = zoo_curve(game)
+    rows = []
+    for t in points:
+        ours = curve[(curve.timesteps > t - half_window) & (curve.timesteps <= t + half_window)]
+        zoo = z[(z.timesteps > t - half_window) & (z.timesteps <= t + half_window)]
+        if not len(ours) or not len(zoo):
+            continue
+        mean = float((ours.score * ours.games).sum() / ours.games.sum())
+        rows.append({"steps": t, "ours_training": mean, "zoo_evaluation": float(zoo.score.mean()),
+                     "ours_over_zoo": mean / float(zoo.score.mean()),
+                     "our_lr_left": lr_left(t, budget), "zoo_lr_left": lr_left(t, ZOO_BUDGET)})
+    return pd.DataFrame(rows)
+
+
+def parity_summary(path) -> pd.DataFrame | None:
+    """The learning-parity benchmark's result (``benchmarks/learning_parity.py``), per arm: games, the mean of
+    its last 20 games, and of the games in each fifth of the run; None if the benchmark has not run."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    df = pd.read_csv(path)
+    rows = []
+    for arm, g in df.groupby("arm", sort=False):
+        row = {"arm": arm, "games": len(g), "last_20_games": float(g.score.tail(20).mean())}
+        fifth = g.timesteps.max() / 5
+        for k in range(5):
+            part = g[(g.timesteps > k * fifth) & (g.timesteps <= (k + 1) * fifth)]
+            row[f"to_{int((k + 1) * fifth / 1000)}k"] = float(part.score.mean()) if len(part) else float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)

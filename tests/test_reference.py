@@ -1,0 +1,33 @@
+import numpy as np
+import pandas as pd
+
+from barrel_lib.reference import gap_over_training, lr_left, parity_summary, zoo_curve
+
+
+def test_the_learning_rate_left_runs_down_linearly_over_each_budget():
+    assert lr_left(0, 2e6) == 1.0 and lr_left(1e6, 2e6) == 0.5 and lr_left(3e6, 2e6) == 0.0
+    assert lr_left(1e6, 1e7) == 0.9
+
+
+def test_the_gap_to_the_zoo_weights_our_windows_by_their_games_and_divides_by_the_zoo():
+    z = zoo_curve("Breakout")
+    around = z[(z.timesteps > 400_000) & (z.timesteps <= 600_000)].score.mean()
+    curve = pd.DataFrame({"timesteps": [450_000, 550_000, 950_000], "score": [10.0, 20.0, 99.0], "games": [1, 3, 5]})
+    gap = gap_over_training("Breakout", curve, 2e6, points=(500_000, 1_000_000))
+    first = gap.iloc[0]
+    assert first.steps == 500_000 and np.isclose(first.ours_training, 17.5)  # (10 + 3 * 20) / 4
+    assert np.isclose(first.zoo_evaluation, around) and np.isclose(first.ours_over_zoo, 17.5 / around)
+    assert first.our_lr_left == 0.75 and first.zoo_lr_left == 0.95
+    assert np.isclose(gap.iloc[1].ours_training, 99.0)
+
+
+def test_the_parity_summary_is_none_before_the_benchmark_ran_and_per_arm_after(tmp_path):
+    assert parity_summary(tmp_path / "learning_parity_Breakout.csv") is None
+    rows = [dict(arm="stock", timesteps=t, score=t / 1000) for t in range(10_000, 100_001, 10_000)]
+    rows += [dict(arm="ours", timesteps=t, score=1.0) for t in range(10_000, 100_001, 10_000)]
+    path = tmp_path / "learning_parity_Breakout.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    s = parity_summary(path).set_index("arm")
+    assert list(s.index) == ["stock", "ours"] and s.loc["stock", "games"] == 10
+    assert np.isclose(s.loc["stock", "last_20_games"], 55.0) and s.loc["ours", "last_20_games"] == 1.0
+    assert np.isclose(s.loc["stock", "to_20k"], 15.0) and np.isclose(s.loc["stock", "to_100k"], 95.0)
