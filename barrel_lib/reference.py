@@ -72,3 +72,15 @@ def parity_summary(path) -> pd.DataFrame | None:
             row[f"to_{int((k + 1) * fifth / 1000)}k"] = float(part.score.mean()) if len(part) else float("nan")
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+HUMAN_RANDOM_CSV = REPO_ROOT / "data" / "reference" / "atari-human-random" / "scores.csv"
+
+
+def human_normalized(game: str, score) -> np.ndarray:
+    """(score - random) / (human - random), with the random and human scores of the DQN Zoo's Atari table."""
+    ref = pd.read_csv(HUMAN_RANDOM_CSV).set_index("game")
+    if game not in ref.index:
+        raise ValueError(f"no random/human score for {game!r} in {HUMAN_RANDOM_CSV}; known: {', '.join(ref.index)}")
+    random, human = ref.loc[game, "random"], ref.loc[game, "human"]
+    return (np.asarray(score, dtype=float) - random) / (human - random)

@@ -31,7 +31,7 @@ from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS
 from barrel_lib.evaluation import evaluate, play_games, policy_actions
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.results import RESULTS_DIR, cached
-from barrel_lib.uncertainty import mean_ci, rate_ci, ratio_ci
+from barrel_lib.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
 
 EVAL_SEED = 1000
 ACTIONS = ("sampled", "argmax")
@@ -118,6 +118,42 @@ def reward_table(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABL
                     row = {**base, "actions": act, **score_row(cell), "status": "ours"}
                     row["diff"] = row["mean"] - p["mean"]
                     rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def pooled_rewards(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABLE2_EPSILON, actions=ACTIONS,
+                   max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR, pgd_steps: int = PGD_STEPS,
+                   attacked_max_steps: int = ATTACKED_MAX_STEPS) -> pd.DataFrame:
+    """Table 2 pooled over games, as rliable pools Atari: human-normalized scores, their interquartile mean
+    and mean with stratified-bootstrap 95% intervals (games of each task resampled within the task).
+
+    Only cells already computed are pooled (the reward table computes them); each row names the games it
+    pools, since a regime can be shipped on fewer games than another. ``paper_mean`` is the mean over the
+    same games of the paper's normalized means (the paper gives no per-game scores to bootstrap).
+    """
+    from barrel_lib.reference import human_normalized
+
+    ref = paper.table2().set_index(["game", "regime", "env"])
+    rows = []
+    for regime in REGIMES:
+        for env, setting, cap in (("default", Setting(), max_steps),
+                                  ("attacked", Setting(eps, pgd_steps=pgd_steps), attacked_max_steps)):
+            for act in actions:
+                tasks, names = [], []
+                for game in games:
+                    cell = reward_cell(game, regime, setting, act, episodes, cap, results_dir, cached_only=True) \
+                        if shipped(game, regime) else None
+                    if cell is not None:
+                        tasks.append(human_normalized(game, cell["scores"]))
+                        names.append(game)
+                if not tasks:
+                    continue
+                row = {"regime": regime, "env": env, "actions": act, "games": ", ".join(names), "n_games": len(names),
+                       "iqm": iqm(tasks), "mean": pooled_mean(tasks)}
+                row["iqm_low"], row["iqm_high"] = stratified_ci(tasks, iqm)
+                row["mean_low"], row["mean_high"] = stratified_ci(tasks, pooled_mean)
+                row["paper_mean"] = float(np.mean([human_normalized(g, ref.loc[(g, regime, env), "mean"]) for g in names]))
+                rows.append(row)
     return pd.DataFrame(rows)
 
 

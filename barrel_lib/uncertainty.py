@@ -50,3 +50,30 @@ def ratio_ci(a: ArrayLike, b: ArrayLike, n_boot: int = N_BOOT, level: float = LE
     mb = b[rng.integers(0, len(b), (n_boot, len(b)))].mean(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         return _interval(np.where(mb > 0, ma / mb, np.nan), level)
+
+
+def iqm(scores: ArrayLike) -> float:
+    """Interquartile mean (rliable's ``aggregate_iqm``): the mean of the middle 50% of all scores pooled."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.ravel(np.concatenate([np.ravel(s) for s in scores])), 0.25))
+
+
+def pooled_mean(scores: ArrayLike) -> float:
+    """Mean over tasks of each task's mean score (rliable's ``aggregate_mean`` for equal runs per task)."""
+    return float(np.mean([np.mean(s) for s in scores]))
+
+
+def stratified_ci(tasks: list[ArrayLike], aggregate, n_boot: int = N_BOOT, level: float = LEVEL,
+                  seed: int = 0) -> tuple[float, float]:
+    """rliable's stratified bootstrap interval (Agarwal et al. 2021, ``StratifiedBootstrap``, percentile):
+    each replicate resamples the runs of every task with replacement, within that task, and aggregates
+    the resampled tasks together. Here a task is a game and a run is one evaluation game of it (one
+    training seed: the interval is over evaluation games only, as everywhere in the book)."""
+    tasks = [np.asarray(t, dtype=float) for t in tasks]
+    if not tasks or any(len(t) == 0 for t in tasks):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    draws = [rng.integers(0, len(t), (n_boot, len(t))) for t in tasks]
+    reps = np.array([aggregate([t[d[b]] for t, d in zip(tasks, draws)]) for b in range(n_boot)])
+    return _interval(reps, level)

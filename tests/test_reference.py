@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import pandas as pd
 
 from barrel_lib.reference import gap_over_training, lr_left, parity_summary, zoo_curve
@@ -31,3 +32,25 @@ def test_the_parity_summary_is_none_before_the_benchmark_ran_and_per_arm_after(t
     assert list(s.index) == ["stock", "ours"] and s.loc["stock", "games"] == 10
     assert np.isclose(s.loc["stock", "last_20_games"], 55.0) and s.loc["ours", "last_20_games"] == 1.0
     assert np.isclose(s.loc["stock", "to_20k"], 15.0) and np.isclose(s.loc["stock", "to_100k"], 95.0)
+
+
+def test_human_normalized_scores_put_random_at_zero_and_human_at_one():
+    from barrel_lib.reference import human_normalized
+
+    assert np.allclose(human_normalized("MsPacman", [307.3, 6951.6]), [0.0, 1.0])
+    assert np.isclose(human_normalized("Breakout", 30.5), 1.0)
+    with pytest.raises(ValueError, match="Pong"):
+        human_normalized("Pong", 1.0)
+
+
+def test_the_pooled_rows_of_table_2_normalize_the_committed_cells():
+    from barrel_lib.decide import Setting
+    from barrel_lib.reference import human_normalized
+    from barrel_lib.tables import pooled_rewards, reward_cell
+
+    pooled = pooled_rewards(games=["MsPacman"], actions=["sampled"]).set_index(["regime", "env"])
+    cell = reward_cell("MsPacman", "bam_adv", Setting(), "sampled", cached_only=True)
+    row = pooled.loc[("bam_adv", "default")]
+    assert row.games == "MsPacman" and row.n_games == 1
+    assert np.isclose(row["mean"], human_normalized("MsPacman", cell["scores"]).mean())
+    assert row.iqm_low <= row.iqm <= row.iqm_high
