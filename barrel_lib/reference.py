@@ -84,3 +84,20 @@ def human_normalized(game: str, score) -> np.ndarray:
         raise ValueError(f"no random/human score for {game!r} in {HUMAN_RANDOM_CSV}; known: {', '.join(ref.index)}")
     random, human = ref.loc[game, "random"], ref.loc[game, "human"]
     return (np.asarray(score, dtype=float) - random) / (human - random)
+
+
+def gap_findings(gap: pd.DataFrame, early_lr: float = 0.75, parity_at: float = 0.9) -> list[str]:
+    """One line per agent of ``gap_over_training``'s table (with game and regime columns): its ratio to the zoo
+    while our schedule still has ``early_lr`` of its learning rate left, against its ratio at the end."""
+    lines = []
+    for (game, regime), g in gap.groupby(["game", "regime"], sort=False):
+        early, last = g[g.our_lr_left >= early_lr], g.iloc[-1]
+        if not len(early):
+            continue
+        ratio = early.ours_over_zoo.mean()
+        why = ("already behind before the schedules differ much: something besides the schedule"
+               if ratio < parity_at else "level with the zoo early: the gap opens as our schedule anneals")
+        lines.append(f"- {game} `{regime}`: {ratio:.2f} of the zoo up to {int(early.steps.max()):,} steps (our learning rate "
+                     f"at >= {early_lr:.0%}), {last.ours_over_zoo:.2f} at {int(last.steps):,} (ours at "
+                     f"{last.our_lr_left:.0%}, the zoo's at {last.zoo_lr_left:.0%}): {why}.")
+    return lines

@@ -54,3 +54,15 @@ def test_the_pooled_rows_of_table_2_normalize_the_committed_cells():
     assert row.games == "MsPacman" and row.n_games == 1
     assert np.isclose(row["mean"], human_normalized("MsPacman", cell["scores"]).mean())
     assert row.iqm_low <= row.iqm <= row.iqm_high
+
+
+def test_the_gap_findings_tell_an_early_gap_from_one_that_opens_with_the_schedule():
+    from barrel_lib.reference import gap_findings
+
+    rows = lambda ratios: pd.DataFrame({"steps": [250_000, 500_000, 2_000_000], "ours_over_zoo": ratios,
+                                        "our_lr_left": [0.875, 0.75, 0.0], "zoo_lr_left": [0.975, 0.95, 0.8]})
+    gap = pd.concat([rows([0.7, 0.8, 0.5]).assign(game="Breakout", regime="nature"),
+                     rows([1.1, 1.0, 0.7]).assign(game="MsPacman", regime="nature")])
+    early, late = gap_findings(gap)
+    assert "0.75 of the zoo up to 500,000" in early and "something besides the schedule" in early
+    assert "1.05 of the zoo" in late and "opens as our schedule anneals" in late and "0.70 at 2,000,000" in late
