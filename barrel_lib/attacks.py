@@ -164,3 +164,27 @@ def pgd_policy(policy: nn.Module, obs: torch.Tensor, epsilon: float, steps: int 
     """PGD against an SB3 policy's action logits (its parameter gradients switched off meanwhile);
     ``labels`` default to the clean argmax actions."""
     return pgd(lambda o: obs_logits(policy, o), obs, epsilon, steps=steps, labels=labels, network=policy)
+
+
+def linf_pgd_examples(logits_fn: LogitsFn, obs: torch.Tensor, labels: torch.Tensor, epsilon: float,
+                      steps: int = 40, rel_stepsize: float = 0.01 / 0.3) -> torch.Tensor:
+    """The examples of Foolbox's ``LinfPGD`` (random start), op for op, without Foolbox's wrappers or its last
+    forward pass (the success check, which adversarial training does not use).
+
+    Same draws from torch's global generator, same float operations in the same order, so with the same
+    generator state the examples are bitwise Foolbox's (``tests/test_attacks.py`` checks it); Foolbox stays
+    the reference and the attack of every table. Call it with the network's parameter gradients off
+    (``frozen``), as ``attack`` does.
+    """
+    x0 = obs.float()
+    stepsize = rel_stepsize * epsilon
+    # LinfBaseGradientDescent.get_random_start, then ep.clip to the model bounds (0, 1)
+    x = x0 + (torch.rand(x0.shape, dtype=x0.dtype, device=x0.device) * (epsilon - -epsilon) + -epsilon)
+    x = x.clamp(0.0, 1.0)
+    for _ in range(steps):
+        xg = x.clone().requires_grad_()  # eagerpy's value_and_grad
+        torch.nn.functional.cross_entropy(logits_fn(xg), labels, reduction="none").sum().backward()
+        x = x + 1.0 * (stepsize * xg.grad.sign())  # gradient_step_sign * GDOptimizer(sign(gradient))
+        x = x0 + (x - x0).clamp(-epsilon, epsilon)  # project
+        x = x.clamp(0.0, 1.0)
+    return (x0 + (x - x0).clamp(-epsilon, epsilon)).detach()  # FixedEpsilonAttack's clip_perturbation

@@ -3,7 +3,7 @@ import torch
 
 import math
 
-from barrel_lib.attacks import ATTACKS, attack, check_epsilon, pgd
+from barrel_lib.attacks import ATTACKS, attack, check_epsilon, frozen, linf_pgd_examples, pgd
 from barrel_lib.models import obs_logits
 
 
@@ -94,3 +94,20 @@ def test_bad_attack_arguments_are_refused(nature_policy, bad, match):
     with pytest.raises(ValueError, match=match):
         attack(args["kind"], lambda o: obs_logits(nature_policy, o), torch.rand(1, 4, 84, 84), 0.1,
                restarts=args["restarts"])
+
+
+@pytest.mark.parametrize("eps", [0.01, 0.1])
+def test_the_examples_without_foolbox_are_bitwise_foolboxs(nature_policy, eps):
+    obs = torch.rand(4, 4, 84, 84, generator=torch.Generator().manual_seed(5))
+    fn = lambda o: obs_logits(nature_policy, o)
+    with torch.no_grad():
+        labels = fn(obs).argmax(1)
+    torch.manual_seed(11)
+    ours_ref = pgd(fn, obs, eps, steps=5, labels=labels, network=nature_policy).adversarial
+    torch.manual_seed(11)
+    with frozen(nature_policy):
+        direct = linf_pgd_examples(fn, obs, labels, eps, steps=5)
+    assert torch.equal(direct, ours_ref)
+    torch.manual_seed(12)  # another random start gives other examples: the equality above is not vacuous
+    with frozen(nature_policy):
+        assert not torch.equal(linf_pgd_examples(fn, obs, labels, eps, steps=5), ours_ref)
