@@ -54,22 +54,24 @@ def gap_over_training(game: str, curve: pd.DataFrame, budget: float, points=GAP_
     return pd.DataFrame(rows)
 
 
-def parity_summary(path) -> pd.DataFrame | None:
-    """The learning-parity benchmark's result (``benchmarks/learning_parity.py``), per arm: games, the mean of
-    its last 20 games, and of the games in each fifth of the run; None if the benchmark has not run."""
+def parity_summary(path, start: float = 0, end: float | None = None) -> pd.DataFrame | None:
+    """The learning-parity (or resume-fidelity) benchmark's result, per arm: games, the mean of its last 20
+    games, and of its games in each fifth of the steps from ``start`` to ``end`` (default: the last game of
+    any arm); None if the benchmark has not run."""
     from pathlib import Path
 
     path = Path(path)
     if not path.exists():
         return None
     df = pd.read_csv(path)
+    end = df.timesteps.max() if end is None else end
+    edges = np.linspace(start, end, 6)
     rows = []
     for arm, g in df.groupby("arm", sort=False):
         row = {"arm": arm, "games": len(g), "last_20_games": float(g.score.tail(20).mean())}
-        fifth = g.timesteps.max() / 5
-        for k in range(5):
-            part = g[(g.timesteps > k * fifth) & (g.timesteps <= (k + 1) * fifth)]
-            row[f"to_{int((k + 1) * fifth / 1000)}k"] = float(part.score.mean()) if len(part) else float("nan")
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            part = g[(g.timesteps > lo) & (g.timesteps <= hi)]
+            row[f"to_{int(round(hi / 1000))}k"] = float(part.score.mean()) if len(part) else float("nan")
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -41,11 +41,11 @@ class Scores(BaseCallback):
         return True
 
 
-def train_scores(model: PPO, steps: int) -> tuple[Scores, float]:
+def train_scores(model: PPO, steps: int, reset_num_timesteps: bool = True) -> tuple[Scores, float]:
     """Train ``model`` for ``steps``; return every finished game's score and the wall-clock steps/s."""
     scores = Scores()
     start = time.perf_counter()
-    model.learn(steps, callback=scores)
+    model.learn(steps, callback=scores, reset_num_timesteps=reset_num_timesteps)
     return scores, steps / (time.perf_counter() - start)
 
 
