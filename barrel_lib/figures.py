@@ -94,6 +94,7 @@ def qualitative(game: str, states: torch.Tensor, eps: float = 0.1, variant: str 
     """For states: clean and attacked last frame, conv1 activations (clean, attacked), attention map and
     recovered activations (channel means), and the three actions."""
     policy, _ = load_model(game, "bam_adv")
+    torch.manual_seed(0)  # PGD's random start: the same figure on every render (no new bytes in git)
     out = decide(policy, states, Setting(eps, variant))
     fx = policy.features_extractor
     x = states.float() / 255.0
@@ -132,6 +133,7 @@ def attention_values(policy, states: torch.Tensor, eps: float | None = None, bat
     """All attention values M of BAM-CNN on states (attacked at ``eps`` first if given), flattened."""
     fx = policy.features_extractor
     vals = []
+    torch.manual_seed(0)  # PGD's random start: the same values on every render
     for i in range(0, len(states), batch):
         obs = states[i:i + batch]
         x = decide(policy, obs, Setting(eps)).adversarial if eps is not None else obs.float() / 255.0

@@ -64,13 +64,17 @@ def write_table(df: pd.DataFrame, name: str, parameters: dict[str, Any], checkpo
 
 
 def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR) -> list[Path]:
-    """A matplotlib figure as PNG and SVG under ``results_dir``."""
+    """A matplotlib figure as PNG and SVG under ``results_dir``, the same bytes for the same figure."""
+    import matplotlib.pyplot as plt
+
     paths = []
     for ext in ("png", "svg"):
         path = Path(results_dir) / f"{name}.{ext}"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.stem}.tmp.{ext}")
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        # no date and fixed ids in the SVG, so an unchanged figure is unchanged bytes (nothing new for git)
+        with plt.rc_context({"svg.hashsalt": name}):
+            fig.savefig(tmp, dpi=110, bbox_inches="tight", metadata={"Date": None} if ext == "svg" else None)
         tmp.replace(path)
         paths.append(path)
     return paths

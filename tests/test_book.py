@@ -144,3 +144,24 @@ def test_a_bad_epsilon_stops_in_the_first_cell_with_what_to_do(tmp_path):
     err = book.execute("defense_table", tmp_path / "p.ipynb", {"eps": [0.05, 25.5], "results_dir": str(tmp_path / "r")})
     assert err is not None and "outside (0, 1]" in err and "25.5 grey levels" in err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_figure_saved_twice_is_the_same_bytes_so_a_rerender_adds_nothing_to_git(tmp_path):
+    import hashlib
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from barrel_lib.results import save_figure
+
+    digests = []
+    for _ in range(2):
+        fig, ax = plt.subplots()
+        ax.imshow([[0, 1], [1, 0]])
+        ax.plot([1, 2], [3, 4])
+        digests.append([hashlib.sha256(p.read_bytes()).hexdigest() for p in save_figure(fig, "f", tmp_path)])
+        plt.close(fig)
+    assert digests[0] == digests[1] and len(digests[0]) == 2
+    assert b"<dc:date>" not in (tmp_path / "f.svg").read_bytes()
