@@ -49,13 +49,18 @@ def train_scores(model: PPO, steps: int, reset_num_timesteps: bool = True) -> tu
     return scores, steps / (time.perf_counter() - start)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+def arms_parser(doc: str, steps: int) -> argparse.ArgumentParser:
+    """The options every benchmark that trains arms side by side takes (game, steps per arm, seed, results)."""
+    parser = argparse.ArgumentParser(description=doc)
     parser.add_argument("--game", default="MsPacman")
-    parser.add_argument("--steps", type=int, default=300_000)
+    parser.add_argument("--steps", type=int, default=steps, help="agent steps per arm")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--results-dir", default=str(RESULTS_DIR))
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> None:
+    args = arms_parser(__doc__, 300_000).parse_args()
     torch.set_num_threads(2)
     print(f"machine: {cpu_name()}; {args.game}, {args.steps} steps per arm, seed {args.seed}", flush=True)
     arms = {"stock": lambda: stock_model(args.game, args.seed),

@@ -14,7 +14,6 @@ training queue first (README, "Sharing the two cores").
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from pathlib import Path
 
@@ -24,11 +23,11 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
-from benchmarks.learning_parity import train_scores
+from benchmarks.learning_parity import arms_parser, train_scores
 from barrel_lib.models import obs_logits
 from barrel_lib.precision import cpu_name
 from barrel_lib.reference import parity_summary
-from barrel_lib.results import RESULTS_DIR, write_table
+from barrel_lib.results import write_table
 from barrel_lib.training import make_ppo, make_train_env
 
 
@@ -64,13 +63,9 @@ def kl_from(reference: PPO, other: PPO, states: torch.Tensor) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--game", default="MsPacman")
+    parser = arms_parser(__doc__, 200_000)
     parser.add_argument("--arch", default="nature", choices=["nature", "bam"])
-    parser.add_argument("--warm", type=int, default=100_000)
-    parser.add_argument("--steps", type=int, default=200_000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--results-dir", default=str(RESULTS_DIR))
+    parser.add_argument("--warm", type=int, default=100_000, help="agent steps before the cut")
     args = parser.parse_args()
     torch.set_num_threads(2)
     print(f"machine: {cpu_name()}; {args.game} {args.arch}, warm {args.warm} + {args.steps} steps per arm", flush=True)
