@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from barrel_lib import beyond
+from barrel_lib import beyond, tables
 from barrel_lib.results import page_table
 from barrel_lib.tables import check_parameters
 
@@ -20,7 +20,12 @@ def test_strength_grid_runs_every_step_count_once_and_restarts_at_the_middle_one
     assert beyond.strength_grid([2], [1]) == [(2, 1)]
 
 
-def test_sweep_marks_untrained_regimes_and_pgd_beats_noise(results):
+def test_sweep_marks_untrained_regimes_and_pgd_beats_noise(results, monkeypatch):
+    # MsPacman BAM-CNN is shipped now: hide it, so the missing-agent row is tested whatever the queue has shipped
+    real = tables.shipped
+    hide = lambda game, regime: regime != "bam" and real(game, regime)
+    monkeypatch.setattr(tables, "shipped", hide)
+    monkeypatch.setattr(beyond, "shipped", hide)
     df = beyond.sweep_table("MsPacman", regimes=("bam_adv", "bam"), eps=(0.1,), attacks=("linf_pgd", "noise"),
                             pgd_steps=5, results_dir=results, **TINY)
     assert (df[df.regime == "bam"].status == "not trained yet").all()

@@ -9,7 +9,18 @@ from html import unescape
 import pytest
 
 from barrel_lib import book
-from barrel_lib.checkpoints import REPO_ROOT
+from barrel_lib.checkpoints import REGIMES, REPO_ROOT, train_command
+from barrel_lib.envs import GAMES
+from barrel_lib.tables import shipped
+
+# What the pages must say about missing agents follows what is shipped when the test runs: the training
+# queue ships agents between commits, so no assertion names a cell as "not trained" by hand.
+UNSHIPPED = [(g, r) for g in GAMES for r in REGIMES if not shipped(g, r)]
+
+
+def names(page: str, game: str, regime: str) -> bool:
+    """Whether a page gives the command that trains this cell (not a longer command it begins, as ``--adv``'s)."""
+    return re.search(re.escape(train_command(game, regime)) + r"(?! --)", page) is not None
 
 
 def text(path):
@@ -40,11 +51,13 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     t3 = text(pages / "defense_MsPacman.html")
     assert "Reversed-TOP-1" in t3 and "34.63" in t3 and re.search(r"(holds|does not hold)\.", t3)
     t2 = text(pages / "reward_table.html")
-    assert "not trained yet" in t2 and "python -m barrel_lib.train --game SpaceInvaders --arch bam" in t2
+    assert ("not trained yet" in t2) == bool(UNSHIPPED)
+    assert all(names(t2, g, r) for g, r in UNSHIPPED)
     assert "1826.0" in t2  # the paper's MsPacman BAM-CNN-Adv. score beside ours
     t1 = text(pages / "summary_table.html")
-    assert "ratio" in t1 and "pending" in t1  # Breakout BAM-CNN-Adv. is not trained
-    assert "Pending" in text(pages / "defense_SpaceInvaders.html")
+    assert "ratio" in t1 and ("pending" in t1) == any(not shipped(g, "bam_adv") for g in GAMES)
+    for game in GAMES:
+        assert ("Pending" in text(pages / f"defense_{game}.html")) == (not shipped(game, "bam_adv")), game
     assert "2,246,416" in text(pages / "architecture.html")
     status = text(pages / "status.html")
     assert status.count("not started") + status.count("partial") + status.count("done") >= 12
@@ -58,10 +71,13 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
     assert "adaptive attack + recovery" in adaptive  # the whole-game scores
     sweep = text(pages / "beyond_sweep_MsPacman.html")
     assert all(k in sweep for k in ("linf_pgd", "noise", "kept_recovered")) and re.search(r"\b0\.1\b", sweep)
-    assert "No shipped agent of this game yet" in text(pages / "beyond_sweep_SpaceInvaders.html")
+    for game in GAMES:
+        none_yet = not any(shipped(game, r) for r in REGIMES)
+        assert ("No shipped agent of this game yet" in text(pages / f"beyond_sweep_{game}.html")) == none_yet, game
     ablation = text(pages / "beyond_ablation.html")
     assert all(r in ablation for r in ("mask-skip", "literal-skip", "none (plain policy)"))
-    assert "python -m barrel_lib.train --game MsPacman --arch bam" in ablation  # BAM-CNN without attacks: not trained
+    # BAM-CNN trained without attacks: its rows, or the command that trains it
+    assert names(ablation, "MsPacman", "bam") == (not shipped("MsPacman", "bam"))
     assert "--bam-form product" in text(pages / "beyond_bam_form.html")
     assert "ratio_to_nature" in text(pages / "beyond_inference.html")
     claims = (root / "pages" / "claims.md").read_text()
@@ -76,7 +92,8 @@ def test_the_claims_page_marks_every_claim_from_the_numbers(built):
     marks = ("reproduced", "partly", "not reproduced", "not yet trained")
     status = [[c.strip() for c in r.split("|")][3] for r in rows]
     assert all(s in marks or s.startswith("undetermined") for s in status), status
-    assert "Table 3, SpaceInvaders" in claims and "not yet trained" in claims
+    assert all(f"Table 3, {g}" in claims for g in GAMES)
+    assert ("not yet trained" in claims) == any(not shipped(g, "bam_adv") for g in GAMES)
 
 
 def test_pages_name_the_checkpoints_they_were_computed_from(built):
