@@ -15,7 +15,6 @@ sha256 and the parameters: there is no second attack-and-recover loop.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -26,12 +25,10 @@ from barrel_lib import paper
 from barrel_lib.attacks import ATTACKS
 from barrel_lib.checkpoints import REGIMES, regime_arch
 from barrel_lib.decide import PGD_STEPS, Setting
-from barrel_lib.envs import MAX_EPISODE_STEPS
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.recovery import VARIANTS
-from barrel_lib.results import RESULTS_DIR
-from barrel_lib.tables import (ATTACKED_MAX_STEPS, NOT_COMPUTED, cell_decisions, missing_row, reward_cell, score_row,
-                               shipped, shipped_regimes, state_cell, state_source)
+from barrel_lib.tables import (NOT_COMPUTED, Budget, cell_decisions, missing_row, reward_cell, score_row, shipped,
+                               shipped_regimes, state_cell, state_source)
 from barrel_lib.uncertainty import rate_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -65,19 +62,17 @@ def kept_clean(d: Decisions) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- epsilon sweep and attack kinds
-def sweep_table(game: str, regimes=tuple(REGIMES), eps=SWEEP_EPS, attacks=ATTACKS, variant: str = "mask",
-                episodes: int = 10, max_states: int = 500, pgd_steps: int = PGD_STEPS,
-                results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+def sweep_table(game: str, budget: Budget = Budget(max_states=500), regimes=tuple(REGIMES), eps=SWEEP_EPS,
+                attacks=ATTACKS, variant: str = "mask") -> pd.DataFrame:
     """Per regime, attack and epsilon: % successful attacks and % of states that keep the clean action
     without and (BAM regimes) with recovery, each with its interval over games, on the regime's own states."""
     rows: list[dict[str, Any]] = []
-    for regime, states in shipped_regimes(game, regimes, rows, episodes, max_states):
+    for regime, states in shipped_regimes(game, regimes, rows, budget):
         for kind in attacks:
             for e in eps:
-                setting = Setting(e, variant if is_bam(regime) else None, pgd_steps, attack=kind)
+                setting = Setting(e, variant if is_bam(regime) else None, budget.pgd_steps, attack=kind)
                 base = {"game": game, "regime": regime, "attack": kind, "eps": e}
-                cell = state_cell(game, regime, setting, episodes, max_states, states, results_dir=results_dir,
-                                  cached_only=cached_only)
+                cell = state_cell(game, regime, setting, budget, states)
                 if cell is None:
                     rows.append({**base, **NOT_COMPUTED})
                     continue
@@ -138,20 +133,19 @@ def strength_grid(steps, restarts) -> list[tuple[int, int]]:
     return [(s, 1) for s in steps] + [(steps[len(steps) // 2], r) for r in sorted(restarts) if r > 1]
 
 
-def strength_table(game: str, regime: str = "bam_adv", eps=(0.1, 0.5), grid=STRENGTH_GRID,
-                   variant: str = "mask", episodes: int = 10, max_states: int = 500,
-                   results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
-    """% successful L-inf PGD attacks per epsilon for each (steps, restarts) of ``grid``."""
+def strength_table(game: str, budget: Budget = Budget(max_states=500), regime: str = "bam_adv", eps=(0.1, 0.5),
+                   grid=STRENGTH_GRID, variant: str = "mask") -> pd.DataFrame:
+    """% successful L-inf PGD attacks per epsilon for each (steps, restarts) of ``grid`` (which sets the
+    PGD steps itself: ``budget.pgd_steps`` is not used)."""
     if not shipped(game, regime):
         return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
-    states = state_source(game, regime, episodes, max_states)
+    states = state_source(game, regime, budget)
     rows = []
     for e in eps:
         for n, r in grid:
             setting = Setting(e, variant if is_bam(regime) else None, n, restarts=r)
             base = {"game": game, "regime": regime, "eps": e, "steps": n, "restarts": r}
-            cell = state_cell(game, regime, setting, episodes, max_states, states, results_dir=results_dir,
-                              cached_only=cached_only)
+            cell = state_cell(game, regime, setting, budget, states)
             if cell is None:
                 rows.append({**base, **NOT_COMPUTED})
                 continue
@@ -163,19 +157,18 @@ def strength_table(game: str, regime: str = "bam_adv", eps=(0.1, 0.5), grid=STRE
 ADAPTIVE_LABELS = {False: "paper's attack (on the plain policy)", True: "adaptive (PGD through Algorithm 1)"}
 
 
-def adaptive_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes: int = 10, max_states: int = 1000,
-                   pgd_steps: int = PGD_STEPS, results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+def adaptive_table(game: str, budget: Budget = Budget(max_states=1000), eps=paper.EPSILONS,
+                   variant: str = "mask") -> pd.DataFrame:
     """Per epsilon, the paper's attack against the adaptive one on the same states of BAM-CNN-Adv.: how
     often each changes the plain policy's action and how often the recovered action is still the clean one."""
     if not shipped(game, "bam_adv"):
         return pd.DataFrame([{"game": game, **missing_row(game, "bam_adv")}])
-    states = state_source(game, "bam_adv", episodes, max_states)
+    states = state_source(game, "bam_adv", budget)
     rows = []
     for e in eps:
         for adaptive in (False, True):
             base = {"game": game, "eps": e, "attack": ADAPTIVE_LABELS[adaptive]}
-            cell = state_cell(game, "bam_adv", Setting(e, variant, pgd_steps, adaptive=adaptive), episodes, max_states,
-                              states, results_dir=results_dir, cached_only=cached_only)
+            cell = state_cell(game, "bam_adv", Setting(e, variant, budget.pgd_steps, adaptive=adaptive), budget, states)
             if cell is None:
                 rows.append({**base, **NOT_COMPUTED})
                 continue
@@ -188,37 +181,33 @@ def adaptive_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episode
     return pd.DataFrame(rows)
 
 
-def adaptive_scores(game: str, eps: float = paper.TABLE2_EPSILON, variant: str = "mask", episodes: int = 10,
-                    actions: str = "sampled", max_steps: int = MAX_EPISODE_STEPS,
-                    attacked_max_steps: int = ATTACKED_MAX_STEPS, pgd_steps: int = PGD_STEPS,
-                    results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+def adaptive_scores(game: str, budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON, variant: str = "mask",
+                    actions: str = "sampled") -> pd.DataFrame:
     """Game scores of BAM-CNN-Adv.: clean, attacked, attacked + recovery (Table 1's cell), and under the
     adaptive attack with recovery, each over ``episodes`` games."""
     if not shipped(game, "bam_adv"):
         return pd.DataFrame([{"game": game, **missing_row(game, "bam_adv")}])
-    settings = {"clean": Setting(), f"attacked (eps {eps:g})": Setting(eps, pgd_steps=pgd_steps),
-                "attacked + recovery (Table 1)": Setting(eps, variant, pgd_steps),
-                "adaptive attack + recovery": Setting(eps, variant, pgd_steps, adaptive=True)}
+    n = budget.pgd_steps
+    settings = {"clean": Setting(), f"attacked (eps {eps:g})": Setting(eps, pgd_steps=n),
+                "attacked + recovery (Table 1)": Setting(eps, variant, n),
+                "adaptive attack + recovery": Setting(eps, variant, n, adaptive=True)}
     rows = []
     for label, setting in settings.items():
-        cap = attacked_max_steps if setting.epsilon is not None else max_steps
-        cell = reward_cell(game, "bam_adv", setting, actions, episodes, cap, results_dir, cached_only)
+        cell = reward_cell(game, "bam_adv", setting, actions, budget)
         base = {"game": game, "setting": label, "actions": actions}
         rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
     return pd.DataFrame(rows)
 
 
 # ---------------------------------------------------------------- why recovery works or does not
-def ablation_table(game: str, regimes=("bam_adv", "bam"), eps=paper.EPSILONS, readings=VARIANTS, episodes: int = 10,
-                   max_states: int = 1000, pgd_steps: int = PGD_STEPS, results_dir: Path = RESULTS_DIR,
-                   cached_only: bool = False) -> pd.DataFrame:
+def ablation_table(game: str, budget: Budget = Budget(max_states=1000), regimes=("bam_adv", "bam"),
+                   eps=paper.EPSILONS, readings=VARIANTS) -> pd.DataFrame:
     """Every reading of Algorithm 1 on the same attacked states (one attack per epsilon shared by all
     readings), and on the clean states (``eps`` None: what recovery costs when nothing is attacked)."""
     rows: list[dict[str, Any]] = []
-    for regime, states in shipped_regimes(game, regimes, rows, episodes, max_states):
+    for regime, states in shipped_regimes(game, regimes, rows, budget):
         for e in (None, *eps):
-            cell = state_cell(game, regime, Setting(e, readings[0], pgd_steps), episodes, max_states, states,
-                              readings=tuple(readings), results_dir=results_dir, cached_only=cached_only)
+            cell = state_cell(game, regime, Setting(e, readings[0], budget.pgd_steps), budget, states, tuple(readings))
             for reading in readings:
                 base = {"game": game, "regime": regime, "eps": np.nan if e is None else e, "reading": reading}
                 if cell is None:
@@ -231,30 +220,27 @@ def ablation_table(game: str, regimes=("bam_adv", "bam"), eps=paper.EPSILONS, re
     return pd.DataFrame(rows)
 
 
-def ablation_scores(game: str, regime: str = "bam_adv", readings=VARIANTS, episodes: int = 10,
-                    actions: str = "sampled", max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
-                    cached_only: bool = False) -> pd.DataFrame:
+def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv", readings=VARIANTS,
+                    actions: str = "sampled") -> pd.DataFrame:
     """Clean game scores with recovery applied at every step, per reading, beside the plain policy's."""
     if not shipped(game, regime):
         return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
     rows = []
     for reading in (None, *readings):
-        cell = reward_cell(game, regime, Setting(recovery=reading), actions, episodes, max_steps, results_dir, cached_only)
+        cell = reward_cell(game, regime, Setting(recovery=reading), actions, budget)
         base = {"game": game, "regime": regime, "reading": reading or "none (plain policy)", "actions": actions}
         rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
     return pd.DataFrame(rows)
 
 
-def polarization_bins(game: str, eps: float = 0.01, regime: str = "bam_adv", reading: str = "mask", bins: int = 5,
-                      readings=VARIANTS, episodes: int = 10, max_states: int = 1000, pgd_steps: int = PGD_STEPS,
-                      results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+def polarization_bins(game: str, budget: Budget = Budget(max_states=1000), eps: float = 0.01, regime: str = "bam_adv",
+                      reading: str = "mask", bins: int = 5, readings=VARIANTS) -> pd.DataFrame:
     """Attacked states in ``bins`` quantile bins of their attention map's polarization: per bin, the share of
     successful attacks and of successfully attacked states whose clean action recovery restores."""
     if not shipped(game, regime):
         return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
-    cell = state_cell(game, regime, Setting(eps, readings[0], pgd_steps), episodes, max_states,
-                      state_source(game, regime, episodes, max_states), readings=tuple(readings),
-                      results_dir=results_dir, cached_only=cached_only)
+    cell = state_cell(game, regime, Setting(eps, readings[0], budget.pgd_steps), budget,
+                      state_source(game, regime, budget), tuple(readings))
     if cell is None:
         return pd.DataFrame([{"game": game, "regime": regime, **NOT_COMPUTED}])
     d, pol = cell_decisions(cell, reading), np.asarray(cell["polarization"])
@@ -286,9 +272,8 @@ def bam_form_parameters(n_actions: int = 9) -> pd.DataFrame:
                           "paper_bam_parameters": totals["bam"] - totals["nature"]} for form in BAM_FORM_MODELS.values()])
 
 
-def bam_form_table(game: str = "MsPacman", models=tuple(BAM_FORM_MODELS), eps=paper.EPSILONS, variant: str = "mask",
-                   episodes: int = 10, max_states: int = 500, pgd_steps: int = PGD_STEPS,
-                   results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+def bam_form_table(game: str = "MsPacman", budget: Budget = Budget(max_states=500), models=tuple(BAM_FORM_MODELS),
+                   eps=paper.EPSILONS, variant: str = "mask") -> pd.DataFrame:
     """Per BAM form: the attention maps' polarization on clean and attacked states and the defense metrics,
     each on the model's own states (``eps`` NaN: clean states)."""
     rows = []
@@ -296,11 +281,10 @@ def bam_form_table(game: str = "MsPacman", models=tuple(BAM_FORM_MODELS), eps=pa
         if not shipped(game, model):
             rows.append({"game": game, "form": BAM_FORM_MODELS.get(model, "?"), **missing_row(game, model)})
             continue
-        states = state_source(game, model, episodes, max_states)
+        states = state_source(game, model, budget)
         for e in (None, *eps):
             base = {"game": game, "regime": model, "form": BAM_FORM_MODELS.get(model, "?"), "eps": np.nan if e is None else e}
-            cell = state_cell(game, model, Setting(e, variant, pgd_steps), episodes, max_states, states,
-                              results_dir=results_dir, cached_only=cached_only)
+            cell = state_cell(game, model, Setting(e, variant, budget.pgd_steps), budget, states)
             if cell is None:
                 rows.append({**base, **NOT_COMPUTED})
                 continue

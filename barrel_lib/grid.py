@@ -65,6 +65,13 @@ class Grid:
         if unknown:
             raise ValueError(f"grid: unknown training options {sorted(unknown)}; valid: {', '.join(sorted(known))}")
 
+    def budget(self):
+        """The book's ``tables.Budget`` for this grid's evaluation cells (its results folder, caps, counts)."""
+        from barrel_lib.tables import Budget
+
+        return Budget(episodes=self.episodes, max_states=self.max_states, max_steps=self.max_steps,
+                      attacked_max_steps=self.attacked_max_steps, results_dir=self.results_dir or None)
+
     def train_cells(self) -> list[TrainConfig]:
         """Every (game, regime, seed) as the queue's config; ``TrainConfig`` validates each."""
         return [TrainConfig(game=g, arch=REGIMES[r][0], adversarial=REGIMES[r][1], seed=s, timesteps=self.timesteps,
@@ -117,11 +124,10 @@ def evaluation_cells(grid: Grid, cfg: TrainConfig) -> list[tuple[str, dict[str, 
 
     out = []
     for act in grid.actions:
-        out.append(("reward", dict(setting=Setting(), actions=act, max_steps=grid.max_steps)))
-        out.append(("reward", dict(setting=Setting(grid.table2_eps), actions=act, max_steps=grid.attacked_max_steps)))
+        out.append(("reward", dict(setting=Setting(), actions=act)))
+        out.append(("reward", dict(setting=Setting(grid.table2_eps), actions=act)))
         if cfg.regime == "bam_adv":
-            out.append(("reward", dict(setting=Setting(grid.table2_eps, "mask"), actions=act,
-                                       max_steps=grid.attacked_max_steps)))
+            out.append(("reward", dict(setting=Setting(grid.table2_eps, "mask"), actions=act)))
     if cfg.regime == "bam_adv":
         out += [("defense", dict(setting=Setting(e, "mask"))) for e in grid.defense_eps]
     return out
@@ -134,15 +140,12 @@ def _evaluate_task(kind: str, game: str, regime: str, spec: dict[str, Any], grid
 
     from barrel_lib.tables import reward_cell, state_cell
 
-    from barrel_lib.results import RESULTS_DIR
-
     torch.set_num_threads(threads)
-    grid = Grid(**grid_fields)
-    results = Path(grid.results_dir) if grid.results_dir else RESULTS_DIR
+    budget = Grid(**grid_fields).budget()
     if kind == "reward":
-        reward_cell(game, regime, spec["setting"], spec["actions"], grid.episodes, spec["max_steps"], results)
+        reward_cell(game, regime, spec["setting"], spec["actions"], budget)
     else:
-        state_cell(game, regime, spec["setting"], grid.episodes, grid.max_states, results_dir=results)
+        state_cell(game, regime, spec["setting"], budget)
     return f"{kind} {game} {regime} {spec['setting'].slug}"
 
 

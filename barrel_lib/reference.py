@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
@@ -58,8 +60,6 @@ def parity_summary(path, start: float = 0, end: float | None = None) -> pd.DataF
     """The learning-parity (or resume-fidelity) benchmark's result, per arm: games, the mean of its last 20
     games, and of its games in each fifth of the steps from ``start`` to ``end`` (default: the last game of
     any arm); None if the benchmark has not run."""
-    from pathlib import Path
-
     path = Path(path)
     if not path.exists():
         return None

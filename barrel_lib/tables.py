@@ -17,6 +17,7 @@ Protocol choices the paper leaves open, as named defaults:
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,42 @@ ATTACKED_MAX_STEPS = 4500  # agent steps (18,000 frames, 5 minutes of play) per 
 # cap; a cut game's score is a lower bound, and every table counts the cut games (``truncated``)
 
 
+@dataclass(frozen=True)
+class Budget:
+    """How much every cell plays and attacks, and where its result is kept: the parameters all the tables
+    and chapters share, validated here once (a notebook gets its ``Budget`` from ``check_parameters``).
+
+    - ``episodes``: games per reward cell, and games whose states a state cell collects;
+    - ``max_states``: states kept of those games, evenly thinned (None: all);
+    - ``max_steps`` / ``attacked_max_steps``: agent steps per clean / attacked game (a cut game's score is
+      a lower bound; the tables count the cut games);
+    - ``pgd_steps``: iterations of each PGD attack;
+    - ``results_dir``: the cell cache and the tables; ``cached_only``: compute nothing, render what is there.
+    """
+
+    episodes: int = 10
+    max_states: int | None = 2000
+    max_steps: int = MAX_EPISODE_STEPS
+    attacked_max_steps: int = ATTACKED_MAX_STEPS
+    pgd_steps: int = PGD_STEPS
+    results_dir: Path = RESULTS_DIR
+    cached_only: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "max_states", "max_steps", "attacked_max_steps", "pgd_steps"):
+            v = getattr(self, name)
+            if (v is not None or name != "max_states") and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+                raise ValueError(f"{name} must be a whole number of at least 1, got {v!r}")
+        object.__setattr__(self, "results_dir", Path(self.results_dir or RESULTS_DIR))
+
+    def cap(self, setting: Setting) -> int:
+        """Agent steps per game in ``setting``: attacked games have their own cap (PGD at every step)."""
+        return self.attacked_max_steps if setting.epsilon is not None else self.max_steps
+
+
+BUDGET_FIELDS = tuple(f.name for f in fields(Budget))
+
+
 def shipped(game: str, regime: str) -> bool:
     return checkpoint_path(game, regime).exists()
 
@@ -66,23 +103,22 @@ def missing_row(game: str, regime: str) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------- Table 2: rewards
-def reward_cell(game: str, regime: str, setting: Setting, actions: str, episodes: int = 10,
-                max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
-                cached_only: bool = False) -> dict[str, Any] | None:
-    """Raw scores of ``episodes`` games of a shipped agent in a setting (cached; None if ``cached_only``
-    and not computed yet)."""
+def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: Budget = Budget()) -> dict[str, Any] | None:
+    """Raw scores of ``budget.episodes`` games of a shipped agent in a setting, each cut at ``budget.cap``
+    (cached; None if ``budget.cached_only`` and not computed yet)."""
     if actions not in ACTIONS:
         raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
+    episodes, max_steps = budget.episodes, budget.cap(setting)
     key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "actions": actions,
            "episodes": episodes, "seed": EVAL_SEED, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
-    path = Path(results_dir) / "cells" / "reward" / game / f"{regime}-{setting.slug}-{actions}.json"
+    path = budget.results_dir / "cells" / "reward" / game / f"{regime}-{setting.slug}-{actions}.json"
 
     def compute() -> dict[str, Any]:
         policy, _ = load_model(game, regime)
         return evaluate(policy, game, episodes, EVAL_SEED, setting, deterministic=actions == "argmax",
                         n_envs=min(EVAL_ENVS, episodes), max_steps=max_steps)
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only)
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only)
 
 
 NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}
@@ -94,24 +130,26 @@ def score_row(cell: dict[str, Any]) -> dict[str, Any]:
             "truncated": cell.get("truncated", 0)}
 
 
-def reward_table(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABLE2_EPSILON, actions=ACTIONS,
-                 max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR,
-                 pgd_steps: int = PGD_STEPS, attacked_max_steps: int = ATTACKED_MAX_STEPS,
-                 cached_only: bool = False) -> pd.DataFrame:
+def table2_settings(eps: float, budget: Budget) -> dict[str, Setting]:
+    """Table 2's two envs: the default one, and every step attacked with PGD at ``eps``."""
+    return {"default": Setting(), "attacked": Setting(eps, pgd_steps=budget.pgd_steps)}
+
+
+def reward_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
+                 actions=ACTIONS) -> pd.DataFrame:
     """Table 2: every regime on the default and the attacked env (every step PGD at ``eps``)."""
     ref = paper.table2().set_index(["game", "regime", "env"])
     rows = []
     for game in games:
         for regime in REGIMES:
-            for env, setting, cap in (("default", Setting(), max_steps),
-                                      ("attacked", Setting(eps, pgd_steps=pgd_steps), attacked_max_steps)):
+            for env, setting in table2_settings(eps, budget).items():
                 p = ref.loc[(game, regime, env)]
                 base = {"game": game, "regime": regime, "env": env, "paper_mean": p["mean"], "paper_std": p["std"]}
                 if not shipped(game, regime):
                     rows.append({**base, **missing_row(game, regime)})
                     continue
                 for act in actions:
-                    cell = reward_cell(game, regime, setting, act, episodes, cap, results_dir, cached_only)
+                    cell = reward_cell(game, regime, setting, act, budget)
                     if cell is None:
                         rows.append({**base, "actions": act, **NOT_COMPUTED})
                         continue
@@ -121,9 +159,8 @@ def reward_table(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABL
     return pd.DataFrame(rows)
 
 
-def pooled_rewards(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TABLE2_EPSILON, actions=ACTIONS,
-                   max_steps: int = MAX_EPISODE_STEPS, results_dir: Path = RESULTS_DIR, pgd_steps: int = PGD_STEPS,
-                   attacked_max_steps: int = ATTACKED_MAX_STEPS) -> pd.DataFrame:
+def pooled_rewards(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
+                   actions=ACTIONS) -> pd.DataFrame:
     """Table 2 pooled over games, as rliable pools Atari: human-normalized scores, their interquartile mean
     and mean with stratified-bootstrap 95% intervals (games of each task resampled within the task).
 
@@ -134,15 +171,14 @@ def pooled_rewards(games=tuple(GAMES), episodes: int = 10, eps: float = paper.TA
     from barrel_lib.reference import human_normalized
 
     ref = paper.table2().set_index(["game", "regime", "env"])
+    cached_budget = replace(budget, cached_only=True)
     rows = []
     for regime in REGIMES:
-        for env, setting, cap in (("default", Setting(), max_steps),
-                                  ("attacked", Setting(eps, pgd_steps=pgd_steps), attacked_max_steps)):
+        for env, setting in table2_settings(eps, budget).items():
             for act in actions:
                 tasks, names = [], []
                 for game in games:
-                    cell = reward_cell(game, regime, setting, act, episodes, cap, results_dir, cached_only=True) \
-                        if shipped(game, regime) else None
+                    cell = reward_cell(game, regime, setting, act, cached_budget) if shipped(game, regime) else None
                     if cell is not None:
                         tasks.append(human_normalized(game, cell["scores"]))
                         names.append(game)
@@ -180,25 +216,25 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
     return torch.as_tensor(states), games
 
 
-def state_source(game: str, regime: str, episodes: int, max_states: int | None):
+def state_source(game: str, regime: str, budget: Budget):
     """A callable collecting an agent's states once (on first call), shared by all the cells of a table."""
     memo: dict[str, Any] = {}
 
     def states():
         if "s" not in memo:
-            memo["s"] = defense_states(game, episodes, max_states, regime)
+            memo["s"] = defense_states(game, budget.episodes, budget.max_states, regime)
         return memo["s"]
 
     return states
 
 
-def shipped_regimes(game: str, regimes, rows: list[dict[str, Any]], episodes: int, max_states: int | None):
+def shipped_regimes(game: str, regimes, rows: list[dict[str, Any]], budget: Budget):
     """For each shipped regime, (regime, its state source); each regime not trained yet adds its row to ``rows``."""
     for regime in regimes:
         if not shipped(game, regime):
             rows.append({"game": game, **missing_row(game, regime)})
             continue
-        yield regime, state_source(game, regime, episodes, max_states)
+        yield regime, state_source(game, regime, budget)
 
 
 def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
@@ -237,21 +273,21 @@ def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BA
     return cell_decisions(decide_states(policy, states, setting, batch=batch))
 
 
-def state_cell(game: str, regime: str, setting: Setting, episodes: int = 10, max_states: int | None = 2000,
-               states=None, readings: tuple[str, ...] = (), results_dir: Path = RESULTS_DIR,
-               cached_only: bool = False) -> dict[str, Any] | None:
+def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget(), states=None,
+               readings: tuple[str, ...] = ()) -> dict[str, Any] | None:
     """Per state of an agent's own clean play: everything ``decide_states`` reports in ``setting`` (cached),
     and the game each state belongs to. Table 3 and every state-level chapter beyond the paper use it.
 
-    ``states`` (from ``defense_states``) may be passed to share one collection among settings; it is a
+    ``states`` (from ``state_source``) may be passed to share one collection among settings; it is a
     callable returning them, called only if the cell must be computed.
     """
+    episodes, max_states = budget.episodes, budget.max_states
     key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "episodes": episodes,
            "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
     if readings:
         key["readings"] = list(readings)
         key["probabilities"] = True  # readings cells also hold the clean action's probabilities
-    path = Path(results_dir) / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
+    path = budget.results_dir / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
     if max_states != 2000:  # Table 3's cells keep their names; other state counts live beside them
         path = path.with_name(f"{path.stem}-n{max_states}.json")
 
@@ -260,15 +296,13 @@ def state_cell(game: str, regime: str, setting: Setting, episodes: int = 10, max
         policy, _ = load_model(game, regime)
         return {**decide_states(policy, obs, setting, readings), "game": games.tolist()}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only)
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only)
 
 
-def defense_cell(game: str, eps: float, variant: str = "mask", episodes: int = 10, max_states: int | None = 2000,
-                 pgd_steps: int = PGD_STEPS, regime: str = "bam_adv", states=None,
-                 results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> dict[str, Any] | None:
+def defense_cell(game: str, eps: float, budget: Budget = Budget(), variant: str = "mask", regime: str = "bam_adv",
+                 states=None) -> dict[str, Any] | None:
     """Table 3's cell: per state, clean, attacked and recovered action, clean top-2 and game, at one epsilon."""
-    return state_cell(game, regime, Setting(eps, variant, pgd_steps), episodes, max_states, states,
-                      results_dir=results_dir, cached_only=cached_only)
+    return state_cell(game, regime, Setting(eps, variant, budget.pgd_steps), budget, states)
 
 
 def cell_decisions(cell: dict[str, Any], reading: str | None = None) -> Decisions:
@@ -277,19 +311,18 @@ def cell_decisions(cell: dict[str, Any], reading: str | None = None) -> Decision
     return Decisions(*(np.asarray(x) for x in (cell["clean"], cell["attacked"], recovered, cell["clean_top2"])))
 
 
-def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes: int = 10,
-                  max_states: int | None = 2000, pgd_steps: int = PGD_STEPS, regime: str = "bam_adv",
-                  results_dir: Path = RESULTS_DIR, cached_only: bool = False) -> pd.DataFrame:
+def defense_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, variant: str = "mask",
+                  regime: str = "bam_adv") -> pd.DataFrame:
     """Table 3 for one game: each metric at each epsilon, ours (all states, with a 95% interval over games,
     and over successfully attacked states only) beside the paper's."""
     ref = paper.table3().set_index(["game", "metric", "eps"])
     if not shipped(game, regime):
         return pd.DataFrame([{**missing_row(game, regime), "metric": m, "eps": e,
                               "paper": ref.loc[(game, m, e), "value"]} for m in METRICS for e in eps])
-    states = state_source(game, regime, episodes, max_states)
+    states = state_source(game, regime, budget)
     rows = []
     for e in eps:
-        cell = defense_cell(game, e, variant, episodes, max_states, pgd_steps, regime, states, results_dir, cached_only)
+        cell = defense_cell(game, e, budget, variant, regime, states)
         if cell is None:
             rows += [{"game": game, "regime": regime, "metric": name, "eps": e, "ours": np.nan, "ci_low": np.nan,
                       "ci_high": np.nan, "paper": ref.loc[(game, name, e), "value"], **NOT_COMPUTED} for name in METRICS]
@@ -309,9 +342,8 @@ def defense_table(game: str, eps=paper.EPSILONS, variant: str = "mask", episodes
 
 
 # ---------------------------------------------------------------- Table 1: summary
-def summary_table(games=tuple(GAMES), eps: float = paper.TABLE2_EPSILON, variant: str = "mask", episodes: int = 10,
-                  actions: str = "sampled", max_steps: int = ATTACKED_MAX_STEPS,
-                  results_dir: Path = RESULTS_DIR, pgd_steps: int = PGD_STEPS, cached_only: bool = False) -> pd.DataFrame:
+def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
+                  variant: str = "mask", actions: str = "sampled") -> pd.DataFrame:
     """Table 1: per game the best baseline under attack against BAM-CNN-Adv. + recovery under the same attack."""
     ref = paper.table1().set_index(["game", "row"])
     rows = []
@@ -321,10 +353,9 @@ def summary_table(games=tuple(GAMES), eps: float = paper.TABLE2_EPSILON, variant
         if not shipped(game, "bam_adv"):
             rows.append({**base, "regimes_compared": 0, **missing_row(game, "bam_adv")})
             continue
-        attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=pgd_steps), actions, episodes, max_steps, results_dir,
-                                   cached_only) for r in REGIMES if shipped(game, r)}
-        rec = reward_cell(game, "bam_adv", Setting(eps, variant, pgd_steps), actions, episodes, max_steps, results_dir,
-                          cached_only)
+        attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
+                    for r in REGIMES if shipped(game, r)}
+        rec = reward_cell(game, "bam_adv", Setting(eps, variant, budget.pgd_steps), actions, budget)
         if rec is None or any(c is None for c in attacked.values()):
             rows.append({**base, "regimes_compared": len(attacked), **NOT_COMPUTED})
             continue
@@ -339,14 +370,14 @@ def summary_table(games=tuple(GAMES), eps: float = paper.TABLE2_EPSILON, variant
     return pd.DataFrame(rows)
 
 
-def check_parameters(**params: Any) -> None:
-    """Validate a notebook's parameters before anything runs, with a message that says what to do.
+def check_parameters(**params: Any) -> Budget:
+    """Validate a notebook's parameters before anything runs, with a message that says what to do, and
+    return its ``Budget`` (built from the ``Budget`` fields among them, the rest at their defaults).
 
-    Knows ``game``/``games``, ``eps`` (a number or a list), ``variant``, ``actions``, ``episodes``,
-    ``max_states``, ``n_states``, ``max_steps``, ``attacked_max_steps``, ``pgd_steps``, and the lists
-    ``regimes``, ``attacks``, ``readings``, ``steps``, ``restarts``, ``batches``. A shipped
-    checkpoint that the page needs is verified (sha256 against its sidecar); an agent that is not
-    trained yet is no error: its rows say so.
+    Knows the ``Budget`` fields, ``game``/``games``, ``eps`` (a number or a list), ``variant``,
+    ``actions``, ``n_states``, and the lists ``regimes``, ``attacks``, ``readings``, ``steps``,
+    ``restarts``, ``batches``. A shipped checkpoint that the page needs is verified (sha256 against its
+    sidecar); an agent that is not trained yet is no error: its rows say so.
     """
     from barrel_lib.attacks import check_epsilon
     from barrel_lib.checkpoints import CheckpointError, load_checkpoint
@@ -365,10 +396,10 @@ def check_parameters(**params: Any) -> None:
     for a in ([acts] if isinstance(acts, str) else acts or []):
         if a not in ACTIONS:
             raise ValueError(f"unknown actions {a!r}; valid: {', '.join(ACTIONS)}")
-    for name in ("episodes", "max_states", "n_states", "max_steps", "attacked_max_steps", "pgd_steps"):
-        v = params.get(name)
-        if v is not None and (not isinstance(v, int) or v < 1):
-            raise ValueError(f"{name} must be a whole number of at least 1, got {v!r}")
+    budget = Budget(**{k: params[k] for k in BUDGET_FIELDS if k in params})
+    v = params.get("n_states")
+    if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+        raise ValueError(f"n_states must be a whole number of at least 1, got {v!r}")
     from barrel_lib.attacks import ATTACKS
 
     for name, valid in (("regimes", REGIMES), ("attacks", ATTACKS), ("readings", VARIANTS)):
@@ -387,12 +418,13 @@ def check_parameters(**params: Any) -> None:
                     load_checkpoint(path, REGIMES[regime][0], train_command(g, regime))
                 except CheckpointError as err:
                     raise CheckpointError(f"{err}; restore it with `git checkout -- {path.parent}` or retrain it") from err
+    return budget
 
 
 QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes (the tests' profile)
     "reward_table": {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2},
     "defense_table": {"episodes": 1, "max_states": 16, "pgd_steps": 2},
-    "summary_table": {"episodes": 2, "max_steps": 50, "pgd_steps": 2},
+    "summary_table": {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2},
     "qualitative": {"n_states": 2},
     "attention": {"episodes": 1, "max_states": 16},
     "attack_sweep": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.01, 0.1]},

@@ -56,7 +56,7 @@ def iqm(scores: ArrayLike) -> float:
     """Interquartile mean (rliable's ``aggregate_iqm``): the mean of the middle 50% of all scores pooled."""
     from scipy.stats import trim_mean
 
-    return float(trim_mean(np.ravel(np.concatenate([np.ravel(s) for s in scores])), 0.25))
+    return float(trim_mean(np.concatenate([np.ravel(s) for s in scores]), 0.25))
 
 
 def pooled_mean(scores: ArrayLike) -> float:

@@ -3,16 +3,16 @@
 import pandas as pd
 import pytest
 
+from dataclasses import replace
+
 from barrel_lib import beyond, tables
 from barrel_lib.results import page_table
-from barrel_lib.tables import check_parameters
-
-TINY = dict(episodes=1, max_states=16)
-
+from barrel_lib.tables import Budget, check_parameters
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    return tmp_path_factory.mktemp("beyond-results")
+def tiny(tmp_path_factory):
+    """A budget of one game, 16 of its states, PGD-2: every code path in seconds."""
+    return Budget(episodes=1, max_states=16, pgd_steps=2, results_dir=tmp_path_factory.mktemp("beyond-results"))
 
 
 def test_strength_grid_runs_every_step_count_once_and_restarts_at_the_middle_one():
@@ -20,14 +20,14 @@ def test_strength_grid_runs_every_step_count_once_and_restarts_at_the_middle_one
     assert beyond.strength_grid([2], [1]) == [(2, 1)]
 
 
-def test_sweep_marks_untrained_regimes_and_pgd_beats_noise(results, monkeypatch):
+def test_sweep_marks_untrained_regimes_and_pgd_beats_noise(tiny, monkeypatch):
     # MsPacman BAM-CNN is shipped now: hide it, so the missing-agent row is tested whatever the queue has shipped
     real = tables.shipped
     hide = lambda game, regime: regime != "bam" and real(game, regime)
     monkeypatch.setattr(tables, "shipped", hide)
     monkeypatch.setattr(beyond, "shipped", hide)
-    df = beyond.sweep_table("MsPacman", regimes=("bam_adv", "bam"), eps=(0.1,), attacks=("linf_pgd", "noise"),
-                            pgd_steps=5, results_dir=results, **TINY)
+    df = beyond.sweep_table("MsPacman", replace(tiny, pgd_steps=5), regimes=("bam_adv", "bam"), eps=(0.1,),
+                            attacks=("linf_pgd", "noise"))
     assert (df[df.regime == "bam"].status == "not trained yet").all()
     ours = df[df.status == "ours"].set_index("attack")
     assert ours.loc["linf_pgd", "successful_attacks"] >= ours.loc["noise", "successful_attacks"]
@@ -35,19 +35,19 @@ def test_sweep_marks_untrained_regimes_and_pgd_beats_noise(results, monkeypatch)
     assert ours.n_states.eq(16).all() and ours.kept_recovered.between(0, 100).all()
 
 
-def test_ablation_on_clean_states_counts_no_attack_and_bins_partition_the_states(results):
-    df = beyond.ablation_table("MsPacman", regimes=("bam_adv",), eps=(0.1,), pgd_steps=2, results_dir=results, **TINY)
+def test_ablation_on_clean_states_counts_no_attack_and_bins_partition_the_states(tiny):
+    df = beyond.ablation_table("MsPacman", tiny, regimes=("bam_adv",), eps=(0.1,))
     clean = df[df.eps.isna()]
     assert len(clean) == 4 and (clean.successful_attacks == 0).all()  # nothing attacked: no action changed
     attacked = df[df.eps == 0.1]
     assert attacked.successful_attacks.nunique() == 1  # one attack shared by the four readings
-    bins = beyond.polarization_bins("MsPacman", eps=0.1, pgd_steps=2, results_dir=results, **TINY)
+    bins = beyond.polarization_bins("MsPacman", tiny, eps=0.1)
     assert bins.n_states.sum() == 16
     assert (bins.polarization_from.diff().dropna() >= 0).all() and bins.polarization_to.max() <= 1
 
 
-def test_adaptive_table_compares_both_attacks_on_the_same_states(results):
-    df = beyond.adaptive_table("MsPacman", eps=(0.1,), pgd_steps=2, results_dir=results, **TINY)
+def test_adaptive_table_compares_both_attacks_on_the_same_states(tiny):
+    df = beyond.adaptive_table("MsPacman", tiny, eps=(0.1,))
     assert list(df.attack) == [beyond.ADAPTIVE_LABELS[False], beyond.ADAPTIVE_LABELS[True]]
     assert df.n_states.eq(16).all() and df.recovered_fooled.between(0, 100).all()
     assert beyond.adaptive_findings(df, pd.DataFrame({"status": []}))[0].startswith("- MsPacman, eps 0.1")

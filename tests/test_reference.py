@@ -46,10 +46,10 @@ def test_human_normalized_scores_put_random_at_zero_and_human_at_one():
 def test_the_pooled_rows_of_table_2_normalize_the_committed_cells():
     from barrel_lib.decide import Setting
     from barrel_lib.reference import human_normalized
-    from barrel_lib.tables import pooled_rewards, reward_cell
+    from barrel_lib.tables import Budget, pooled_rewards, reward_cell
 
     pooled = pooled_rewards(games=["MsPacman"], actions=["sampled"]).set_index(["regime", "env"])
-    cell = reward_cell("MsPacman", "bam_adv", Setting(), "sampled", cached_only=True)
+    cell = reward_cell("MsPacman", "bam_adv", Setting(), "sampled", Budget(cached_only=True))
     row = pooled.loc[("bam_adv", "default")]
     assert row.games == "MsPacman" and row.n_games == 1
     assert np.isclose(row["mean"], human_normalized("MsPacman", cell["scores"]).mean())
