@@ -21,15 +21,17 @@ QUEUE: list[dict[str, Any]] = [
     dict(game="MsPacman", arch="nature", adversarial=True),
     dict(game="MsPacman", arch="nature", adversarial=False),
     dict(game="MsPacman", arch="bam", adversarial=False),
-    # SpaceInvaders before Breakout: the Breakout cells wait for the learning-parity answer (FIRE after a
-    # life loss, issue 10); SpaceInvaders needs no FIRE to go on after a life loss
+    # SpaceInvaders before Breakout: the learning-parity benchmark (2026-12-15) found stock SB3 learning
+    # Breakout about twice as fast as our env adapter at the same budget and schedule (it presses FIRE
+    # after a life loss; ours does not), so the Breakout cells wait for that fix (README, "Breakout and the
+    # RL Zoo"); SpaceInvaders goes on after a life loss without FIRE
     dict(game="SpaceInvaders", arch="bam", adversarial=True),
-    dict(game="Breakout", arch="bam", adversarial=True),
-    dict(game="Breakout", arch="bam", adversarial=False),
-    dict(game="Breakout", arch="nature", adversarial=True),
     dict(game="SpaceInvaders", arch="nature", adversarial=False),
     dict(game="SpaceInvaders", arch="bam", adversarial=False),
     dict(game="SpaceInvaders", arch="nature", adversarial=True),
+    dict(game="Breakout", arch="bam", adversarial=True),
+    dict(game="Breakout", arch="bam", adversarial=False),
+    dict(game="Breakout", arch="nature", adversarial=True),
     # beyond the paper: BAM as its public code computes the gate (issue 12), same budget
     dict(game="MsPacman", arch="bam", adversarial=True, bam_form="product"),
 ]

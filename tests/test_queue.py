@@ -24,7 +24,8 @@ def test_the_queue_holds_the_twelve_cells_of_the_paper_once_each_in_the_issue_or
     assert names[-1] == ("MsPacman", "bam_adv-bamproduct")  # beyond the paper, after its twelve
     assert names[:5] == [("MsPacman", "bam_adv"), ("Breakout", "nature"), ("MsPacman", "nature_adv"),
                          ("MsPacman", "nature"), ("MsPacman", "bam")]
-    assert names[5:7] == [("SpaceInvaders", "bam_adv"), ("Breakout", "bam_adv")]
+    # every SpaceInvaders cell before the Breakout ones, which wait for the env adapter's FIRE fix
+    assert [g for g, _ in names[5:12]] == ["SpaceInvaders"] * 4 + ["Breakout"] * 3 and names[5] == ("SpaceInvaders", "bam_adv")
 
 
 def test_the_queue_trains_each_unfinished_cell_once_and_then_has_nothing_to_do(tmp_path, monkeypatch):
