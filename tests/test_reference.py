@@ -32,6 +32,12 @@ def test_the_parity_summary_is_none_before_the_benchmark_ran_and_per_arm_after(t
     assert list(s.index) == ["stock", "ours"] and s.loc["stock", "games"] == 10
     assert np.isclose(s.loc["stock", "last_20_games"], 55.0) and s.loc["ours", "last_20_games"] == 1.0
     assert np.isclose(s.loc["stock", "to_20k"], 15.0) and np.isclose(s.loc["stock", "to_100k"], 95.0)
+    from barrel_lib.reference import parity_finding
+
+    assert "stock learns faster throughout" in parity_finding("Breakout", parity_summary(path))
+    alike = pd.DataFrame(rows).assign(score=lambda d: np.where(d.arm == "ours", d.timesteps / 1000 * 1.1, d.timesteps / 1000))
+    alike.to_csv(path, index=False)
+    assert "learn alike" in parity_finding("Breakout", parity_summary(path))
 
 
 def test_human_normalized_scores_put_random_at_zero_and_human_at_one():
