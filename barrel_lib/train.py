@@ -28,7 +28,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--all", action="store_true", help="train every unfinished cell of the queue, in order")
     p.add_argument("--status", action="store_true", help="print the queue: done / partial / not started")
     p.add_argument("--resume", action="store_true", help="continue the run folder's latest.zip, or the parked copy")
-    p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it)")
+    p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it), "
+                   "without its Adam moments (a third the size; see training.drop_adam_moments)")
+    p.add_argument("--full-park", action="store_true", help="with --park: keep the Adam moments in the copy")
     for f in dataclasses.fields(TrainConfig):
         if f.name in CELL:
             continue
@@ -55,7 +57,9 @@ def main(argv: list[str] | None = None) -> None:
     if a.game is None or a.arch is None:
         raise SystemExit("train: give --game and --arch for one cell, or --all for the queue, or --status")
     cfg = TrainConfig(a.game, a.arch, a.adversarial, **overrides)
-    out = park(cfg.run_dir, cfg.parked) if a.park else train(cfg, resume=a.resume)
+    if a.full_park and not a.park:
+        raise SystemExit("train: --full-park only goes with --park")
+    out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
     print(f"wrote {out}")
 
 

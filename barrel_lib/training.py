@@ -202,11 +202,42 @@ def copy_resume_point(src: Path, dst: Path) -> Path:
     return dst
 
 
-def park(run_dir: Path, parked_dir: Path) -> Path:
-    """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume)."""
+def drop_adam_moments(zip_path: Path) -> None:
+    """Rewrite an SB3 zip in place with its optimizer's state emptied (param groups kept): ``PPO.load``
+    then resumes with fresh Adam moments, as a new optimizer would start, and the zip is a third the size.
+
+    Why that is enough (``python -m benchmarks.resume_fidelity --game MsPacman --arch nature --warm 100000
+    --steps 200000``, 2026-12-15, AMD EPYC): cut at 100k of a 300k run, the weights-only resume scored as
+    the full one did over the next 200k steps (training games per fifth 574-703 against 622-673, the
+    uninterrupted run 495-658); its final policy is 0.057 nats of KL from the uninterrupted one's, the full
+    resume's 0.029: any resume diverges, and the divergence did not show in the scores.
+    """
+    import io
+    import zipfile
+
+    tmp = zip_path.with_suffix(".compact.tmp")
+    with zipfile.ZipFile(zip_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "policy.optimizer.pth":
+                state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
+                state["state"] = {}
+                buf = io.BytesIO()
+                torch.save(state, buf)
+                data = buf.getvalue()
+            zout.writestr(item, data)
+    tmp.replace(zip_path)
+
+
+def park(run_dir: Path, parked_dir: Path, compact: bool = True) -> Path:
+    """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
+    ``compact`` (the default) drops the Adam moments from the copy (``drop_adam_moments``: ~7 MB, not ~21)."""
     if not (run_dir / "latest.zip").exists():
         raise FileNotFoundError(f"{run_dir} has no latest.zip to park: train it first")
-    return copy_resume_point(run_dir, parked_dir)
+    copy_resume_point(run_dir, parked_dir)
+    if compact:
+        drop_adam_moments(parked_dir / "latest.zip")
+    return parked_dir
 
 
 def unpark(parked_dir: Path, run_dir: Path) -> bool:

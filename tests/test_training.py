@@ -1,3 +1,4 @@
+import io
 import json
 import os
 import shutil
@@ -5,10 +6,12 @@ import signal
 import subprocess
 import sys
 import time
+import zipfile
 
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from barrel_lib.checkpoints import load_checkpoint
@@ -158,6 +161,12 @@ def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(
     shutil.copytree(tmp_path / "runs1" / "MsPacman" / "nature-t1024", run)
     park(run, parked)
     assert sorted(p.name for p in parked.iterdir()) == sorted(PARKED_FILES)
+    # the park is compact: the Adam moments are gone (param groups kept), the weights are the run's
+    with zipfile.ZipFile(parked / "latest.zip") as z, zipfile.ZipFile(run / "latest.zip") as full:
+        opt = torch.load(io.BytesIO(z.read("policy.optimizer.pth")), weights_only=False)
+        assert opt["state"] == {} and opt["param_groups"]
+        assert z.read("policy.pth") == full.read("policy.pth")
+    assert (parked / "latest.zip").stat().st_size < 0.6 * (run / "latest.zip").stat().st_size
     log = (run / "episodes.csv").read_text()
     shutil.rmtree(tmp_path / "runs")  # the machine comes back fresh: only what was committed is left
     out = train(first, resume=True)
