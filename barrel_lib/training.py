@@ -122,6 +122,7 @@ class TrainingLog(BaseCallback):
             self.episodes_csv.write_text("timesteps,score,length,wall_time\n")
 
     def _on_step(self) -> bool:
+        self.history.tick()
         rows = [info["episode"] for info in self.locals["infos"] if "episode" in info]
         if rows:
             append_games(self.episodes_csv, self.num_timesteps, rows)
@@ -145,29 +146,45 @@ def append_games(episodes_csv: Path, timesteps: int, games: list[dict[str, float
             writer.writerow([timesteps, ep["r"], ep["l"], round(time.time(), 1)])
 
 
+PAUSE_GAP = 120.0  # seconds between two env steps that only a stopped process shows (a PPO update takes a few)
+
+
 class RunHistory:
     """The processes a run was trained in: per segment its steps, seconds, precision and CPU.
 
     Kept in ``latest.json`` beside the step count, so it travels with a parked run and ends in the sidecar
-    (wall time, throughput and precision of every stretch of the run).
+    (wall time, throughput and precision of every stretch of the run). ``seconds`` leaves out the time the
+    process was stopped (README: the queue is paused with SIGSTOP for benchmarks): a gap of more than
+    ``PAUSE_GAP`` between two ``tick`` calls is counted in ``paused_seconds`` instead.
     """
 
     def __init__(self, run_dir: Path) -> None:
         marker = run_dir / "latest.json"
         self.segments: list[dict[str, Any]] = json.loads(marker.read_text()).get("segments", []) if marker.exists() else []
-        self._t0 = 0.0
+        self._t0 = self._last = 0.0
+        self._paused = 0.0
 
     def start(self, step: int, precision: str) -> None:
         """A process starts training at ``step``; segments after that step were trained again, so drop them."""
         self.segments = [s for s in self.segments if s["end_step"] <= step]
         self.segments.append({"start_step": step, "end_step": step, "seconds": 0.0, "precision": precision,
                               "cpu": cpu_name()})
-        self._t0 = time.perf_counter()
+        self._t0 = self._last = time.perf_counter()
+        self._paused = 0.0
+
+    def tick(self, now: float | None = None) -> None:
+        """One env step went by; a gap of more than ``PAUSE_GAP`` since the last one was a pause."""
+        now = time.perf_counter() if now is None else now
+        if now - self._last > PAUSE_GAP:
+            self._paused += now - self._last
+        self._last = now
 
     def update(self, step: int) -> None:
         """The current segment reached ``step``."""
         if self.segments:
-            self.segments[-1].update(end_step=step, seconds=round(time.perf_counter() - self._t0, 1))
+            self.tick()
+            self.segments[-1].update(end_step=step, seconds=round(time.perf_counter() - self._t0 - self._paused, 1),
+                                     paused_seconds=round(self._paused, 1))
 
     def summary(self) -> dict[str, Any]:
         """Wall time, steps/s of the whole run and of its last segment, the precisions it used."""

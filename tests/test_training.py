@@ -218,3 +218,17 @@ def test_the_game_log_keeps_one_line_end_across_a_resume(tmp_path):
     append_games(log, 400, [{"r": 3.0, "l": 9}])
     assert b"\r" not in log.read_bytes()
     assert pd.read_csv(log)["score"].tolist() == [1, 2, 3]
+
+
+def test_a_stopped_process_does_not_count_its_pause_as_training_time(tmp_path, monkeypatch):
+    from barrel_lib import training
+
+    clock = iter([100.0, 100.5, 101.0, 401.0, 401.5, 401.5, 402.0])  # start, steps, a 300 s SIGSTOP, steps, update
+    monkeypatch.setattr(training.time, "perf_counter", lambda: next(clock))
+    h = training.RunHistory(tmp_path)
+    h.start(0, "float32")
+    for _ in range(4):
+        h.tick()
+    h.update(1024)
+    seg = h.segments[-1]
+    assert seg["paused_seconds"] == 300.0 and seg["seconds"] == 2.0  # 302 s of wall clock, 2 of training
