@@ -248,7 +248,7 @@ def drop_adam_moments(zip_path: Path) -> None:
 
 def park(run_dir: Path, parked_dir: Path, compact: bool = True) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
-    ``compact`` (the default) drops the Adam moments from the copy (``drop_adam_moments``: ~7 MB, not ~21)."""
+    ``compact`` (the default) drops the Adam moments from the copy (``drop_adam_moments``: 8.2 MB, not 21.7, for SpaceInvaders bam_adv)."""
     if not (run_dir / "latest.zip").exists():
         raise FileNotFoundError(f"{run_dir} has no latest.zip to park: train it first")
     copy_resume_point(run_dir, parked_dir)
