@@ -12,26 +12,26 @@ from pathlib import Path
 from typing import Any
 
 from barrel_lib.checkpoints import read_sidecar
-from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, train
+from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, sidecar_mismatches, train
 
 # The priority order; a later experiment is one more line (any TrainConfig identity field may be set).
 QUEUE: list[dict[str, Any]] = [
     dict(game="MsPacman", arch="bam", adversarial=True),
-    dict(game="Breakout", arch="nature", adversarial=False),
     dict(game="MsPacman", arch="nature", adversarial=True),
     dict(game="MsPacman", arch="nature", adversarial=False),
     dict(game="MsPacman", arch="bam", adversarial=False),
-    # SpaceInvaders before Breakout: the learning-parity benchmark (2026-12-15) found stock SB3 learning
-    # Breakout about twice as fast as our env adapter at the same budget and schedule (it presses FIRE
-    # after a life loss; ours does not), so the Breakout cells wait for that fix (README, "Breakout and the
-    # RL Zoo"); SpaceInvaders goes on after a life loss without FIRE
+    # Table 3 on every game next. Breakout's cells press FIRE after a life loss (envs.FIRE_STALLED): the
+    # learning-parity benchmark found stock SB3 learning Breakout about twice as fast as our adapter
+    # without it (README, "Breakout and the RL Zoo"); the handed-over Breakout nature, trained without it,
+    # stays shipped until its cell is trained again under the same protocol as the other three
     dict(game="SpaceInvaders", arch="bam", adversarial=True),
+    dict(game="Breakout", arch="bam", adversarial=True),
+    dict(game="Breakout", arch="nature", adversarial=False),
+    dict(game="Breakout", arch="bam", adversarial=False),
+    dict(game="Breakout", arch="nature", adversarial=True),
     dict(game="SpaceInvaders", arch="nature", adversarial=False),
     dict(game="SpaceInvaders", arch="bam", adversarial=False),
     dict(game="SpaceInvaders", arch="nature", adversarial=True),
-    dict(game="Breakout", arch="bam", adversarial=True),
-    dict(game="Breakout", arch="bam", adversarial=False),
-    dict(game="Breakout", arch="nature", adversarial=True),
     # beyond the paper: BAM as its public code computes the gate (issue 12), same budget
     dict(game="MsPacman", arch="bam", adversarial=True, bam_form="product"),
 ]
@@ -50,14 +50,17 @@ def cell_state(cfg: TrainConfig) -> dict[str, Any]:
         return {"state": "done", "steps": meta["timesteps"], "steps_per_s": training.get("last_steps_per_s"),
                 "cpu": training.get("last_cpu"), "precision": meta.get("precision", "float32"),
                 "evaluation": meta["evaluation"]["mean"]}
+    # a checkpoint at the cell's path that is not done was trained otherwise (the Breakout agent trained
+    # before the FIRE adapter): it stays shipped, and the book uses it, until the cell's own run replaces it
+    replaces = sidecar_mismatches(cfg, read_sidecar(cfg.checkpoint)) if cfg.checkpoint.exists() else []
     point = cfg.resume_point()
     if point is None:
-        return {"state": "not started", "steps": 0}
+        return {"state": "not started", "steps": 0, "replaces": replaces}
     last = (point.get("segments") or [None])[-1]
     rate = round((last["end_step"] - last["start_step"]) / last["seconds"], 1) if last and last["seconds"] else None
     return {"state": "partial", "steps": point["num_timesteps"], "steps_per_s": rate,
             "cpu": last["cpu"] if last else None, "precision": point.get("precision", "float32"),
-            "where": point["where"]}
+            "where": point["where"], "replaces": replaces}
 
 
 def status(**overrides: Any) -> str:
@@ -68,6 +71,8 @@ def status(**overrides: Any) -> str:
         steps = f"{s['steps']:,} of {cfg.timesteps:,}" if s["state"] == "partial" else f"{s['steps']:,}"
         rate = f"{s['steps_per_s']} steps/s ({(s.get('cpu') or '?')[:12]})" if s.get("steps_per_s") else "-"
         extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else ""
+        if s.get("replaces"):
+            extra += f"  (replaces the shipped agent: {'; '.join(s['replaces'])})"
         lines.append(f"{cfg.game + ' ' + cfg.name:<28} {s['state']:<12} {steps:>21}  {rate:<28} "
                      f"{s.get('precision', '-')}{extra}")
     return "\n".join(lines)
@@ -118,21 +123,31 @@ def models_readme(**overrides: Any) -> str:
     for cfg in cells(**overrides):
         s = cell_state(cfg)
         zoo = zoo_at(cfg.game)
+        if s.get("replaces"):  # the agent shipped at the cell's path meanwhile, trained otherwise
+            meta = read_sidecar(cfg.checkpoint)
+            row = [cfg.game, cfg.name, f"shipped until retrained ({'; '.join(s['replaces'])})", f"{meta['timesteps']:,}",
+                   meta.get("precision", "float32"), *agent_columns(meta, zoo, meta.get("training", {}))]
+            lines.append("| " + " | ".join(row + [f"`{meta['command']}`" if meta.get('command') else 'not recorded (handed over)']) + " |")
         row = [cfg.game, cfg.name, s["state"], f"{s['steps']:,}", s.get("precision", "")]
         if s["state"] == "done":
             meta = read_sidecar(cfg.checkpoint)
-            ev, am = meta["evaluation"], meta.get("evaluation_argmax")
-            wall = meta.get("training", {}).get("wall_seconds")
-            row += [f"{ev['mean']:.1f} +- {ev['std']:.1f}", f"{am['mean']:.1f} +- {am['std']:.1f}" if am else "",
-                    f"{zoo:.0f}", f"{ev['mean'] / zoo:.2f}"]
-            rate = f"{s['steps_per_s']} ({s.get('cpu')})" if s.get("steps_per_s") else "not recorded"
-            row += [rate, f"{wall / 3600:.1f} h" if wall else "not recorded"]
+            row += agent_columns(meta, zoo, {"last_steps_per_s": s.get("steps_per_s"), "last_cpu": s.get("cpu"),
+                                             **meta.get("training", {})})
         else:
             rate = f"{s['steps_per_s']} ({s.get('cpu')})" if s.get("steps_per_s") else ""
             row += ["", "", f"{zoo:.0f}", "", rate, ""]
         row.append(f"`{cfg.command()}`")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
+
+
+def agent_columns(meta: dict[str, Any], zoo: float, training: dict[str, Any]) -> list[str]:
+    """A shipped agent's columns of the models table: evaluations, the zoo, throughput and wall time."""
+    ev, am = meta["evaluation"], meta.get("evaluation_argmax")
+    wall, rate = training.get("wall_seconds"), training.get("last_steps_per_s")
+    return [f"{ev['mean']:.1f} +- {ev['std']:.1f}", f"{am['mean']:.1f} +- {am['std']:.1f}" if am else "",
+            f"{zoo:.0f}", f"{ev['mean'] / zoo:.2f}", f"{rate} ({training.get('last_cpu')})" if rate else "not recorded",
+            f"{wall / 3600:.1f} h" if wall else "not recorded"]
 
 
 def write_models_readme(**overrides: Any) -> Path:

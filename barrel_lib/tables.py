@@ -28,7 +28,7 @@ import torch
 from barrel_lib import paper
 from barrel_lib.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
 from barrel_lib.decide import PGD_STEPS, Setting, decide
-from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS
+from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
 from barrel_lib.evaluation import evaluate, play_games, policy_actions
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.results import RESULTS_DIR, cached
@@ -88,6 +88,15 @@ def sha(game: str, regime: str) -> str:
     return read_sidecar(checkpoint_path(game, regime))["sha256"]
 
 
+def agent_key(game: str, regime: str) -> dict[str, Any]:
+    """What names an agent and the env it plays in, in every cell's cache key: a game whose env presses
+    FIRE after a life loss (``envs.FIRE_STALLED``) says so, so cells computed before that adapter recompute."""
+    key = {"game": game, "regime": regime, "sha256": sha(game, regime)}
+    if fire_after_life_loss(game):
+        key["fire_after_life_loss"] = True
+    return key
+
+
 def defense_wide(df: pd.DataFrame) -> pd.DataFrame:
     """Table 3's layout: one row per metric, one column per epsilon, "ours [interval] (paper)"."""
     cell = lambda r: f"{r.ours:.2f} [{r.ci_low:.1f}, {r.ci_high:.1f}] ({r.paper:.2f})"
@@ -109,8 +118,8 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
     if actions not in ACTIONS:
         raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
     episodes, max_steps = budget.episodes, budget.cap(setting)
-    key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "actions": actions,
-           "episodes": episodes, "seed": EVAL_SEED, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
+    key = {**agent_key(game, regime), "setting": setting.slug, "actions": actions, "episodes": episodes,
+           "seed": EVAL_SEED, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
     path = budget.results_dir / "cells" / "reward" / game / f"{regime}-{setting.slug}-{actions}.json"
 
     def compute() -> dict[str, Any]:
@@ -282,8 +291,8 @@ def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget
     callable returning them, called only if the cell must be computed.
     """
     episodes, max_states = budget.episodes, budget.max_states
-    key = {"game": game, "regime": regime, "sha256": sha(game, regime), "setting": setting.slug, "episodes": episodes,
-           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
+    key = {**agent_key(game, regime), "setting": setting.slug, "episodes": episodes, "max_states": max_states,
+           "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
     if readings:
         key["readings"] = list(readings)
         key["probabilities"] = True  # readings cells also hold the clean action's probabilities

@@ -19,6 +19,14 @@ from barrel_lib.training import TrainConfig, park, train
 CELL = ("game", "arch", "adversarial")
 
 
+def parse_bool(text: str) -> bool:
+    """yes/no, true/false, 1/0 (any case), as ``--fire`` takes them."""
+    value = {"yes": True, "true": True, "1": True, "no": False, "false": False, "0": False}.get(text.lower())
+    if value is None:
+        raise argparse.ArgumentTypeError(f"expected yes or no, got {text!r}")
+    return value
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser; the options after the cell are generated from ``TrainConfig``'s fields."""
     p = argparse.ArgumentParser(description="Train BARReL regimes with PPO: one cell, or the whole queue.")
@@ -34,7 +42,7 @@ def parser() -> argparse.ArgumentParser:
     for f in dataclasses.fields(TrainConfig):
         if f.name in CELL:
             continue
-        kind = Path if f.type in ("Path", Path) else type(f.default)
+        kind = {"bool": parse_bool}.get(f.metadata.get("parse")) or (Path if f.type in ("Path", Path) else type(f.default))
         extra = {"choices": list(CHOICES)} if f.name == "precision" else {}
         p.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=None,
                        help=f"{f.metadata.get('help', '')} (default {f.default})".strip(), **extra)

@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from barrel_lib.attacks import check_epsilon, pgd_policy
 from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, read_sidecar, regime_name, save_checkpoint, weights
-from barrel_lib.envs import Backend, check_game, gym_env_id, make_vec_env
+from barrel_lib.envs import Backend, check_game, fire_after_life_loss, gym_env_id, make_vec_env
 from barrel_lib.evaluation import evaluate
 from barrel_lib.models import BAM_FORMS, build_policy, check_arch, policy_kwargs
 from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16, cpu_name
@@ -83,9 +83,11 @@ class AdversarialObservations(VecEnvWrapper):
         return self._observe(obs), rewards, dones, infos
 
 
-def make_train_env(game: str, seed: int, adversarial: bool, backend: Backend = "envpool", **adv: Any) -> VecEnv:
-    """The training vector env of a regime: 8 envs, life loss and clipping, PGD every 10th step if adversarial."""
-    env = make_vec_env(game, n_envs=N_ENVS, seed=seed, training=True, backend=backend)
+def make_train_env(game: str, seed: int, adversarial: bool, backend: Backend = "envpool", fire: bool | None = None,
+                   **adv: Any) -> VecEnv:
+    """The training vector env of a regime: 8 envs, life loss and clipping, PGD every 10th step if adversarial;
+    ``fire``: FIRE pressed after a life loss (default: in the games that wait for it, ``envs.FIRE_STALLED``)."""
+    env = make_vec_env(game, n_envs=N_ENVS, seed=seed, training=True, backend=backend, fire=fire)
     return AdversarialObservations(env, **adv) if adversarial else env
 
 
@@ -105,9 +107,9 @@ def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboar
 class TrainingLog(BaseCallback):
     """Progress bar (steps/s, recent raw score, ETA), per-game CSV log and periodic resumable checkpoints."""
 
-    def __init__(self, run_dir: Path, total: int, save_every: int) -> None:
+    def __init__(self, run_dir: Path, total: int, save_every: int, env: dict[str, Any] | None = None) -> None:
         super().__init__()
-        self.run_dir, self.total, self.save_every = run_dir, total, save_every
+        self.run_dir, self.total, self.save_every, self.env = run_dir, total, save_every, env or {}
         self.episodes_csv = run_dir / "episodes.csv"
         self.bar: tqdm | None = None
         self.recent: list[float] = []
@@ -130,7 +132,7 @@ class TrainingLog(BaseCallback):
             self.bar.set_postfix(score=f"{np.mean(self.recent):.0f}")
         self.bar.update(self.num_timesteps - self.bar.n)
         if self.num_timesteps - self.last_save >= self.save_every:
-            save_resume_point(self.model, self.run_dir, self.history)
+            save_resume_point(self.model, self.run_dir, self.history, self.env)
             self.last_save = self.num_timesteps
         return True
 
@@ -197,15 +199,17 @@ class RunHistory:
                 "precisions": sorted({s["precision"] for s in self.segments})}
 
 
-def save_resume_point(model: PPO, run_dir: Path, history: RunHistory | None = None) -> None:
-    """Atomically write ``latest.zip`` (SB3 model with optimizer state), its step count and the run history."""
+def save_resume_point(model: PPO, run_dir: Path, history: RunHistory | None = None,
+                      env: dict[str, Any] | None = None) -> None:
+    """Atomically write ``latest.zip`` (SB3 model with optimizer state), its step count, the run history and
+    ``env``, the env protocol it trains in (``TrainConfig.env``), which a resume checks."""
     tmp = run_dir / "latest.tmp.zip"
     model.save(tmp)
     tmp.replace(run_dir / "latest.zip")
     history = history or RunHistory(run_dir)
     history.update(model.num_timesteps)
     marker = {"num_timesteps": model.num_timesteps, "precision": model.policy.features_extractor.precision,
-              "segments": history.segments}
+              **(env or {}), "segments": history.segments}
     tmp_json = run_dir / "latest.tmp.json"
     tmp_json.write_text(json.dumps(marker) + "\n")
     tmp_json.replace(run_dir / "latest.json")
@@ -319,6 +323,9 @@ class TrainConfig:
     adv_epsilon: float = ADV_EPSILON
     adv_steps: int = ADV_STEPS
     bam_form: str = field(default="sum", metadata={"help": "BAM's gate: sum (BAM paper) or product (BAM's code)"})
+    fire: bool | None = field(default=None, metadata={
+        "help": "press FIRE for the agent after a life loss: yes/no (default: in games that wait for it, Breakout)",
+        "parse": "bool"})
     device: str = field(default="auto", metadata={"help": "auto (CUDA if present), cpu or cuda"})
     precision: str = field(default="auto", metadata={"help": "auto (per machine), float32 or bfloat16"})
     save_every: int = field(default=50_000, metadata={"help": "steps between resume points"})
@@ -328,10 +335,12 @@ class TrainConfig:
     training_dir: Path = TRAINING_DIR
     parked_dir: Path = PARKED_DIR
 
-    IDENTITY = ("game", "arch", "adversarial", "seed", "timesteps", "adv_period", "adv_epsilon", "adv_steps", "bam_form")
+    IDENTITY = ("game", "arch", "adversarial", "seed", "timesteps", "adv_period", "adv_epsilon", "adv_steps", "bam_form",
+                "fire")
 
     def __post_init__(self) -> None:
         check_game(self.game)
+        object.__setattr__(self, "fire", fire_after_life_loss(self.game, self.fire))
         check_arch(self.arch)
         check_precision(self.precision)
         if self.bam_form not in BAM_FORMS:
@@ -367,6 +376,8 @@ class TrainConfig:
             parts.append(f"pgd{self.adv_period}x{self.adv_epsilon:g}x{self.adv_steps}")
         if self.bam_form != "sum":
             parts.append(f"bam{self.bam_form}")
+        if self.fire != fire_after_life_loss(self.game):
+            parts.append("fire" if self.fire else "nofire")
         return "-".join(parts)
 
     @property
@@ -386,6 +397,11 @@ class TrainConfig:
         return self.training_dir / self.game / f"{self.name}.csv"
 
     @property
+    def env(self) -> dict[str, Any]:
+        """The env protocol beyond the game, as resume points and sidecars record it."""
+        return {"fire_after_life_loss": self.fire}
+
+    @property
     def adv(self) -> dict[str, Any]:
         return {"period": self.adv_period, "epsilon": self.adv_epsilon, "steps": self.adv_steps}
 
@@ -399,10 +415,10 @@ class TrainConfig:
         return cmd
 
     def is_done(self) -> bool:
-        """The cell's checkpoint is exported at its full budget."""
+        """The cell's checkpoint is exported at its full budget, trained in the cell's env protocol."""
         if not self.checkpoint.exists() or not self.checkpoint.with_suffix(".json").exists():
             return False
-        return read_sidecar(self.checkpoint).get("timesteps", 0) >= self.timesteps
+        return not sidecar_mismatches(self, read_sidecar(self.checkpoint))
 
     def resume_point(self) -> dict[str, Any] | None:
         """``latest.json`` of the run folder, else of the parked copy; None if the cell was never started."""
@@ -410,6 +426,16 @@ class TrainConfig:
             if (folder / "latest.json").exists() and (folder / "latest.zip").exists():
                 return {**json.loads((folder / "latest.json").read_text()), "where": str(folder)}
         return None
+
+
+def check_resume_env(cfg: TrainConfig, marker: dict[str, Any]) -> None:
+    """Refuse to resume a run trained in another env protocol (a resume point without the record predates
+    the FIRE adapter: no FIRE after a life loss)."""
+    trained = marker.get("fire_after_life_loss", False)
+    if trained != cfg.fire:
+        raise ValueError(f"{cfg.run_dir} was trained with fire_after_life_loss={trained}, its cell asks for {cfg.fire}: "
+                         f"move the folder to {cfg.replace(fire=trained).run_dir} (the cell it belongs to, resumed "
+                         f"with --fire {'yes' if trained else 'no'}), or away, to start this cell anew")
 
 
 class RunLocked(RuntimeError):
@@ -486,7 +512,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(min(2, torch.get_num_threads()))
         if latest.exists():
-            env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, **cfg.adv)
+            check_resume_env(cfg, json.loads((run_dir / "latest.json").read_text()))
+            env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, fire=cfg.fire, **cfg.adv)
             model = PPO.load(latest, env=env, device=cfg.device, tensorboard_log=str(run_dir / "tb"))
             try:
                 precision = resume_precision(model, cfg.precision)
@@ -501,13 +528,13 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         else:
             precision, why = choose_precision(cfg.precision, "cuda" if cfg.device == "cuda" else "cpu")
             print(f"precision {precision}: {why}", flush=True)
-            env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, **cfg.adv)
+            env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, fire=cfg.fire, **cfg.adv)
             model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), precision, cfg.bam_form)
         remaining = cfg.timesteps - model.num_timesteps
         if remaining > 0:
-            callback = TrainingLog(run_dir, cfg.timesteps, cfg.save_every)
+            callback = TrainingLog(run_dir, cfg.timesteps, cfg.save_every, cfg.env)
             model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="ppo")
-            save_resume_point(model, run_dir, callback.history)
+            save_resume_point(model, run_dir, callback.history, cfg.env)
         env.close()
         return export(cfg, model)
 
@@ -525,6 +552,7 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
                             "clip_range_schedule": "linear", **({"adversarial": cfg.adv} if cfg.adversarial else {})},
         "precision": model.policy.features_extractor.precision,
         **({"bam_form": cfg.bam_form} if cfg.arch == "bam" else {}),
+        **cfg.env,
         "training": {**history.summary(), "segments": history.segments},
         "command": cfg.command(),
         "evaluation": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed),
@@ -545,6 +573,8 @@ def sidecar_mismatches(cfg: TrainConfig, meta: dict[str, Any]) -> list[str]:
     out = [f"{k}: sidecar {meta.get(k)!r}, cell {v!r}" for k, v in want.items() if meta.get(k) != v]
     if cfg.arch == "bam" and meta.get("bam_form", "sum") != cfg.bam_form:
         out.append(f"bam_form: sidecar {meta.get('bam_form', 'sum')!r}, cell {cfg.bam_form!r}")
+    if meta.get("fire_after_life_loss", False) != cfg.fire:  # not recorded: trained before the FIRE adapter
+        out.append(f"fire_after_life_loss: sidecar {meta.get('fire_after_life_loss', False)}, cell {cfg.fire}")
     if meta.get("timesteps", 0) < cfg.timesteps:
         out.append(f"timesteps: sidecar {meta.get('timesteps')}, cell budget {cfg.timesteps}")
     return out

@@ -1,17 +1,22 @@
 """Learning parity: stock SB3 and ours trained with the same seed and schedules; prints both final mean scores.
 
-python -m benchmarks.learning_parity --game Breakout --steps 300000
-The final score is the mean raw score of the last 20 whole games of training (from info["episode"]). Both
+python -m benchmarks.learning_parity --game Breakout --steps 300000 [--arms ours]
+The final score is the mean raw score of the last 20 whole games of training (from info["episode"]). All
 arms anneal learning rate and clip range to zero over ``--steps``. Stock SB3's Atari wrappers press FIRE
-after a life loss for the agent (FireResetEnv under EpisodicLifeEnv); ours does not, so on Breakout the
-difference between the arms bounds what the missing FIRE costs. Every game's score goes to
-``data/results/learning_parity_<game>.csv`` (arm, timesteps, score) with its provenance beside it.
+after a life loss for the agent (FireResetEnv under EpisodicLifeEnv); ``ours`` is our env adapter as it
+trains (pressing FIRE after a life loss in the games that wait for it, ``envs.FIRE_STALLED``), and in those
+games ``ours-no-fire`` is the adapter without that (as before 2026-12-15), so the arms tell what the FIRE
+costs. Every game's score goes to ``data/results/learning_parity_<game>.csv`` (arm, timesteps, score) with
+its provenance beside it; ``--arms`` reruns some arms and keeps the others' rows when they were run with
+the same game, steps and seed (each arm's date, commit and CPU are in the provenance's ``runs``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -20,8 +25,9 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from benchmarks.train_throughput import stock_model
+from barrel_lib.envs import fire_after_life_loss
 from barrel_lib.precision import cpu_name
-from barrel_lib.results import RESULTS_DIR, write_table
+from barrel_lib.results import RESULTS_DIR, git_commit, write_table
 from barrel_lib.training import make_ppo, make_train_env
 
 
@@ -59,21 +65,52 @@ def arms_parser(doc: str, steps: int) -> argparse.ArgumentParser:
     return parser
 
 
+def parity_arms(game: str, seed: int) -> dict:
+    """The arms of the benchmark for a game: name -> a function building its untrained model."""
+    ours = lambda fire: lambda: make_ppo(make_train_env(game, seed, False, fire=fire), "nature", seed, device="cpu")
+    arms = {"stock": lambda: stock_model(game, seed), "ours": ours(None)}
+    if fire_after_life_loss(game):
+        arms["ours-no-fire"] = ours(False)
+    return arms
+
+
+def kept_rows(path: Path, parameters: dict, rerun: list[str]) -> tuple[pd.DataFrame, dict]:
+    """Rows and run records of the arms not rerun, from an earlier result with the same game, steps and seed."""
+    meta = path.with_suffix(".json")
+    if not path.exists() or not meta.exists():
+        return pd.DataFrame(columns=["arm", "timesteps", "score"]), {}
+    old = json.loads(meta.read_text())["parameters"]
+    if any(old.get(k) != parameters[k] for k in ("game", "steps", "seed")):
+        return pd.DataFrame(columns=["arm", "timesteps", "score"]), {}
+    df = pd.read_csv(path)
+    return df[~df.arm.isin(rerun)], {a: r for a, r in old.get("runs", {}).items() if a not in rerun}
+
+
 def main() -> None:
-    args = arms_parser(__doc__, 300_000).parse_args()
+    parser = arms_parser(__doc__, 300_000)
+    parser.add_argument("--arms", nargs="+", help="arms to run (default: all of the game's); the others' rows are kept")
+    args = parser.parse_args()
+    arms = parity_arms(args.game, args.seed)
+    run = args.arms or list(arms)
+    unknown = sorted(set(run) - set(arms))
+    if unknown:
+        raise SystemExit(f"unknown arms {unknown} for {args.game}; valid: {', '.join(arms)}")
     torch.set_num_threads(2)
-    print(f"machine: {cpu_name()}; {args.game}, {args.steps} steps per arm, seed {args.seed}", flush=True)
-    arms = {"stock": lambda: stock_model(args.game, args.seed),
-            "ours": lambda: make_ppo(make_train_env(args.game, args.seed, False), "nature", args.seed, device="cpu")}
-    rows, rates = [], {}
-    for arm, build in arms.items():
-        scores, rates[arm] = train_scores(build(), args.steps)
+    print(f"machine: {cpu_name()}; {args.game}, {args.steps} steps per arm, seed {args.seed}, arms {run}", flush=True)
+    parameters = dict(game=args.game, steps=args.steps, seed=args.seed)
+    name = f"learning_parity_{args.game}"
+    kept, runs = kept_rows(Path(args.results_dir) / f"{name}.csv", parameters, run)
+    rows = []
+    for arm in run:
+        scores, rate = train_scores(arms[arm](), args.steps)
         rows += [dict(arm=arm, timesteps=t, score=r) for t, r in zip(scores.timesteps, scores.scores)]
+        runs[arm] = {"steps_per_s": round(rate, 1), "cpu": cpu_name(), "commit": git_commit(),
+                     "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         print(f"{arm} final mean score: {np.mean(scores.scores[-20:]):.1f} "
-              f"({len(scores.scores)} games, {rates[arm]:.0f} steps/s)", flush=True)
-    out = write_table(pd.DataFrame(rows), f"learning_parity_{args.game}",
-                      dict(game=args.game, steps=args.steps, seed=args.seed, steps_per_s=rates), {},
-                      results_dir=args.results_dir)
+              f"({len(scores.scores)} games, {rate:.0f} steps/s)", flush=True)
+    df = pd.concat([kept, pd.DataFrame(rows)], ignore_index=True)
+    df = df.sort_values("arm", key=lambda a: a.map({k: i for i, k in enumerate(arms)}), kind="stable")
+    out = write_table(df, name, {**parameters, "runs": runs}, {}, results_dir=args.results_dir)
     print(f"written: {out}")
 
 
