@@ -96,7 +96,7 @@ def page_checkpoints(page: Path) -> dict[str, str]:
 def stale_pages(pages: Path) -> list[str]:
     """Pages computed from a checkpoint that has changed since, or shipped agents they do not include yet."""
     out = []
-    shipped = {f"{c.game}/{c.name}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.is_done()}
+    shipped = {f"{c.game}/{c.name}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.checkpoint.exists()}
     for page in sorted(Path(pages).glob("*.ipynb")):
         used = page_checkpoints(page)
         for key, sha in used.items():
@@ -110,7 +110,7 @@ def missing_agents(pages: Path) -> list[str]:
     used = set()
     for page in Path(pages).glob("*.ipynb"):
         used |= set(page_checkpoints(page))
-    return [f"{c.game}/{c.name}" for c in cells() if c.is_done() and f"{c.game}/{c.name}" not in used]
+    return [f"{c.game}/{c.name}" for c in cells() if c.checkpoint.exists() and f"{c.game}/{c.name}" not in used]
 
 
 def claims_page(path: Path, results_dir: Path) -> Path:

@@ -76,23 +76,30 @@ def parity_summary(path, start: float = 0, end: float | None = None) -> pd.DataF
     return pd.DataFrame(rows)
 
 
+ARM_LABELS = {"ours": "our adapter as it trains", "ours-no-fire": "our adapter without FIRE after a life loss"}
+
+
 def parity_finding(game: str, summary: pd.DataFrame, margin: float = 1.2) -> str:
-    """The learning-parity verdict of ``parity_summary``'s table: stock over ours in each fifth after the
-    first (the first is mostly random play) and over the last 20 games. Stock faster by more than
-    ``margin`` in every such fifth: the env adapter costs learning by itself; within ``margin`` either way
-    in every fifth: the arms learn alike (one seed per arm either way)."""
+    """The learning-parity verdict of ``parity_summary``'s table, one line per arm of ours: stock over that
+    arm in each fifth after the first (the first is mostly random play) and over the last 20 games. Stock
+    faster by more than ``margin`` in every such fifth: that adapter costs learning by itself; within
+    ``margin`` either way in every fifth: the arms learn alike (one seed per arm either way)."""
     arms = summary.set_index("arm")
     fifths = [c for c in summary.columns if c.startswith("to_")][1:]
-    ratios = arms.loc["stock", fifths] / arms.loc["ours", fifths]
-    last = arms.loc["stock", "last_20_games"] / arms.loc["ours", "last_20_games"]
-    if (ratios > margin).all():
-        verdict = "stock learns faster throughout: our env adapter costs learning by itself"
-    elif ((ratios <= margin) & (ratios >= 1 / margin)).all():
-        verdict = "the arms learn alike: the adapter is not what holds ours back"
-    else:
-        verdict = "mixed: neither arm is ahead in every fifth"
-    return (f"- **{game}: {verdict}** (one seed per arm). Stock over ours per fifth after the first: "
-            + ", ".join(f"{r:.2f}" for r in ratios) + f"; over the last 20 games {last:.2f}.")
+    lines = []
+    for arm in [a for a in arms.index if a != "stock"]:
+        ratios = arms.loc["stock", fifths] / arms.loc[arm, fifths]
+        last = arms.loc["stock", "last_20_games"] / arms.loc[arm, "last_20_games"]
+        if (ratios > margin).all():
+            verdict = "stock learns faster throughout: this adapter costs learning by itself"
+        elif ((ratios <= margin) & (ratios >= 1 / margin)).all():
+            verdict = "the arms learn alike: the adapter is not what holds ours back"
+        else:
+            verdict = "mixed: neither arm is ahead in every fifth"
+        lines.append(f"- **{game}, stock against {ARM_LABELS.get(arm, arm)} (`{arm}`): {verdict}** (one seed per "
+                     "arm). Stock over it per fifth after the first: " + ", ".join(f"{r:.2f}" for r in ratios)
+                     + f"; over the last 20 games {last:.2f}.")
+    return "\n".join(lines)
 
 
 HUMAN_RANDOM_CSV = REPO_ROOT / "data" / "reference" / "atari-human-random" / "scores.csv"

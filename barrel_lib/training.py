@@ -250,12 +250,33 @@ def drop_adam_moments(zip_path: Path) -> None:
     tmp.replace(zip_path)
 
 
-def park(run_dir: Path, parked_dir: Path, compact: bool = True) -> Path:
+def zip_timesteps(zip_path: Path) -> int:
+    """The step count an SB3 zip holds (its ``data`` record), without loading the model."""
+    import zipfile
+
+    with zipfile.ZipFile(zip_path) as z:
+        return int(json.loads(z.read("data"))["num_timesteps"])
+
+
+def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
-    ``compact`` (the default) drops the Adam moments from the copy (``drop_adam_moments``: 8.2 MB, not 21.7, for SpaceInvaders bam_adv)."""
+    ``compact`` (the default) drops the Adam moments from the copy (``drop_adam_moments``: 8.2 MB, not 21.7, for SpaceInvaders bam_adv).
+
+    A run that is training saves while it is copied now and then (zip and ``latest.json`` one after the
+    other): the copy is checked (the zip's own step count against ``latest.json``'s) and taken again, up
+    to ``tries`` times; it is refused if the two never agree."""
     if not (run_dir / "latest.zip").exists():
         raise FileNotFoundError(f"{run_dir} has no latest.zip to park: train it first")
-    copy_resume_point(run_dir, parked_dir)
+    for _ in range(tries):
+        copy_resume_point(run_dir, parked_dir)
+        in_zip = zip_timesteps(parked_dir / "latest.zip")
+        in_json = json.loads((parked_dir / "latest.json").read_text())["num_timesteps"]
+        if in_zip == in_json:
+            break
+        time.sleep(1)
+    else:
+        raise RuntimeError(f"parking {run_dir}: the copied latest.zip holds step {in_zip} but latest.json says {in_json} "
+                           f"after {tries} tries (the run saved meanwhile); park again right after a save")
     if compact:
         drop_adam_moments(parked_dir / "latest.zip")
     return parked_dir

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from barrel_lib.envs import GAMES, make_vec_env
+from barrel_lib.envs import FIRE_STALLED, GAMES, fire_after_life_loss, make_vec_env
 
 
 @pytest.mark.parametrize("backend", ["envpool", "gymnasium"])
@@ -98,3 +98,44 @@ def test_envpool_preprocessing_matches_gymnasium_frames():
         f = pool.step(np.array([a]))[0][0, 0]
         mismatch.append((f != g[..., 0]).mean())
     assert max(mismatch) < 0.005
+
+
+def play_noops(env, steps):
+    """No-op actions for ``steps`` agent steps: (agent steps, episode ends, the first game's info, lives seen)."""
+    env.reset()
+    ends, first = 0, None
+    for t in range(1, steps + 1):
+        _, _, done, infos = env.step(np.zeros(env.num_envs, dtype=int))
+        ends += int(done[0])
+        if "episode" in infos[0]:
+            first = dict(infos[0]["episode"], steps=t, truncated=infos[0]["TimeLimit.truncated"])
+            break
+    env.close()
+    return ends, first
+
+
+@pytest.mark.parametrize("game", list(GAMES))
+def test_only_breakout_waits_for_fire_after_a_life_loss(game):
+    """Why FIRE_STALLED is Breakout alone: without FIRE, no-op play stands still in Breakout from its first
+    life loss on (the cap cuts the game), while SpaceInvaders and MsPacman play on to game over."""
+    ends, game_info = play_noops(make_vec_env(game, 1, seed=0, training=False, fire=False, max_episode_steps=3000), 3000)
+    assert game_info["truncated"] == (game == "Breakout")
+    assert (game in FIRE_STALLED) == (game == "Breakout")
+
+
+@pytest.mark.parametrize("backend", ["envpool", "gymnasium"])
+@pytest.mark.parametrize("training", [True, False])
+def test_fire_after_a_life_loss_lets_breakout_go_on_as_sb3s_wrappers_do(backend, training):
+    ends, game_info = play_noops(make_vec_env("Breakout", 1, seed=0, training=training, backend=backend,
+                                              max_episode_steps=3000), 3000)
+    assert not game_info["truncated"] and game_info["steps"] < 300  # five balls served and lost
+    assert ends == (5 if training else 1)  # training: one episode per life
+    if backend == "envpool":  # its lengths are in agent steps: the game counts 3 helped steps per lost life
+        assert game_info["l"] == game_info["steps"] + 3 * 4
+
+
+def test_the_env_cannot_press_fire_where_a_game_has_none():
+    with pytest.raises(ValueError, match="MsPacman has no FIRE action"):
+        make_vec_env("MsPacman", 1, fire=True)
+    assert fire_after_life_loss("Breakout") and not fire_after_life_loss("SpaceInvaders")
+    assert fire_after_life_loss("SpaceInvaders", True) and not fire_after_life_loss("Breakout", False)

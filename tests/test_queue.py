@@ -22,10 +22,28 @@ def test_the_queue_holds_the_twelve_cells_of_the_paper_once_each_in_the_issue_or
     paper = [(c.game, c.regime) for c in q.cells() if c.name == c.regime]
     assert len(set(paper)) == 12 and len(paper) == 12
     assert names[-1] == ("MsPacman", "bam_adv-bamproduct")  # beyond the paper, after its twelve
-    assert names[:5] == [("MsPacman", "bam_adv"), ("Breakout", "nature"), ("MsPacman", "nature_adv"),
-                         ("MsPacman", "nature"), ("MsPacman", "bam")]
-    # every SpaceInvaders cell before the Breakout ones, which wait for the env adapter's FIRE fix
-    assert [g for g, _ in names[5:12]] == ["SpaceInvaders"] * 4 + ["Breakout"] * 3 and names[5] == ("SpaceInvaders", "bam_adv")
+    assert names[:4] == [("MsPacman", "bam_adv"), ("MsPacman", "nature_adv"), ("MsPacman", "nature"), ("MsPacman", "bam")]
+    # then Table 3's agent on the other two games, Breakout's other three (its nature trained again with the
+    # FIRE adapter), and SpaceInvaders' three
+    assert names[4:6] == [("SpaceInvaders", "bam_adv"), ("Breakout", "bam_adv")]
+    assert [g for g, _ in names[6:12]] == ["Breakout"] * 3 + ["SpaceInvaders"] * 3
+
+
+def test_a_shipped_agent_trained_without_the_fire_adapter_is_not_done_and_says_what_it_replaces(tmp_path, monkeypatch):
+    """The handed-over Breakout nature (no FIRE after a life loss) stays shipped but its cell trains again."""
+    monkeypatch.setattr(q, "QUEUE", [dict(game="Breakout", arch="nature", adversarial=False)])
+    kw = dict(timesteps=1024, **folders(tmp_path))
+    old = q.cells(**kw)[0].replace(fire=False)
+    train(old.replace(runs_dir=tmp_path / "old"))  # exported as Breakout/nature-t1024-nofire
+    cfg = q.cells(**kw)[0]
+    assert cfg.fire and cfg.name == "nature-t1024" and old.name == "nature-t1024-nofire"
+    shutil.copy(old.checkpoint, cfg.checkpoint)
+    shutil.copy(old.checkpoint.with_suffix(".json"), cfg.checkpoint.with_suffix(".json"))
+    assert not cfg.is_done()
+    state = q.cell_state(cfg)
+    assert state["state"] == "not started" and state["replaces"] == ["fire_after_life_loss: sidecar False, cell True"]
+    assert "shipped until retrained (fire_after_life_loss: sidecar False, cell True)" in q.models_readme(**kw)
+    assert q.run_queue(**kw) == ["exported Breakout nature-t1024"] and cfg.is_done()
 
 
 def test_the_queue_trains_each_unfinished_cell_once_and_then_has_nothing_to_do(tmp_path, monkeypatch):

@@ -38,6 +38,10 @@ def test_the_parity_summary_is_none_before_the_benchmark_ran_and_per_arm_after(t
     alike = pd.DataFrame(rows).assign(score=lambda d: np.where(d.arm == "ours", d.timesteps / 1000 * 1.1, d.timesteps / 1000))
     alike.to_csv(path, index=False)
     assert "learn alike" in parity_finding("Breakout", parity_summary(path))
+    three = pd.concat([alike, pd.DataFrame(rows).query("arm == 'ours'").assign(arm="ours-no-fire")])
+    three.to_csv(path, index=False)
+    lines = parity_finding("Breakout", parity_summary(path)).splitlines()
+    assert len(lines) == 2 and "learn alike" in lines[0] and "(`ours-no-fire`): stock learns faster" in lines[1]
 
 
 def test_human_normalized_scores_put_random_at_zero_and_human_at_one():

@@ -14,6 +14,7 @@ import pytest
 import torch
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from barrel_lib import train as cli
 from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
@@ -106,6 +107,29 @@ def test_a_cell_is_named_by_its_regime_plus_what_differs_from_the_paper():
         "python -m barrel_lib.train --game Breakout --arch bam --adv --seed 2"
 
 
+def test_breakout_cells_press_fire_after_a_life_loss_and_a_cell_that_differs_is_named_so():
+    assert TrainConfig("Breakout", "bam", True).fire and TrainConfig("Breakout", "bam", True).name == "bam_adv"
+    assert not TrainConfig("SpaceInvaders", "bam", True).fire and not TrainConfig("MsPacman", "bam").fire
+    off = TrainConfig("Breakout", "nature", fire=False)
+    assert off.name == "nature-nofire" and off.command().endswith("--fire False")
+    assert TrainConfig("SpaceInvaders", "nature", fire=True).name == "nature-fire"
+    args = cli.parser().parse_args(["--game", "Breakout", "--arch", "nature", "--fire", "no"])
+    assert args.fire is False
+    with pytest.raises(SystemExit):
+        cli.parser().parse_args(["--game", "Breakout", "--arch", "nature", "--fire", "maybe"])
+    with pytest.raises(ValueError, match="MsPacman has no FIRE action"):
+        TrainConfig("MsPacman", "nature", fire=True)
+
+
+def test_a_run_trained_in_another_env_protocol_is_not_resumed(tmp_path):
+    cfg = tiny(tmp_path, game="SpaceInvaders", arch="nature")
+    cfg.run_dir.mkdir(parents=True)
+    (cfg.run_dir / "latest.zip").write_bytes(b"")  # never read: the protocol check comes first
+    (cfg.run_dir / "latest.json").write_text(json.dumps({"num_timesteps": 512, "fire_after_life_loss": True}))
+    with pytest.raises(ValueError, match="trained with fire_after_life_loss=True.*nature-t1024-fire"):
+        train(cfg, resume=True)
+
+
 @pytest.mark.parametrize("bad,match", [
     (dict(game="Pong"), "unknown game"), (dict(arch="resnet"), "unknown architecture"),
     (dict(precision="fp16"), "unknown precision"), (dict(timesteps=0), "timesteps must be"),
@@ -188,6 +212,17 @@ def test_a_parked_run_further_along_is_kept(tmp_path):
 def test_parking_a_run_that_does_not_exist_says_so(tmp_path):
     with pytest.raises(FileNotFoundError, match="no latest.zip"):
         park(tmp_path / "runs" / "MsPacman" / "bam_adv", tmp_path / "partial")
+
+
+def test_a_park_whose_zip_and_step_count_disagree_is_refused(tmp_path, monkeypatch):
+    """A run saving while it is parked leaves a zip of one step and a latest.json of another: refused."""
+    cfg = tiny(tmp_path)
+    train(cfg)
+    marker = cfg.run_dir / "latest.json"
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), "num_timesteps": 512}))
+    monkeypatch.setattr(time, "sleep", lambda s: None)
+    with pytest.raises(RuntimeError, match="holds step 1024 but latest.json says 512 after 3 tries"):
+        park(cfg.run_dir, cfg.parked)
 
 
 def test_learning_curve_bins_games_and_survives_an_empty_log(tmp_path):
