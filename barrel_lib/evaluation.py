@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.decide import Setting, decide
-from barrel_lib.envs import MAX_EPISODE_STEPS, Backend, make_vec_env
+from barrel_lib.envs import MAX_EPISODE_STEPS, Backend, fire_after_life_loss, make_vec_env
 
 ActFn = Callable[[torch.Tensor], np.ndarray]
 
@@ -40,9 +40,11 @@ def random_actions(n_actions: int, seed: int = 0) -> ActFn:
 
 def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int = 5,
                backend: Backend = "envpool", max_steps: int = MAX_EPISODE_STEPS,
-               record: Callable[[np.ndarray, np.ndarray], None] | None = None) -> list[dict[str, Any]]:
+               record: Callable[[np.ndarray, np.ndarray], None] | None = None,
+               fire: bool | None = None) -> list[dict[str, Any]]:
     """``n_episodes`` whole games (no life-loss ends, no reward clipping): per game its raw score ``r``,
-    length ``l``, whether the ``max_steps`` cap cut it (``truncated``) and its env ``env``.
+    length ``l``, whether the ``max_steps`` cap cut it (``truncated``) and its env ``env``. ``fire``: the
+    env presses FIRE after a life loss (``envs.fire_after_life_loss``; default: in Breakout).
 
     Each env plays a fixed quota of games, so short games are not over-represented. ``record(obs, game)``
     sees every observation batch the agent acts on, with the index of the game each state belongs to
@@ -50,7 +52,8 @@ def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_env
     """
     n_envs = min(n_envs, n_episodes)
     quota = np.array([n_episodes // n_envs + (i < n_episodes % n_envs) for i in range(n_envs)])
-    env = make_vec_env(game, n_envs=n_envs, seed=seed, training=False, backend=backend, max_episode_steps=max_steps)
+    env = make_vec_env(game, n_envs=n_envs, seed=seed, training=False, backend=backend, max_episode_steps=max_steps,
+                       fire=fire)
     games: list[list[dict[str, Any]]] = [[] for _ in range(n_envs)]
     from tqdm.std import tqdm  # on stderr: the book's pages drop it, a terminal shows it
 
@@ -77,9 +80,9 @@ def play_games(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_env
 
 
 def play(act: ActFn, game: str, n_episodes: int = 10, seed: int = 0, n_envs: int = 5, backend: Backend = "envpool",
-         max_steps: int = MAX_EPISODE_STEPS) -> np.ndarray:
+         max_steps: int = MAX_EPISODE_STEPS, fire: bool | None = None) -> np.ndarray:
     """Raw scores of ``n_episodes`` whole games (``play_games`` without the details)."""
-    return np.asarray([g["r"] for g in play_games(act, game, n_episodes, seed, n_envs, backend, max_steps)])
+    return np.asarray([g["r"] for g in play_games(act, game, n_episodes, seed, n_envs, backend, max_steps, fire=fire)])
 
 
 def evaluate(
@@ -92,18 +95,21 @@ def evaluate(
     deterministic: bool = False,
     n_envs: int = 5,
     max_steps: int = MAX_EPISODE_STEPS,
+    fire: bool | None = None,
 ) -> dict[str, Any]:
-    """Mean, std and list of the raw scores of ``n_episodes`` whole games.
+    """Mean, std and list of the raw scores of ``n_episodes`` whole games (``fire`` as in ``play_games``,
+    recorded: an evaluation replays only in the env it was made in).
 
     Actions are sampled from the policy by default, as the RL Zoo evaluates Atari agents. With argmax
     actions (``deterministic=True``) the random no-op starts alone barely vary the games: a 100k-step
     MsPacman BAM-CNN-Adv. policy scored exactly 60 in each of 10 games, in both backends.
     """
     act = policy_actions(policy, deterministic, setting, torch.Generator().manual_seed(seed))
-    games = play_games(act, game, n_episodes, seed, n_envs, backend, max_steps)
+    games = play_games(act, game, n_episodes, seed, n_envs, backend, max_steps, fire=fire)
     scores = np.asarray([g["r"] for g in games])
     out = {"mean": float(scores.mean()), "std": float(scores.std()), "n_episodes": len(scores), "seed": seed,
-           "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist()}
+           "backend": backend, "actions": "argmax" if deterministic else "sampled", "scores": scores.tolist(),
+           "fire_after_life_loss": fire_after_life_loss(game, fire)}
     if setting != Setting():
         out["setting"] = setting.slug
     out.update(lengths=[g["l"] for g in games], max_steps=max_steps, truncated=sum(g["truncated"] for g in games))

@@ -576,8 +576,8 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
         **cfg.env,
         "training": {**history.summary(), "segments": history.segments},
         "command": cfg.command(),
-        "evaluation": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed),
-        "evaluation_argmax": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True),
+        "evaluation": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, fire=cfg.fire),
+        "evaluation_argmax": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True, fire=cfg.fire),
     }
     save_checkpoint(policy, cfg.checkpoint, meta)
     learning_curve(cfg.run_dir / "episodes.csv", cfg.curve)
@@ -608,7 +608,8 @@ def add_argmax_evaluation(cfg: TrainConfig) -> dict[str, Any]:
     policy, meta = load_checkpoint(cfg.checkpoint, cfg.arch)
     if "evaluation_argmax" not in meta:
         seed = meta["evaluation"]["seed"]
-        meta["evaluation_argmax"] = evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True)
+        meta["evaluation_argmax"] = evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True,
+                                             fire=meta["evaluation"].get("fire_after_life_loss", False))
         sidecar = cfg.checkpoint.with_suffix(".json")
         sidecar.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return meta["evaluation_argmax"]

@@ -18,9 +18,13 @@ def test_the_model_the_defense_tables_rest_on_is_shipped():
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}-{p.stem}")
 def test_shipped_model_was_trained_as_its_queue_cell(path):
+    """Or it is shipped until its cell is trained again: then it differs in the env protocol alone (the
+    Breakout agent trained before the FIRE adapter) and the queue does not count the cell as done."""
     assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.queue.QUEUE)"
     _, meta = load_model(path.parent.name, path.stem)
-    assert sidecar_mismatches(CELLS[path], meta) == []
+    differs = sidecar_mismatches(CELLS[path], meta)
+    assert all(d.startswith("fire_after_life_loss:") for d in differs), differs
+    assert CELLS[path].is_done() == (not differs)
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}-{p.stem}")
@@ -29,7 +33,9 @@ def test_shipped_model_replays_its_evaluation_and_beats_random(path):
     policy, meta = load_model(game, regime)
     shipped = meta["evaluation"]
     n, seed = shipped["n_episodes"], shipped["seed"]
-    again = evaluate(policy, game, n, seed, backend=shipped["backend"], deterministic=shipped["actions"] == "argmax")
-    rand = play(random_actions(meta["n_actions"], seed), game, n, seed)
+    fire = shipped.get("fire_after_life_loss", False)  # not recorded: made before the FIRE adapter, without it
+    again = evaluate(policy, game, n, seed, backend=shipped["backend"], deterministic=shipped["actions"] == "argmax",
+                     fire=fire)
+    rand = play(random_actions(meta["n_actions"], seed), game, n, seed, fire=fire)
     assert standard_errors_apart(again["scores"], shipped["scores"]) < 3, (again["scores"], shipped["scores"])
     assert again["mean"] > rand.mean() and standard_errors_apart(again["scores"], rand) > 3, (again["scores"], rand)
