@@ -29,7 +29,7 @@ from barrel_lib import paper
 from barrel_lib.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
 from barrel_lib.decide import PGD_STEPS, Setting, decide
 from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
-from barrel_lib.evaluation import evaluate, play_games, policy_actions
+from barrel_lib.evaluation import Games, evaluate, play_games, policy_actions
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.results import RESULTS_DIR, cached
 from barrel_lib.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
@@ -124,8 +124,8 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
 
     def compute() -> dict[str, Any]:
         policy, _ = load_model(game, regime)
-        return evaluate(policy, game, episodes, EVAL_SEED, setting, deterministic=actions == "argmax",
-                        n_envs=min(EVAL_ENVS, episodes), max_steps=max_steps)
+        games = Games(game, episodes, EVAL_SEED, n_envs=EVAL_ENVS, max_steps=max_steps)
+        return evaluate(policy, games, setting, deterministic=actions == "argmax")
 
     return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only)
 
@@ -217,7 +217,7 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
         ids.append(game_ids[keep])
 
     act = policy_actions(policy, actions == "argmax", Setting(), torch.Generator().manual_seed(EVAL_SEED))
-    play_games(act, game, episodes, EVAL_SEED, min(EVAL_ENVS, episodes), record=record)
+    play_games(act, Games(game, episodes, EVAL_SEED, n_envs=EVAL_ENVS), record=record)
     states, games = np.concatenate(seen), np.concatenate(ids)
     if max_states is not None and len(states) > max_states:
         pick = np.unique(np.linspace(0, len(states) - 1, max_states).round().astype(int))

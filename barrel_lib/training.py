@@ -26,7 +26,7 @@ from tqdm.auto import tqdm
 from barrel_lib.attacks import check_epsilon, pgd_policy
 from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, read_sidecar, regime_name, save_checkpoint, weights
 from barrel_lib.envs import Backend, check_game, fire_after_life_loss, gym_env_id, make_vec_env
-from barrel_lib.evaluation import evaluate
+from barrel_lib.evaluation import Games, evaluate
 from barrel_lib.models import BAM_FORMS, build_policy, check_arch, policy_kwargs
 from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16, cpu_name
 
@@ -563,7 +563,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
 def export(cfg: TrainConfig, model: PPO) -> Path:
     """Evaluate a trained model in float32 (sampled and argmax actions) and write checkpoint, sidecar, curve."""
     policy = float32_policy(model, cfg.arch, cfg.bam_form)
-    seed = cfg.seed + 1000
+    games = Games(cfg.game, cfg.eval_episodes, seed=cfg.seed + 1000, fire=cfg.fire)
     history = RunHistory(cfg.run_dir)
     meta = {
         "game": cfg.game, "architecture": cfg.arch, "regime": cfg.regime, "cell": cfg.name,
@@ -576,8 +576,8 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
         **cfg.env,
         "training": {**history.summary(), "segments": history.segments},
         "command": cfg.command(),
-        "evaluation": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, fire=cfg.fire),
-        "evaluation_argmax": evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True, fire=cfg.fire),
+        "evaluation": evaluate(policy, games),
+        "evaluation_argmax": evaluate(policy, games, deterministic=True),
     }
     save_checkpoint(policy, cfg.checkpoint, meta)
     learning_curve(cfg.run_dir / "episodes.csv", cfg.curve)
@@ -607,9 +607,7 @@ def add_argmax_evaluation(cfg: TrainConfig) -> dict[str, Any]:
 
     policy, meta = load_checkpoint(cfg.checkpoint, cfg.arch)
     if "evaluation_argmax" not in meta:
-        seed = meta["evaluation"]["seed"]
-        meta["evaluation_argmax"] = evaluate(policy, cfg.game, cfg.eval_episodes, seed=seed, deterministic=True,
-                                             fire=meta["evaluation"].get("fire_after_life_loss", False))
+        meta["evaluation_argmax"] = evaluate(policy, Games.from_record(cfg.game, meta["evaluation"]), deterministic=True)
         sidecar = cfg.checkpoint.with_suffix(".json")
         sidecar.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
     return meta["evaluation_argmax"]

@@ -17,7 +17,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.checkpoints import load_model
 from barrel_lib.envs import BACKENDS
-from barrel_lib.evaluation import evaluate, standard_errors_apart
+from barrel_lib.evaluation import Games, evaluate, standard_errors_apart
 
 
 def policy_from(game: str, regime: str, zip_path: str | None) -> ActorCriticPolicy:
@@ -39,7 +39,7 @@ def main() -> None:
     policy = policy_from(args.game, args.regime, args.zip)
     scores = {}
     for backend in BACKENDS:
-        r = evaluate(policy, args.game, args.episodes, args.seed, backend=backend, deterministic=args.deterministic)
+        r = evaluate(policy, Games(args.game, args.episodes, args.seed, backend=backend), deterministic=args.deterministic)
         print(f"{backend:>9}: mean {r['mean']:7.1f}  std {r['std']:6.1f}  {r['actions']} actions  {r['scores']}", flush=True)
         scores[backend] = r["scores"]
     print(f"difference of means: {standard_errors_apart(*scores.values()):.2f} standard errors")

@@ -1,8 +1,9 @@
+import pytest
 import numpy as np
 import torch
 
 from barrel_lib.decide import Setting
-from barrel_lib.evaluation import evaluate, play, policy_actions, random_actions, standard_errors_apart
+from barrel_lib.evaluation import Games, evaluate, play, policy_actions, random_actions, standard_errors_apart
 from barrel_lib.models import obs_logits
 
 
@@ -13,16 +14,16 @@ def test_play_gives_each_env_its_quota_of_whole_games():
         calls.append(obs.shape)
         return np.random.default_rng(len(calls)).integers(0, 9, obs.shape[0])
 
-    scores = play(act, "MsPacman", n_episodes=3, n_envs=2)
+    scores = play(act, Games("MsPacman", n_episodes=3, n_envs=2))
     assert len(scores) == 3 and calls[0] == (2, 4, 84, 84)
     assert calls[-1] == (1, 4, 84, 84)  # the env that played its one game no longer asks the agent
     assert np.all(scores >= 0) and np.all(scores % 10 == 0)  # raw MsPacman points, not clipped rewards
 
 
 def test_evaluate_reports_mean_and_std(nature_policy):
-    r = evaluate(nature_policy, "MsPacman", n_episodes=2, seed=1)
+    r = evaluate(nature_policy, Games("MsPacman", n_episodes=2, seed=1))
     assert r["n_episodes"] == 2 and r["mean"] >= 0 and r["std"] >= 0 and r["actions"] == "sampled"
-    assert r["seed"] == 1 and r["backend"] == "envpool"  # enough to replay the evaluation
+    assert Games.from_record("MsPacman", r) == Games("MsPacman", n_episodes=2, seed=1)  # enough to replay it
 
 
 def test_argmax_actions_clean_attacked_and_recovered(bam_policy):
@@ -59,6 +60,18 @@ def test_standard_errors_apart_is_the_welch_statistic():
 
 
 def test_a_game_cut_at_the_step_cap_says_so(nature_policy):
-    r = evaluate(nature_policy, "Breakout", n_episodes=2, seed=0, deterministic=True, max_steps=50)
+    r = evaluate(nature_policy, Games("Breakout", n_episodes=2, seed=0, max_steps=50), deterministic=True)
     assert r["truncated"] + sum(l < 50 for l in r["lengths"]) == 2 and max(r["lengths"]) <= 50
     assert r["max_steps"] == 50
+
+
+def test_games_are_validated_once_and_an_old_record_replays_without_fire():
+    with pytest.raises(ValueError, match="n_episodes must be at least 1"):
+        Games("MsPacman", n_episodes=0)
+    with pytest.raises(ValueError, match="unknown backend"):
+        Games("MsPacman", backend="ale")
+    with pytest.raises(ValueError, match="MsPacman has no FIRE action"):
+        Games("MsPacman", fire=True)
+    assert Games("Breakout").fire and Games("Breakout", n_episodes=3).n_envs == 3
+    old = {"n_episodes": 10, "seed": 1000, "backend": "envpool"}  # a sidecar's evaluation before the adapter
+    assert Games.from_record("Breakout", old) == Games("Breakout", 10, 1000, fire=False)

@@ -4,7 +4,7 @@ evaluation and beats random play."""
 import pytest
 
 from barrel_lib.checkpoints import MODELS_DIR, checkpoint_path, load_model
-from barrel_lib.evaluation import evaluate, play, random_actions, standard_errors_apart
+from barrel_lib.evaluation import Games, evaluate, play, random_actions, standard_errors_apart
 from barrel_lib.queue import cells
 from barrel_lib.training import sidecar_mismatches
 
@@ -32,10 +32,8 @@ def test_shipped_model_replays_its_evaluation_and_beats_random(path):
     game, regime = path.parent.name, path.stem
     policy, meta = load_model(game, regime)
     shipped = meta["evaluation"]
-    n, seed = shipped["n_episodes"], shipped["seed"]
-    fire = shipped.get("fire_after_life_loss", False)  # not recorded: made before the FIRE adapter, without it
-    again = evaluate(policy, game, n, seed, backend=shipped["backend"], deterministic=shipped["actions"] == "argmax",
-                     fire=fire)
-    rand = play(random_actions(meta["n_actions"], seed), game, n, seed, fire=fire)
+    games = Games.from_record(game, shipped)  # the games it was evaluated on, FIRE adapter or not
+    again = evaluate(policy, games, deterministic=shipped["actions"] == "argmax")
+    rand = play(random_actions(meta["n_actions"], games.seed), games)
     assert standard_errors_apart(again["scores"], shipped["scores"]) < 3, (again["scores"], shipped["scores"])
     assert again["mean"] > rand.mean() and standard_errors_apart(again["scores"], rand) > 3, (again["scores"], rand)
