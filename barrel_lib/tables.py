@@ -40,8 +40,9 @@ STATE_ACTIONS = "sampled"
 EVAL_ENVS = 10  # games played side by side: attacked play is one PGD per step, so wider batches are cheaper
 BATCH = 128  # states per PGD batch in the defense tables (the fastest of 32, 64, 128: benchmarks/defense_speed.py)
 ATTACKED_MAX_STEPS = 4500  # agent steps (18,000 frames, 5 minutes of play) per attacked game: PGD-40 at every
-# step costs ~0.5 s on a 2-core CPU, and an attacked agent that stops pressing FIRE (Breakout) plays to the
-# cap; a cut game's score is a lower bound, and every table counts the cut games (``truncated``)
+# step costs ~0.5 s on a 2-core CPU, and an attacked agent can keep a game going long (before the FIRE adapter
+# a Breakout agent that stopped pressing FIRE stood still to the cap); a cut game's score is a lower bound, and
+# every table counts the cut games (``truncated``)
 
 
 @dataclass(frozen=True)
