@@ -20,7 +20,7 @@ from typing import Any
 
 from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.envs import GAMES
-from barrel_lib.queue import cells, cell_state
+from barrel_lib.queue import cell_state, cells, interim_agents
 from barrel_lib.results import RESULTS_DIR, write_atomic
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
@@ -61,14 +61,16 @@ def execute(notebook: str, page: Path, parameters: dict[str, Any]) -> str | None
 
 
 def for_the_book(path: Path, game: str | None = None) -> None:
-    """Tag every code cell ``hide-input`` (the page shows tables, figures and verdicts, code on a click) and
-    name the game in the title of a page executed for one game."""
+    """Tag every code cell ``hide-input`` (the page shows tables, figures and verdicts, code on a click), drop
+    what cells wrote to stderr (progress bars: a computing run's page then reads as a cached one's) and name
+    the game in the title of a page executed for one game."""
     import nbformat
 
     nb = nbformat.read(path, as_version=4)
     titled = game is None
     for cell in nb.cells:
         if cell.cell_type == "code":
+            cell.outputs = [o for o in cell.outputs if not (o.get("output_type") == "stream" and o.get("name") == "stderr")]
             tags = cell.metadata.setdefault("tags", [])
             if "hide-input" not in tags:
                 tags.append("hide-input")
@@ -149,6 +151,7 @@ def status_page(path: Path) -> Path:
         rate = f"{s['steps_per_s']} steps/s on {s.get('cpu')}" if s.get("steps_per_s") else ""
         ev = f"{s['evaluation']:.1f}" if s["state"] == "done" else ""
         lines.append(f"| {cfg.game} | {cfg.name} | {s['state']} | {s['steps']:,} | {rate} | {s.get('precision', '')} | {ev} |")
+    lines += [""] + [f"- {line}" for line in interim_agents()]
     lines += ["", "Train the rest with `make train` (resumable; one queue at a time)."]
     return write_atomic(path, "\n".join(lines) + "\n")
 

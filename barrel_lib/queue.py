@@ -78,6 +78,19 @@ def status(**overrides: Any) -> str:
     return "\n".join(lines)
 
 
+def interim_agents(**overrides: Any) -> list[str]:
+    """One line per agent shipped at a cell's path but trained otherwise (the queue trains that cell again):
+    the pages use it meanwhile, in the cell's own env protocol."""
+    out = []
+    for cfg in cells(**overrides):
+        replaces = cell_state(cfg).get("replaces")
+        if replaces:
+            out.append(f"{cfg.game} `{cfg.name}` is shipped until its cell is trained again: it differs from the cell in "
+                       f"{'; '.join(replaces)}. The pages use it meanwhile, playing in the cell's env (`{cfg.command()}` "
+                       "retrains it; the queue has it).")
+    return out
+
+
 def train_cell(cfg: TrainConfig, who: str = "queue") -> str:
     """Bring one cell to done: nothing if it is done, else train it (resuming its run) and export it.
     Returns ``done already``, ``exported`` or ``skipped: <why>``. The local queue and the Ray grid both call it."""

@@ -431,6 +431,8 @@ class TrainConfig:
         cmd = f"python -m barrel_lib.train --game {self.game} --arch {self.arch}" + (" --adv" if self.adversarial else "")
         defaults = TrainConfig(self.game, self.arch, self.adversarial)
         for name in self.IDENTITY[3:]:
+            if name.startswith("adv_") and not self.adversarial:
+                continue  # PGD settings matter only with --adv (as in ``name``)
             if getattr(self, name) != getattr(defaults, name):
                 cmd += f" --{name.replace('_', '-')} {getattr(self, name)}"
         return cmd

@@ -182,3 +182,18 @@ def test_a_figure_saved_twice_is_the_same_bytes_so_a_rerender_adds_nothing_to_gi
         plt.close(fig)
     assert digests[0] == digests[1] and len(digests[0]) == 2
     assert b"<dc:date>" not in (tmp_path / "f.svg").read_bytes()
+
+
+def test_a_page_keeps_what_its_cells_show_but_not_their_progress_bars(tmp_path):
+    import nbformat
+
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# Sweep"), nbformat.v4.new_code_cell("x")])
+    nb.cells[1].outputs = [nbformat.v4.new_output("stream", name="stderr", text="games:  10%|#   | 1/10"),
+                           nbformat.v4.new_output("stream", name="stdout", text="kept"),
+                           nbformat.v4.new_output("display_data", data={"text/markdown": "| a |"})]
+    path = tmp_path / "page.ipynb"
+    nbformat.write(nb, path)
+    book.for_the_book(path, "Breakout")
+    out = nbformat.read(path, as_version=4)
+    assert [o.get("name", o["output_type"]) for o in out.cells[1].outputs] == ["stdout", "display_data"]
+    assert out.cells[0].source.strip() == "# Sweep: Breakout" and "hide-input" in out.cells[1].metadata["tags"]

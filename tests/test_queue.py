@@ -43,7 +43,11 @@ def test_a_shipped_agent_trained_without_the_fire_adapter_is_not_done_and_says_w
     state = q.cell_state(cfg)
     assert state["state"] == "not started" and state["replaces"] == ["fire_after_life_loss: sidecar False, cell True"]
     assert "shipped until retrained (fire_after_life_loss: sidecar False, cell True)" in q.models_readme(**kw)
-    assert q.run_queue(**kw) == ["exported Breakout nature-t1024"] and cfg.is_done()
+    assert q.interim_agents(**kw) == [
+        "Breakout `nature-t1024` is shipped until its cell is trained again: it differs from the cell in "
+        "fire_after_life_loss: sidecar False, cell True. The pages use it meanwhile, playing in the cell's env "
+        "(`python -m barrel_lib.train --game Breakout --arch nature --timesteps 1024` retrains it; the queue has it)."]
+    assert q.run_queue(**kw) == ["exported Breakout nature-t1024"] and cfg.is_done() and q.interim_agents(**kw) == []
 
 
 def test_the_queue_trains_each_unfinished_cell_once_and_then_has_nothing_to_do(tmp_path, monkeypatch):

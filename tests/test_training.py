@@ -103,6 +103,7 @@ def test_a_cell_is_named_by_its_regime_plus_what_differs_from_the_paper():
     assert TrainConfig("MsPacman", "bam", True).name == "bam_adv"
     assert TrainConfig("MsPacman", "bam", True, seed=1, timesteps=10_000_000).name == "bam_adv-seed1-t10000000"
     assert TrainConfig("MsPacman", "nature", False, adv_steps=3).name == "nature"  # PGD settings matter only with --adv
+    assert TrainConfig("MsPacman", "nature", False, adv_steps=3).command() == "python -m barrel_lib.train --game MsPacman --arch nature"
     assert TrainConfig("Breakout", "bam", True, seed=2).command() == \
         "python -m barrel_lib.train --game Breakout --arch bam --adv --seed 2"
 
