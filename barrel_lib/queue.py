@@ -140,7 +140,8 @@ def models_readme(**overrides: Any) -> str:
             meta = read_sidecar(cfg.checkpoint)
             row = [cfg.game, cfg.name, f"shipped until retrained ({'; '.join(s['replaces'])})", f"{meta['timesteps']:,}",
                    meta.get("precision", "float32"), *agent_columns(meta, zoo, meta.get("training", {}))]
-            lines.append("| " + " | ".join(row + [f"`{meta['command']}`" if meta.get('command') else 'not recorded (handed over)']) + " |")
+            command = f"`{meta['command']}`" if meta.get("command") else "not recorded (handed over)"
+            lines.append("| " + " | ".join(row + [command]) + " |")
         row = [cfg.game, cfg.name, s["state"], f"{s['steps']:,}", s.get("precision", "")]
         if s["state"] == "done":
             meta = read_sidecar(cfg.checkpoint)

@@ -433,8 +433,9 @@ class TrainConfig:
         for name in self.IDENTITY[3:]:
             if name.startswith("adv_") and not self.adversarial:
                 continue  # PGD settings matter only with --adv (as in ``name``)
-            if getattr(self, name) != getattr(defaults, name):
-                cmd += f" --{name.replace('_', '-')} {getattr(self, name)}"
+            value = getattr(self, name)
+            if value != getattr(defaults, name):
+                cmd += f" --{name.replace('_', '-')} {('yes' if value else 'no') if isinstance(value, bool) else value}"
         return cmd
 
     def is_done(self) -> bool:

@@ -112,7 +112,7 @@ def test_breakout_cells_press_fire_after_a_life_loss_and_a_cell_that_differs_is_
     assert TrainConfig("Breakout", "bam", True).fire and TrainConfig("Breakout", "bam", True).name == "bam_adv"
     assert not TrainConfig("SpaceInvaders", "bam", True).fire and not TrainConfig("MsPacman", "bam").fire
     off = TrainConfig("Breakout", "nature", fire=False)
-    assert off.name == "nature-nofire" and off.command().endswith("--fire False")
+    assert off.name == "nature-nofire" and off.command().endswith("--fire no")
     assert TrainConfig("SpaceInvaders", "nature", fire=True).name == "nature-fire"
     args = cli.parser().parse_args(["--game", "Breakout", "--arch", "nature", "--fire", "no"])
     assert args.fire is False
