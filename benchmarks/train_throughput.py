@@ -19,10 +19,16 @@ from barrel_lib.precision import choose_precision, cpu_name
 from barrel_lib.training import N_ENVS, PPO_HYPERPARAMS, make_ppo, make_train_env
 
 
+def stock_env(game: str, seed: int) -> VecFrameStack:
+    """Stock SB3's Atari training env: make_atari_env (its wrappers: no-op starts, skip 4, life loss, FIRE,
+    clipping) + VecFrameStack, 8 envs."""
+    return VecFrameStack(make_atari_env(gym_env_id(game), n_envs=N_ENVS, seed=seed), n_stack=4)
+
+
 def stock_model(game: str, seed: int) -> PPO:
-    """Stock SB3: CnnPolicy on make_atari_env + VecFrameStack with the same hyperparameters and schedules
+    """Stock SB3: CnnPolicy on ``stock_env`` with the same hyperparameters and schedules
     (learning rate and clip range annealed linearly to zero over each ``learn`` call, as ours)."""
-    env = VecFrameStack(make_atari_env(gym_env_id(game), n_envs=N_ENVS, seed=seed), n_stack=4)
+    env = stock_env(game, seed)
     hp = dict(PPO_HYPERPARAMS)
     hp["learning_rate"] = LinearSchedule(hp["learning_rate"], 0.0, 1.0)
     hp["clip_range"] = LinearSchedule(hp["clip_range"], 0.0, 1.0)
