@@ -233,7 +233,8 @@ def main(argv: list[str] | None = None) -> None:
     failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only)
     if failures:
         raise SystemExit("book: these pages failed:\n" + "\n".join(failures))
-    print(f"book: built {a.book_dir / '_build' / 'html' / 'index.html'}")
+    pages = a.book_dir / "pages"
+    print(f"book: executed pages in {pages}" if a.no_html else f"book: built {a.book_dir / '_build' / 'html' / 'index.html'}")
 
 
 if __name__ == "__main__":
