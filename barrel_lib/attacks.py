@@ -92,78 +92,73 @@ def _foolbox_attack(kind: str, steps: int, rel_stepsize: float | None, random_st
     return fb.attacks.FGSM()  # one step of size epsilon from the clean state
 
 
-def attack(
-    kind: str,
-    logits_fn: LogitsFn,
-    obs: torch.Tensor,
-    epsilon: float,
-    steps: int = 40,
-    labels: torch.Tensor | None = None,
-    network: nn.Module | None = None,
-    restarts: int = 1,
-    rel_stepsize: float | None = None,
-    random_start: bool = True,
-) -> AttackResult:
-    """Untargeted attack of ``kind`` on observations in [0, 1]; the label defaults to the clean argmax action.
-
-    With ``restarts`` > 1 the attack runs again from new random starts (new noise for ``noise``) on the
-    states it has not yet fooled, and a state counts as fooled if any run fooled it. ``network``, the module
-    behind ``logits_fn``, gets its parameter gradients switched off during the attack: Foolbox calls
-    ``loss.backward()``, which would otherwise also compute (and accumulate) them, about 30% of the
-    attack's time. The adversarial examples are the same either way.
+@dataclass(frozen=True)
+class Attack:
+    """One untargeted attack: its ``kind`` (``ATTACKS``), budget ``epsilon`` (per observation value, in [0, 1]
+    units), ``steps`` (PGD), ``restarts``, PGD's ``rel_stepsize`` (None: Foolbox's default for the kind) and
+    ``random_start``. Validated once, here; called on a logits function and observations in [0, 1], as a
+    Foolbox 3 attack object is called on a model and inputs.
     """
-    check_attack(kind)
-    check_epsilon(epsilon)
-    if restarts < 1:
-        raise ValueError(f"restarts must be at least 1, got {restarts}")
-    obs = obs.float()
-    with torch.no_grad():
-        if labels is None:
-            labels = logits_fn(obs).argmax(dim=1)
-    fmodel = fb.PyTorchModel(_LogitsModule(logits_fn).eval(), bounds=(0.0, 1.0), device=obs.device)
-    radius = epsilon * math.sqrt(obs[0].numel()) if kind == "l2_pgd" else epsilon
-    best: AttackResult | None = None
-    for _ in range(restarts if kind != "fgsm" else 1):  # FGSM is deterministic: a restart repeats it
-        todo = slice(None) if best is None else ~best.success
-        x, y = obs[todo], labels[todo]
-        if kind == "noise":
-            adv = (x + torch.empty_like(x).uniform_(-epsilon, epsilon)).clamp(0.0, 1.0)
-            with torch.no_grad():
-                ok = logits_fn(adv).argmax(1) != y
-        else:
-            with frozen(network):
-                _, adv, ok = _foolbox_attack(kind, steps, rel_stepsize, random_start)(fmodel, x, y, epsilons=radius)
-        adv, ok = adv.detach(), ok.detach()
-        if best is None:
-            best = AttackResult(adversarial=adv, success=ok)
-        else:
-            best.adversarial[todo] = torch.where(ok[:, None, None, None], adv, best.adversarial[todo])
-            best.success[todo] = ok
-        if bool(best.success.all()):
-            break
-    return best
 
+    kind: str
+    epsilon: float
+    steps: int = 40
+    restarts: int = 1
+    rel_stepsize: float | None = None
+    random_start: bool = True
 
-def pgd(
-    logits_fn: LogitsFn,
-    obs: torch.Tensor,
-    epsilon: float,
-    steps: int = 40,
-    rel_stepsize: float = 0.01 / 0.3,
-    random_start: bool = True,
-    labels: torch.Tensor | None = None,
-    network: nn.Module | None = None,
-) -> AttackResult:
-    """Untargeted L-inf PGD on observations in [0, 1] (the paper's attack; see ``attack``)."""
-    return attack("linf_pgd", logits_fn, obs, epsilon, steps, labels, network, rel_stepsize=rel_stepsize,
-                  random_start=random_start)
+    def __post_init__(self) -> None:
+        check_attack(self.kind)
+        check_epsilon(self.epsilon)
+        for name in ("steps", "restarts"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+    def __call__(self, logits_fn: LogitsFn, obs: torch.Tensor, labels: torch.Tensor | None = None,
+                 network: nn.Module | None = None) -> AttackResult:
+        """Attack observations in [0, 1]; the label defaults to the clean argmax action.
+
+        With ``restarts`` > 1 the attack runs again from new random starts (new noise for ``noise``) on the
+        states it has not yet fooled, and a state counts as fooled if any run fooled it. ``network``, the
+        module behind ``logits_fn``, gets its parameter gradients switched off during the attack: Foolbox
+        calls ``loss.backward()``, which would otherwise also compute (and accumulate) them, about 30% of the
+        attack's time. The adversarial examples are the same either way.
+        """
+        kind, epsilon = self.kind, self.epsilon
+        obs = obs.float()
+        with torch.no_grad():
+            if labels is None:
+                labels = logits_fn(obs).argmax(dim=1)
+        fmodel = fb.PyTorchModel(_LogitsModule(logits_fn).eval(), bounds=(0.0, 1.0), device=obs.device)
+        radius = epsilon * math.sqrt(obs[0].numel()) if kind == "l2_pgd" else epsilon
+        best: AttackResult | None = None
+        for _ in range(self.restarts if kind != "fgsm" else 1):  # FGSM is deterministic: a restart repeats it
+            todo = slice(None) if best is None else ~best.success
+            x, y = obs[todo], labels[todo]
+            if kind == "noise":
+                adv = (x + torch.empty_like(x).uniform_(-epsilon, epsilon)).clamp(0.0, 1.0)
+                with torch.no_grad():
+                    ok = logits_fn(adv).argmax(1) != y
+            else:
+                with frozen(network):
+                    _, adv, ok = _foolbox_attack(kind, self.steps, self.rel_stepsize, self.random_start)(
+                        fmodel, x, y, epsilons=radius)
+            adv, ok = adv.detach(), ok.detach()
+            if best is None:
+                best = AttackResult(adversarial=adv, success=ok)
+            else:
+                best.adversarial[todo] = torch.where(ok[:, None, None, None], adv, best.adversarial[todo])
+                best.success[todo] = ok
+            if bool(best.success.all()):
+                break
+        return best
 
 
 def pgd_policy(policy: nn.Module, obs: torch.Tensor, epsilon: float, steps: int = 40,
                labels: torch.Tensor | None = None) -> AttackResult:
-    """PGD against an SB3 policy's action logits (its parameter gradients switched off meanwhile);
-    ``labels`` default to the clean argmax actions."""
-    return pgd(lambda o: obs_logits(policy, o), obs, epsilon, steps=steps, labels=labels, network=policy)
+    """The paper's L-inf PGD against an SB3 policy's action logits (its parameter gradients switched off
+    meanwhile); ``labels`` default to the clean argmax actions."""
+    return Attack("linf_pgd", epsilon, steps)(lambda o: obs_logits(policy, o), obs, labels, network=policy)
 
 
 def linf_pgd_examples(logits_fn: LogitsFn, obs: torch.Tensor, labels: torch.Tensor, epsilon: float,

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.attacks import attack, check_attack, check_epsilon
+from barrel_lib.attacks import Attack, check_attack
 from barrel_lib.metrics import Decisions
 from barrel_lib.metrics import polarization_per_state
 from barrel_lib.models import obs_logits
@@ -42,16 +42,19 @@ class Setting:
 
     def __post_init__(self) -> None:
         if self.epsilon is not None:
-            check_epsilon(self.epsilon)
+            self.attacker()  # the attack validates its own fields
+        else:
+            check_attack(self.attack)  # a clean setting still names no unknown attack
         if self.recovery is not None and self.recovery not in VARIANTS:
             raise ValueError(f"unknown recovery variant {self.recovery!r}; valid: {', '.join(VARIANTS)}")
-        if self.pgd_steps < 1:
-            raise ValueError(f"pgd_steps must be at least 1, got {self.pgd_steps}")
-        check_attack(self.attack)
-        if self.restarts < 1:
-            raise ValueError(f"restarts must be at least 1, got {self.restarts}")
         if self.adaptive and (self.recovery is None or self.epsilon is None):
             raise ValueError("an adaptive attack aims at the recovered policy: give both epsilon and recovery")
+
+    def attacker(self) -> Attack:
+        """The attack of an attacked setting."""
+        if self.epsilon is None:
+            raise ValueError("a clean setting has no attack: give epsilon")
+        return Attack(self.attack, self.epsilon, self.pgd_steps, self.restarts)
 
     @property
     def slug(self) -> str:
@@ -105,8 +108,7 @@ def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting, readi
     if setting.epsilon is not None:
         labels = out.clean.argmax(1)  # the clean argmax action, already computed: no second clean forward
         target = (lambda o: recover(policy, o, setting.recovery)) if setting.adaptive else (lambda o: obs_logits(policy, o))
-        out.adversarial = seen = attack(setting.attack, target, x, setting.epsilon, setting.pgd_steps, labels,
-                                        network=policy, restarts=setting.restarts).adversarial
+        out.adversarial = seen = setting.attacker()(target, x, labels, network=policy).adversarial
         with torch.no_grad():
             out.attacked = obs_logits(policy, seen)
     with torch.no_grad():

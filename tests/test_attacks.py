@@ -3,14 +3,14 @@ import torch
 
 import math
 
-from barrel_lib.attacks import ATTACKS, attack, check_epsilon, frozen, linf_pgd_examples, pgd
+from barrel_lib.attacks import ATTACKS, Attack, check_epsilon, frozen, linf_pgd_examples
 from barrel_lib.models import obs_logits
 
 
 def test_pgd_flips_decisions_within_epsilon(nature_policy):
     x = torch.rand(16, 4, 84, 84)
     fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
-    result = pgd(fn, x, epsilon=0.1, steps=10)
+    result = Attack("linf_pgd", 0.1, steps=10)(fn, x)
     adv = result.adversarial
     assert adv.shape == x.shape
     assert (adv - x).abs().max() <= 0.1 + 1e-6
@@ -24,8 +24,8 @@ def test_pgd_flips_decisions_within_epsilon(nature_policy):
 def test_larger_epsilon_succeeds_at_least_as_often(nature_policy):
     x = torch.rand(16, 4, 84, 84)
     fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
-    small = pgd(fn, x, 0.001, steps=10).success.float().mean()
-    large = pgd(fn, x, 0.1, steps=10).success.float().mean()
+    small = Attack("linf_pgd", 0.001, steps=10)(fn, x).success.float().mean()
+    large = Attack("linf_pgd", 0.1, steps=10)(fn, x).success.float().mean()
     assert large >= small
 
 
@@ -39,11 +39,11 @@ def test_freezing_the_network_gives_the_same_examples_and_leaves_no_gradients(na
     x = torch.rand(4, 4, 84, 84)
     fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
     torch.manual_seed(1)
-    plain = pgd(fn, x, 0.05, steps=5).adversarial
+    plain = Attack("linf_pgd", 0.05, steps=5)(fn, x).adversarial
     for p in nature_policy.parameters():
         p.grad = None
     torch.manual_seed(1)
-    fast = pgd(fn, x, 0.05, steps=5, network=nature_policy).adversarial
+    fast = Attack("linf_pgd", 0.05, steps=5)(fn, x, network=nature_policy).adversarial
     torch.testing.assert_close(fast, plain)
     assert all(p.requires_grad and p.grad is None for p in nature_policy.parameters())
 
@@ -53,7 +53,7 @@ def test_every_attack_stays_in_its_budget_and_reports_success_honestly(nature_po
     torch.manual_seed(0)
     x = torch.rand(8, 4, 84, 84)
     fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
-    result = attack(kind, fn, x, 0.05, steps=5, network=nature_policy)
+    result = Attack(kind, 0.05, steps=5)(fn, x, network=nature_policy)
     norms = result.norms(x)
     if kind == "l2_pgd":  # radius eps * sqrt(d): the norm of moving every value by eps
         assert norms["l2"].max() <= 0.05 * math.sqrt(x[0].numel()) * (1 + 1e-4)
@@ -69,10 +69,10 @@ def test_noise_is_weaker_than_pgd_and_fgsm_moves_every_value_by_epsilon(nature_p
     torch.manual_seed(0)
     x = torch.rand(32, 4, 84, 84) * 0.5 + 0.25  # away from the bounds, so no value is clipped
     fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
-    noise = attack("noise", fn, x, 0.05).success.float().mean()
-    strong = attack("linf_pgd", fn, x, 0.05, steps=10).success.float().mean()
+    noise = Attack("noise", 0.05)(fn, x).success.float().mean()
+    strong = Attack("linf_pgd", 0.05, steps=10)(fn, x).success.float().mean()
     assert strong > noise
-    fgsm = attack("fgsm", fn, x, 0.05).adversarial
+    fgsm = Attack("fgsm", 0.05)(fn, x).adversarial
     torch.testing.assert_close((fgsm - x).abs(), torch.full_like(x, 0.05), atol=1e-5, rtol=0)
 
 
@@ -80,20 +80,19 @@ def test_restarts_only_add_successes(nature_policy):
     x = torch.rand(16, 4, 84, 84)
     fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
     torch.manual_seed(3)
-    one = attack("linf_pgd", fn, x, 0.003, steps=2)
+    one = Attack("linf_pgd", 0.003, steps=2)(fn, x)
     torch.manual_seed(3)
-    three = attack("linf_pgd", fn, x, 0.003, steps=2, restarts=3)
+    three = Attack("linf_pgd", 0.003, steps=2, restarts=3)(fn, x)
     assert bool((three.success >= one.success).all())  # the first run is the same; later runs only add
     with torch.no_grad():
         assert torch.equal(fn(three.adversarial).argmax(1) != fn(x).argmax(1), three.success)
 
 
-@pytest.mark.parametrize("bad,match", [(dict(kind="cw"), "unknown attack"), (dict(restarts=0), "restarts")])
-def test_bad_attack_arguments_are_refused(nature_policy, bad, match):
-    args = dict(kind="linf_pgd", restarts=1) | bad
+@pytest.mark.parametrize("bad,match", [(dict(kind="cw"), "unknown attack"), (dict(restarts=0), "restarts must be"),
+                                       (dict(steps=0), "steps must be"), (dict(epsilon=25.5), "outside")])
+def test_bad_attacks_are_refused_when_they_are_made(bad, match):
     with pytest.raises(ValueError, match=match):
-        attack(args["kind"], lambda o: obs_logits(nature_policy, o), torch.rand(1, 4, 84, 84), 0.1,
-               restarts=args["restarts"])
+        Attack(**(dict(kind="linf_pgd", epsilon=0.1) | bad))
 
 
 @pytest.mark.parametrize("eps", [0.01, 0.1])
@@ -103,7 +102,7 @@ def test_the_examples_without_foolbox_are_bitwise_foolboxs(nature_policy, eps):
     with torch.no_grad():
         labels = fn(obs).argmax(1)
     torch.manual_seed(11)
-    ours_ref = pgd(fn, obs, eps, steps=5, labels=labels, network=nature_policy).adversarial
+    ours_ref = Attack("linf_pgd", eps, steps=5)(fn, obs, labels, network=nature_policy).adversarial
     torch.manual_seed(11)
     with frozen(nature_policy):
         direct = linf_pgd_examples(fn, obs, labels, eps, steps=5)

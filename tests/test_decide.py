@@ -40,7 +40,7 @@ def test_recovery_without_attack_acts_on_the_clean_state(bam_policy, obs):
 
 
 @pytest.mark.parametrize("bad,match", [(dict(epsilon=2.0), "outside"), (dict(recovery="soft"), "unknown recovery"),
-                                       (dict(epsilon=0.1, pgd_steps=0), "pgd_steps"),
+                                       (dict(epsilon=0.1, pgd_steps=0), "steps must be at least 1"),
                                        (dict(epsilon=0.1, attack="cw"), "unknown attack"),
                                        (dict(epsilon=0.1, restarts=0), "restarts"),
                                        (dict(epsilon=0.1, adaptive=True), "adaptive")])
