@@ -37,8 +37,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--status", action="store_true", help="print the queue: done / partial / not started")
     p.add_argument("--resume", action="store_true", help="continue the run folder's latest.zip, or the parked copy")
     p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it), "
-                   "without its Adam moments (a third the size; see training.drop_adam_moments)")
-    p.add_argument("--full-park", action="store_true", help="with --park: keep the Adam moments in the copy")
+                   "without its Adam moments and with float16 weights (a sixth the size; see training.compact_resume_point)")
+    p.add_argument("--full-park", action="store_true", help="with --park: copy the zip as it is (Adam moments, float32 weights)")
     for f in dataclasses.fields(TrainConfig):
         if f.name in CELL:
             continue

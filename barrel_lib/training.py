@@ -223,29 +223,46 @@ def copy_resume_point(src: Path, dst: Path) -> Path:
     return dst
 
 
-def drop_adam_moments(zip_path: Path) -> None:
-    """Rewrite an SB3 zip in place with its optimizer's state emptied (param groups kept): ``PPO.load``
-    then resumes with fresh Adam moments, as a new optimizer would start, and the zip is a third the size.
+PARK_WEIGHTS = torch.float16  # how a compact park stores the policy's weights (see ``compact_resume_point``)
 
-    Why that is enough (``python -m benchmarks.resume_fidelity --game MsPacman --arch nature --warm 100000
+
+def compact_resume_point(zip_path: Path, weights: torch.dtype | None = PARK_WEIGHTS) -> None:
+    """Rewrite an SB3 zip in place as a compact park: the optimizer's state emptied (param groups kept) and
+    the policy's weights stored in float16. ``PPO.load`` resumes from it with fresh Adam moments, as a new
+    optimizer would start, and float32 weights again (``load_state_dict`` copies into the float32
+    parameters); the zip is a sixth of a full one. ``weights=None`` keeps them in float32.
+
+    Why the moments can go (``python -m benchmarks.resume_fidelity --game MsPacman --arch nature --warm 100000
     --steps 200000``, 2026-12-15, AMD EPYC): cut at 100k of a 300k run, the weights-only resume scored as
     the full one did over the next 200k steps (training games per fifth 574-703 against 622-673, the
     uninterrupted run 495-658); its final policy is 0.057 nats of KL from the uninterrupted one's, the full
     resume's 0.029: any resume diverges, and the divergence did not show in the scores.
+    Why float16 weights do (``python -m benchmarks.park_precision --game SpaceInvaders --arch bam --adv``): the
+    rounding moves the policy by a KL some seven orders of magnitude below what 80,000 steps of training
+    move it, and changes no argmax action on the probe states (README, "Keeping the clone small").
     """
     import io
     import zipfile
+
+    def rewrite(name: str, state: dict) -> dict:
+        if name == "policy.optimizer.pth":
+            return {**state, "state": {}}
+        if not weights:
+            return state
+        # SB3's shared extractor is in the state dict three times over one storage: convert it once, keep it shared
+        done: dict[tuple[int, tuple[int, ...]], torch.Tensor] = {}
+        return {k: done.setdefault((v.data_ptr(), tuple(v.shape)), v.to(weights)) if torch.is_tensor(v) and v.is_floating_point() else v
+                for k, v in state.items()}
 
     tmp = zip_path.with_suffix(".compact.tmp")
     with zipfile.ZipFile(zip_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
-            if item.filename == "policy.optimizer.pth":
-                state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
-                state["state"] = {}
+            if item.filename in ("policy.optimizer.pth", "policy.pth"):
                 buf = io.BytesIO()
-                torch.save(state, buf)
+                torch.save(rewrite(item.filename, torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)), buf)
                 data = buf.getvalue()
+            item.compress_type = zipfile.ZIP_DEFLATED  # SB3 stores its members; its "data" record deflates 20x
             zout.writestr(item, data)
     tmp.replace(zip_path)
 
@@ -260,7 +277,8 @@ def zip_timesteps(zip_path: Path) -> int:
 
 def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
-    ``compact`` (the default) drops the Adam moments from the copy (``drop_adam_moments``: 8.2 MB, not 21.7, for SpaceInvaders bam_adv).
+    ``compact`` (the default) drops the Adam moments from the copy and stores its weights in float16
+    (``compact_resume_point``: 3.4 MB, not 21.7, for SpaceInvaders bam_adv).
 
     A run that is training saves while it is copied now and then (zip and ``latest.json`` one after the
     other): the copy is checked (the zip's own step count against ``latest.json``'s) and taken again, up
@@ -278,7 +296,7 @@ def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) 
         raise RuntimeError(f"parking {run_dir}: the copied latest.zip holds step {in_zip} but latest.json says {in_json} "
                            f"after {tries} tries (the run saved meanwhile); park again right after a save")
     if compact:
-        drop_adam_moments(parked_dir / "latest.zip")
+        compact_resume_point(parked_dir / "latest.zip")
     return parked_dir
 
 

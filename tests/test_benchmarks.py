@@ -34,3 +34,23 @@ def test_env_throughput_counts_the_episode_ends_of_its_run():
     env = make_vec_env("Breakout", 2, seed=0, training=True)
     env.reset()
     assert steps_per_s > 0 and ends == sum(int(env.step(a)[2].sum()) for a in actions) > 0  # no-ops lose balls
+
+
+def test_park_precision_measures_rounding_against_an_unrounded_policy():
+    import torch
+
+    from benchmarks.park_precision import compare, log_probs, rounded
+    from barrel_lib.models import build_policy
+
+    torch.manual_seed(0)
+    policy = build_policy("nature", 4)
+    states = torch.rand(16, 4, 84, 84)
+    p = log_probs(policy, states)
+    same = compare(p, p)
+    assert same == {"kl": 0.0, "argmax_same": 1.0}
+    half, change16 = rounded(policy, torch.float16)
+    _, change_bf16 = rounded(policy, torch.bfloat16)
+    assert 0 < change16 < change_bf16 < 0.01  # bfloat16 keeps 3 fewer mantissa bits than float16
+    assert all(v.dtype == torch.float32 for v in half.values() if v.is_floating_point())  # rounded, then back
+    policy.load_state_dict(half)
+    assert abs(compare(p, log_probs(policy, states))["kl"]) < 1e-6  # float error can make it a hair negative

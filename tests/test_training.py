@@ -186,16 +186,25 @@ def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(
     shutil.copytree(tmp_path / "runs1" / "MsPacman" / "nature-t1024", run)
     park(run, parked)
     assert sorted(p.name for p in parked.iterdir()) == sorted(PARKED_FILES)
-    # the park is compact: the Adam moments are gone (param groups kept), the weights are the run's
+    # the park is compact: the Adam moments are gone (param groups kept), the weights are the run's in float16,
+    # stored once for SB3's three names of the shared extractor
     with zipfile.ZipFile(parked / "latest.zip") as z, zipfile.ZipFile(run / "latest.zip") as full:
         opt = torch.load(io.BytesIO(z.read("policy.optimizer.pth")), weights_only=False)
         assert opt["state"] == {} and opt["param_groups"]
-        assert z.read("policy.pth") == full.read("policy.pth")
-    assert (parked / "latest.zip").stat().st_size < 0.6 * (run / "latest.zip").stat().st_size
+        small = torch.load(io.BytesIO(z.read("policy.pth")), weights_only=False)
+        exact = torch.load(io.BytesIO(full.read("policy.pth")), weights_only=False)
+    assert small.keys() == exact.keys()
+    for k, v in exact.items():
+        assert small[k].dtype == torch.float16
+        torch.testing.assert_close(small[k].float(), v, rtol=1e-3, atol=1e-4)
+    first_layer = next(k for k in small if k.startswith("features_extractor."))
+    assert small[first_layer].data_ptr() == small[f"pi_{first_layer}"].data_ptr()
+    assert (parked / "latest.zip").stat().st_size < 0.25 * (run / "latest.zip").stat().st_size
     log = (run / "episodes.csv").read_text()
     shutil.rmtree(tmp_path / "runs")  # the machine comes back fresh: only what was committed is left
     out = train(first, resume=True)
-    assert load_checkpoint(out, "nature")[1]["timesteps"] == 2048
+    policy, meta = load_checkpoint(out, "nature")
+    assert meta["timesteps"] == 2048 and {v.dtype for v in policy.parameters()} == {torch.float32}
     assert (run / "episodes.csv").read_text().startswith(log)  # the game log came back and goes on
     assert not parked.exists()
 
