@@ -2,12 +2,16 @@
 
 ``float32`` everywhere, or ``bfloat16`` autocast of the feature extractor (the heads, the loss and the
 optimizer stay float32) where the CPU has bf16 instructions (AVX512-BF16 or AMX) and a timing of both
-says it is faster. On a CPU without them bf16 is emulated, about 10x slower (AMD EPYC, AVX2 only), so it
-is never chosen there. Evaluations and the book's tables always compute in float32.
+says it is faster, once bf16 training has been shown to learn like float32 (``bf16_shown_to_learn``: a
+passing result of ``benchmarks.precision_parity`` in ``data/results/``; until then ``auto`` stays float32,
+so no bf16 agent is trained, let alone shipped, on speed alone). On a CPU without bf16 instructions it is
+emulated, about 10x slower (AMD EPYC, AVX2 only), so it is never chosen there. Evaluations and the book's
+tables always compute in float32.
 """
 
 from __future__ import annotations
 
+import json
 import platform
 import time
 from pathlib import Path
@@ -18,6 +22,10 @@ PRECISIONS = ("float32", "bfloat16")
 CHOICES = ("auto",) + PRECISIONS
 BF16_FLAGS = ("avx512_bf16", "amx_bf16")
 MIN_GAIN = 1.1  # bf16 must be this much faster in the timing to be chosen
+# bf16 learns like float32 when float32's late training score exceeds bf16's by at most PARITY_MARGIN (one seed
+# per arm: stock SB3 and ours differed by up to 1.3x per fifth on Breakout) and bf16 turns one batch's PPO
+# gradient less than drawing another batch does (``parity_verdict``)
+PARITY_MARGIN = 1.25
 
 
 def check_precision(precision: str, allow_auto: bool = True) -> str:
@@ -81,8 +89,38 @@ def _samples_per_second(precision: str, seconds: float = 1.0) -> float:
     return n * len(x) / (time.perf_counter() - start)
 
 
-def choose_precision(requested: str = "auto", device: str = "cpu", flags: set[str] | None = None) -> tuple[str, str]:
-    """(precision, why): ``requested`` unless ``auto``; then bf16 only on a bf16 CPU where it times faster."""
+def parity_verdict(late_float32: float, late_bf16: float, grad_cosine: float, between_batches: float) -> tuple[bool, str]:
+    """(passes, why): does bf16 training learn like float32? ``late_*``: each arm's mean raw training score
+    over the last two fifths of its steps (same seed and budget); ``grad_cosine``: cosine between the PPO
+    gradients of one batch computed in float32 and in bf16 from the same weights; ``between_batches``: cosine
+    between the float32 gradients of two batches. Passes when float32 scores at most ``PARITY_MARGIN`` times
+    bf16 late in training and bf16's gradient is closer to float32's than another batch's is."""
+    ratio = late_float32 / late_bf16 if late_bf16 > 0 else float("inf")
+    scores_ok, grads_ok = ratio <= PARITY_MARGIN, grad_cosine > between_batches
+    why = (f"late training score float32 {late_float32:.1f}, bfloat16 {late_bf16:.1f} (float32/bf16 {ratio:.2f}, "
+           f"bar {PARITY_MARGIN}); gradient cosine float32/bf16 {grad_cosine:.4f}, between two batches {between_batches:.4f}")
+    return scores_ok and grads_ok, why
+
+
+def bf16_shown_to_learn(results_dir: Path | None = None) -> tuple[bool, str]:
+    """(shown, why): whether a ``precision_parity_*`` result in ``results_dir`` (default ``data/results``)
+    passed ``parity_verdict``; the gate ``choose_precision`` puts before bf16 training."""
+    if results_dir is None:
+        from barrel_lib.results import RESULTS_DIR
+
+        results_dir = RESULTS_DIR
+    for path in sorted(Path(results_dir).glob("precision_parity_*.json")):
+        verdict = json.loads(path.read_text()).get("parameters", {}).get("verdict", {})
+        if verdict.get("passes"):
+            return True, f"{path.name}: {verdict['why']}"
+    return False, ("no result shows bf16 training learns like float32 yet (run `python -m benchmarks.precision_parity` "
+                   "on a bf16 CPU with the queue paused)")
+
+
+def choose_precision(requested: str = "auto", device: str = "cpu", flags: set[str] | None = None,
+                     require_parity: bool = True) -> tuple[str, str]:
+    """(precision, why): ``requested`` unless ``auto``; then bf16 only on a bf16 CPU where it times faster and
+    (``require_parity``, as training does; a speed benchmark need not) ``bf16_shown_to_learn``."""
     check_precision(requested)
     if requested != "auto":
         return requested, "asked for"
@@ -91,5 +129,12 @@ def choose_precision(requested: str = "auto", device: str = "cpu", flags: set[st
     if not cpu_has_bf16(flags):
         return "float32", f"{cpu_name()} has no bf16 instructions ({' / '.join(BF16_FLAGS)})"
     fp32, bf16 = _samples_per_second("float32"), _samples_per_second("bfloat16")
-    choice = "bfloat16" if bf16 > MIN_GAIN * fp32 else "float32"
-    return choice, f"{cpu_name()}: float32 {fp32:.0f}, bfloat16 {bf16:.0f} samples/s (forward+backward, batch 256)"
+    timing = f"{cpu_name()}: float32 {fp32:.0f}, bfloat16 {bf16:.0f} samples/s (forward+backward, batch 256)"
+    if bf16 <= MIN_GAIN * fp32:
+        return "float32", timing
+    if require_parity:
+        shown, why = bf16_shown_to_learn()
+        if not shown:
+            return "float32", f"{timing}; bfloat16 is faster, but {why}"
+        timing += f"; bf16 learns like float32: {why}"
+    return "bfloat16", timing

@@ -57,13 +57,15 @@ def gap_over_training(game: str, curve: pd.DataFrame, budget: float, points=GAP_
 
 
 def parity_summary(path, start: float = 0, end: float | None = None) -> pd.DataFrame | None:
-    """The learning-parity (or resume-fidelity) benchmark's result, per arm: games, the mean of its last 20
-    games, and of its games in each fifth of the steps from ``start`` to ``end`` (default: the last game of
-    any arm); None if the benchmark has not run."""
+    """The learning-parity (or resume-fidelity, precision-parity) benchmark's result, per arm: games, the mean
+    of its last 20 games, and of its games in each fifth of the steps from ``start`` to ``end`` (default: the
+    last game of any arm); None if the benchmark has not run."""
     path = Path(path)
-    if not path.exists():
-        return None
-    df = pd.read_csv(path)
+    return arm_fifths(pd.read_csv(path), start, end) if path.exists() else None
+
+
+def arm_fifths(df: pd.DataFrame, start: float = 0, end: float | None = None) -> pd.DataFrame:
+    """``parity_summary`` of the rows themselves (arm, timesteps, score)."""
     end = df.timesteps.max() if end is None else end
     edges = np.linspace(start, end, 6)
     rows = []

@@ -75,15 +75,43 @@ def parity_arms(game: str, seed: int) -> dict:
 
 
 def kept_rows(path: Path, parameters: dict, rerun: list[str]) -> tuple[pd.DataFrame, dict]:
-    """Rows and run records of the arms not rerun, from an earlier result with the same game, steps and seed."""
+    """Rows and run records of the arms not rerun, from an earlier result with the same ``parameters`` (game,
+    steps, seed, and whatever else the benchmark names)."""
     meta = path.with_suffix(".json")
     if not path.exists() or not meta.exists():
         return pd.DataFrame(columns=["arm", "timesteps", "score"]), {}
     old = json.loads(meta.read_text())["parameters"]
-    if any(old.get(k) != parameters[k] for k in ("game", "steps", "seed")):
+    if any(old.get(k) != v for k, v in parameters.items()):
         return pd.DataFrame(columns=["arm", "timesteps", "score"]), {}
     df = pd.read_csv(path)
     return df[~df.arm.isin(rerun)], {a: r for a, r in old.get("runs", {}).items() if a not in rerun}
+
+
+def run_arms(arms: dict, run: list[str], name: str, parameters: dict, results_dir: str | Path,
+             extra: dict | None = None) -> tuple[Path, dict[str, PPO]]:
+    """Train the arms ``run`` of ``arms`` (name -> a function building its untrained model) ``parameters["steps"]``
+    each, one after the other; write every game's score to ``<name>.csv`` (keeping the rows of arms not rerun
+    from an earlier result with the same parameters) with the provenance, each arm's run record and ``extra``
+    (a function of the trained models) beside it. Returns the table's path and the trained models."""
+    unknown = sorted(set(run) - set(arms))
+    if unknown:
+        raise SystemExit(f"unknown arms {unknown}; valid: {', '.join(arms)}")
+    kept, runs = kept_rows(Path(results_dir) / f"{name}.csv", parameters, run)
+    rows, models = [], {}
+    for arm in run:
+        models[arm] = arms[arm]()
+        scores, rate = train_scores(models[arm], parameters["steps"])
+        rows += [dict(arm=arm, timesteps=t, score=r) for t, r in zip(scores.timesteps, scores.scores)]
+        runs[arm] = {"steps_per_s": round(rate, 1), "cpu": cpu_name(), "commit": git_commit(),
+                     "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        print(f"{arm} final mean score: {np.mean(scores.scores[-20:]):.1f} "
+              f"({len(scores.scores)} games, {rate:.0f} steps/s)", flush=True)
+    df = pd.concat([kept, pd.DataFrame(rows)], ignore_index=True)
+    df = df.sort_values("arm", key=lambda a: a.map({k: i for i, k in enumerate(arms)}), kind="stable")
+    out = write_table(df, name, {**parameters, "runs": runs, **(extra(models, df) if extra else {})}, {},
+                      results_dir=results_dir)
+    print(f"written: {out}")
+    return out, models
 
 
 def main() -> None:
@@ -92,26 +120,10 @@ def main() -> None:
     args = parser.parse_args()
     arms = parity_arms(args.game, args.seed)
     run = args.arms or list(arms)
-    unknown = sorted(set(run) - set(arms))
-    if unknown:
-        raise SystemExit(f"unknown arms {unknown} for {args.game}; valid: {', '.join(arms)}")
     torch.set_num_threads(2)
     print(f"machine: {cpu_name()}; {args.game}, {args.steps} steps per arm, seed {args.seed}, arms {run}", flush=True)
-    parameters = dict(game=args.game, steps=args.steps, seed=args.seed)
-    name = f"learning_parity_{args.game}"
-    kept, runs = kept_rows(Path(args.results_dir) / f"{name}.csv", parameters, run)
-    rows = []
-    for arm in run:
-        scores, rate = train_scores(arms[arm](), args.steps)
-        rows += [dict(arm=arm, timesteps=t, score=r) for t, r in zip(scores.timesteps, scores.scores)]
-        runs[arm] = {"steps_per_s": round(rate, 1), "cpu": cpu_name(), "commit": git_commit(),
-                     "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        print(f"{arm} final mean score: {np.mean(scores.scores[-20:]):.1f} "
-              f"({len(scores.scores)} games, {rate:.0f} steps/s)", flush=True)
-    df = pd.concat([kept, pd.DataFrame(rows)], ignore_index=True)
-    df = df.sort_values("arm", key=lambda a: a.map({k: i for i, k in enumerate(arms)}), kind="stable")
-    out = write_table(df, name, {**parameters, "runs": runs}, {}, results_dir=args.results_dir)
-    print(f"written: {out}")
+    run_arms(arms, run, f"learning_parity_{args.game}", dict(game=args.game, steps=args.steps, seed=args.seed),
+             args.results_dir)
 
 
 if __name__ == "__main__":

@@ -77,7 +77,7 @@ def main() -> None:
     parser.add_argument("--adv", action="store_true", help="also time the adversarial regime")
     args = parser.parse_args()
     torch.set_num_threads(2)
-    precision, why = choose_precision("auto")
+    precision, why = choose_precision("auto", require_parity=False)  # the speed bf16 would give, learning aside
     print(f"machine: {cpu_name()}; precision chosen for ours: {precision} ({why})", flush=True)
     stock = stock_model(args.game, 0)
     ours = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu", precision=precision)

@@ -54,3 +54,22 @@ def test_park_precision_measures_rounding_against_an_unrounded_policy():
     assert all(v.dtype == torch.float32 for v in half.values() if v.is_floating_point())  # rounded, then back
     policy.load_state_dict(half)
     assert abs(compare(p, log_probs(policy, states))["kl"]) < 1e-6  # float error can make it a hair negative
+
+
+def test_precision_parity_compares_one_batchs_gradient_in_both_precisions():
+    import torch
+
+    from benchmarks.precision_parity import gradient_check, late_scores
+    from barrel_lib.reference import arm_fifths
+    from barrel_lib.training import make_ppo, make_train_env
+
+    model = make_ppo(make_train_env("MsPacman", 0, False), "nature", 0, device="cpu")
+    model.learn(1024)  # one rollout and its update: the buffer holds the batches
+    grads = gradient_check(model)
+    assert 0.9 < grads["cosine"] < 1.0 and grads["relative_difference"] > 0  # bf16 really computed, and close
+    assert -1.0 <= grads["cosine_between_batches"] < 1.0
+    assert model.policy.features_extractor.precision == "float32"  # restored
+    assert all(p.grad is None or not p.grad.any() for p in model.policy.parameters())
+    rows = pd.DataFrame({"arm": ["float32"] * 5 + ["bfloat16"] * 5, "timesteps": list(range(100_000, 1_100_000, 200_000)) * 2,
+                         "score": [1, 2, 3, 10, 20, 1, 2, 3, 30, 40.0]})
+    assert late_scores(arm_fifths(rows)) == {"float32": 15.0, "bfloat16": 35.0}

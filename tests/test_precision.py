@@ -1,5 +1,7 @@
 """Precision per machine: the choice, the bf16 CNN against float32, and float32 wherever a checkpoint is loaded."""
 
+import json
+
 import pytest
 import torch
 
@@ -19,8 +21,41 @@ def test_an_explicit_precision_is_taken_and_a_cpu_without_bf16_gets_float32_with
 @pytest.mark.parametrize("fp32,bf16,want", [(1000, 1500, "bfloat16"), (1000, 1050, "float32"), (1000, 100, "float32")])
 def test_on_a_bf16_cpu_the_faster_precision_wins_by_a_margin(monkeypatch, fp32, bf16, want):
     monkeypatch.setattr(precision, "_samples_per_second", lambda p, seconds=1.0: {"float32": fp32, "bfloat16": bf16}[p])
+    monkeypatch.setattr(precision, "bf16_shown_to_learn", lambda results_dir=None: (True, "shown"))
     choice, why = precision.choose_precision("auto", flags={"avx512_bf16"})
     assert choice == want and f"{fp32}" in why
+
+
+def test_bf16_is_not_chosen_for_training_until_it_is_shown_to_learn_like_float32(monkeypatch, tmp_path):
+    monkeypatch.setattr(precision, "_samples_per_second", lambda p, seconds=1.0: {"float32": 1000, "bfloat16": 1500}[p])
+    monkeypatch.setattr(precision, "bf16_shown_to_learn", lambda results_dir=None: (False, "no result yet"))
+    choice, why = precision.choose_precision("auto", flags={"avx512_bf16"})
+    assert choice == "float32" and "bfloat16 is faster, but no result yet" in why
+    # a speed benchmark asks what bf16 would give, learning aside
+    assert precision.choose_precision("auto", flags={"avx512_bf16"}, require_parity=False)[0] == "bfloat16"
+
+
+def test_the_parity_gate_reads_the_benchmarks_verdict(tmp_path):
+    shown, why = precision.bf16_shown_to_learn(tmp_path)
+    assert not shown and "benchmarks.precision_parity" in why
+    failing = {"parameters": {"verdict": {"passes": False, "why": "scores apart"}}}
+    (tmp_path / "precision_parity_MsPacman.json").write_text(json.dumps(failing))
+    assert not precision.bf16_shown_to_learn(tmp_path)[0]
+    passing = {"parameters": {"verdict": {"passes": True, "why": "alike"}}}
+    (tmp_path / "precision_parity_Breakout.json").write_text(json.dumps(passing))
+    assert precision.bf16_shown_to_learn(tmp_path) == (True, "precision_parity_Breakout.json: alike")
+
+
+@pytest.mark.parametrize("late32,late16,cos,between,passes", [
+    (600, 560, 0.9999, 0.98, True),    # alike
+    (600, 400, 0.9999, 0.98, False),   # bf16 learns clearly slower (1.5x)
+    (400, 600, 0.9999, 0.98, True),    # bf16 ahead: no objection
+    (600, 600, 0.97, 0.98, False),     # bf16 turns the gradient more than another batch does
+    (600, float("nan"), 0.9999, 0.98, False),  # no bf16 games: no evidence
+])
+def test_parity_verdict(late32, late16, cos, between, passes):
+    got, why = precision.parity_verdict(late32, late16, cos, between)
+    assert got is passes and "float32/bf16" in why
 
 
 def test_the_bf16_cnn_computes_nearly_the_float32_logits_and_returns_float32():
