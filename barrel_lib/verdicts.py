@@ -21,6 +21,20 @@ def _fmt(x: float, d: int = 1) -> str:
     return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{d}f}"
 
 
+# Table 2's "no drop of performance" (the paper's Inference paragraph): (1) the BAM layer, (2) adversarial
+# training, each against the same network or regime without it
+CLEAN_PAIRS = (("bam", "nature"), ("bam_adv", "nature_adv"), ("nature_adv", "nature"), ("bam_adv", "bam"))
+
+
+def clean_pairs(g: pd.DataFrame) -> list[tuple[str, str, bool, pd.Series, pd.Series]]:
+    """For each of ``CLEAN_PAIRS`` whose two default cells ``g`` (one game's computed rows, one kind of
+    actions) holds: (with, without, holds, its row, the other's), where it holds unless the one with BAM or
+    adversarial training is clearly worse (the top of its 95% interval below the other's bottom)."""
+    clean = g[g.env == "default"].set_index("regime")
+    return [(a, b, bool(clean.loc[a, "ci_high"] >= clean.loc[b, "ci_low"]), clean.loc[a], clean.loc[b])
+            for a, b in CLEAN_PAIRS if a in clean.index and b in clean.index]
+
+
 def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
     """Table 2's claims: attacks hurt every regime; BAM and adversarial training cost nothing clean."""
     out = []
@@ -38,15 +52,11 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
                        f"{'holds' if holds else 'does not hold'}.** Default {_fmt(d['mean'])} "
                        f"[{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}], attacked {_fmt(a['mean'])} "
                        f"[{_fmt(a['ci_low'])}, {_fmt(a['ci_high'])}] ({actions} actions).")
-        clean = g[g.env == "default"].set_index("regime")
-        for better, base in (("bam", "nature"), ("nature_adv", "nature"), ("bam_adv", "bam"), ("bam_adv", "nature_adv")):
-            if better in clean.index and base in clean.index:
-                b, n = clean.loc[better], clean.loc[base]
-                holds = b["ci_high"] >= n["ci_low"]  # not clearly worse
-                out.append(f"- **{game}: {REGIME_LABELS[better]} does not lose clean performance against "
-                           f"{REGIME_LABELS[base]}: {'holds' if holds else 'does not hold'}.** "
-                           f"{_fmt(b['mean'])} [{_fmt(b['ci_low'])}, {_fmt(b['ci_high'])}] against "
-                           f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
+        for better, base, holds, b, n in clean_pairs(g):
+            out.append(f"- **{game}: {REGIME_LABELS[better]} does not lose clean performance against "
+                       f"{REGIME_LABELS[base]}: {'holds' if holds else 'does not hold'}.** "
+                       f"{_fmt(b['mean'])} [{_fmt(b['ci_low'])}, {_fmt(b['ci_high'])}] against "
+                       f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
     missing = df[df["status"] == "not trained yet"][["game", "regime"]].drop_duplicates()
     if len(missing):
         out.append(f"- **Pending:** {len(missing)} of {df[['game', 'regime']].drop_duplicates().shape[0]} agents are "
@@ -191,6 +201,16 @@ def claims(results_dir) -> pd.DataFrame:
             status = "not reproduced" if len(worse) < n else "reproduced" if n == 4 else "partly"
             ev = f"attacked clearly worse for {len(worse)} of {n} shipped regimes (of 4)"
         rows.append({"claim": f"Table 2, {game}: every agent scores noticeably worse under attack",
+                     "page": "reward_table", "status": status, "evidence": ev})
+        pairs = clean_pairs(g) if len(g) else []
+        kept = [f"{a} vs {b}" for a, b, holds, *_ in pairs if holds]
+        lost = [f"{a} vs {b}" for a, b, holds, *_ in pairs if not holds]
+        status = ("not yet trained" if not pairs else "not reproduced" if lost else
+                  "reproduced" if len(pairs) == len(CLEAN_PAIRS) else "partly")
+        ev = (f"{len(kept)} of {len(pairs)} comparable pairs (of {len(CLEAN_PAIRS)}) not clearly worse clean"
+              + (f"; clearly worse: {', '.join(lost)}" if lost else "")) if pairs else \
+            "needs an agent with and one without BAM or adversarial training"
+        rows.append({"claim": f"Table 2, {game}: neither the BAM layer nor adversarial training lowers clean performance",
                      "page": "reward_table", "status": status, "evidence": ev})
     for game in GAMES:
         t3 = read(f"table3_defense_{game}.csv")

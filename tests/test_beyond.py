@@ -91,3 +91,24 @@ def test_reward_verdicts_say_which_cell_is_missing_when_only_one_is_computed():
                         "status": "not computed yet"}])
     lines = reward_verdicts(df, "argmax")
     assert lines and "attacked cell (argmax actions) is not computed yet" in lines[0]
+
+
+def test_the_clean_performance_claim_compares_each_agent_with_the_one_without_bam_or_attacks(tmp_path):
+    from barrel_lib.verdicts import claims
+
+    def row(regime, env, mean, lo, hi):
+        return {"game": "MsPacman", "regime": regime, "env": env, "actions": "sampled", "mean": mean, "ci_low": lo,
+                "ci_high": hi, "status": "ours"}
+
+    def claim(rows):
+        pd.DataFrame(rows).to_csv(tmp_path / "table2_reward.csv", index=False)
+        df = claims(tmp_path).set_index("claim")
+        return df.loc["Table 2, MsPacman: neither the BAM layer nor adversarial training lowers clean performance"]
+
+    nature = [row("nature", "default", 700, 600, 800), row("nature", "attacked", 100, 50, 150)]
+    assert claim(nature).status == "not yet trained"  # nothing to compare it with
+    alike = nature + [row("bam", "default", 650, 560, 740), row("bam", "attacked", 90, 40, 140)]
+    assert claim(alike).status == "partly" and "1 of 1 comparable pairs" in claim(alike).evidence
+    worse = nature + [row("bam", "default", 300, 250, 350), row("bam", "attacked", 90, 40, 140)]
+    got = claim(worse)
+    assert got.status == "not reproduced" and "clearly worse: bam vs nature" in got.evidence
