@@ -278,7 +278,7 @@ def zip_timesteps(zip_path: Path) -> int:
 def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
     ``compact`` (the default) drops the Adam moments from the copy and stores its weights in float16
-    (``compact_resume_point``: 3.4 MB, not 21.7, for SpaceInvaders bam_adv).
+    (``compact_resume_point``: 3.6 MB, not 21.7, for SpaceInvaders bam_adv at 1,380,000 steps).
 
     A run that is training saves while it is copied now and then (zip and ``latest.json`` one after the
     other): the copy is checked (the zip's own step count against ``latest.json``'s) and taken again, up
