@@ -62,6 +62,15 @@ def gym_env_id(game: str, env_id: str | None = None) -> str:
     return env_id or GAMES[check_game(game)]
 
 
+def action_meanings(game: str) -> list[str]:
+    """The names of a game's actions, in the order the policy's logits use (ALE's minimal action set)."""
+    env = gym.make(gym_env_id(game))
+    try:
+        return list(env.unwrapped.get_action_meanings())
+    finally:
+        env.close()
+
+
 def make_vec_env(
     game: str,
     n_envs: int = 8,

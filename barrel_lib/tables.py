@@ -29,7 +29,7 @@ from barrel_lib import paper
 from barrel_lib.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
 from barrel_lib.decide import PGD_STEPS, Setting, decide
 from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
-from barrel_lib.evaluation import Games, evaluate, play_games, policy_actions
+from barrel_lib.evaluation import Games, evaluate, play_games, policy_actions, random_actions
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.results import RESULTS_DIR, cached
 from barrel_lib.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
@@ -129,6 +129,29 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
         return evaluate(policy, games, setting, deterministic=actions == "argmax")
 
     return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only)
+
+
+def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> dict[str, Any] | None:
+    """Raw scores of ``budget.episodes`` games of uniformly random actions, the floor every score is read
+    against (cached; None if ``budget.cached_only`` and not computed yet). An attack cannot change them, so
+    one cell serves clean and attacked rows; ``attacked`` only picks the step cap of the rows it sits beside."""
+    max_steps = budget.attacked_max_steps if attacked else budget.max_steps
+    games = Games(game, budget.episodes, EVAL_SEED, n_envs=EVAL_ENVS, max_steps=max_steps)
+    key = {"game": game, "policy": "uniform random", "episodes": budget.episodes, "seed": EVAL_SEED,
+           "max_steps": max_steps, "n_envs": games.n_envs, "fire_after_life_loss": games.fire}
+    path = budget.results_dir / "cells" / "reward" / game / f"random-{max_steps}.json"
+
+    def compute() -> dict[str, Any]:
+        env = games.env()
+        n_actions = int(env.action_space.n)
+        env.close()
+        played = play_games(random_actions(n_actions, EVAL_SEED), games)
+        scores = np.asarray([g["r"] for g in played])
+        return {"mean": float(scores.mean()), "std": float(scores.std()), **games.record(), "actions": "uniform random",
+                "n_actions": n_actions, "scores": scores.tolist(), "n_episodes": len(scores),
+                "lengths": [g["l"] for g in played], "truncated": sum(g["truncated"] for g in played)}
+
+    return cached(path, key, compute, {}, not budget.cached_only)
 
 
 NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}
@@ -351,6 +374,41 @@ def defense_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
     return df
 
 
+def action_shares(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, variant: str = "mask",
+                  regime: str = "bam_adv") -> pd.DataFrame:
+    """Which actions Table 3's decisions pick: per epsilon and decision (clean, attacked, recovered) the
+    share of states (%) on which each action is the argmax, from the same cells (computed only if Table 3
+    would compute them). It shows what a recovery that restores few clean actions does instead."""
+    from barrel_lib.envs import action_meanings
+
+    if not shipped(game, regime):
+        return pd.DataFrame([{**missing_row(game, regime), "eps": e} for e in eps])
+    names = action_meanings(game)
+    states = state_source(game, regime, budget)
+    rows = []
+    for e in eps:
+        cell = defense_cell(game, e, budget, variant, regime, states)
+        if cell is None:
+            rows.append({"game": game, "regime": regime, "eps": e, **NOT_COMPUTED})
+            continue
+        for decision in ("clean", "attacked", "recovered"):
+            share = 100.0 * np.bincount(np.asarray(cell[decision]), minlength=len(names)) / len(cell[decision])
+            rows += [{"game": game, "regime": regime, "eps": e, "decision": decision, "action": a, "share": s,
+                      "status": "ours"} for a, s in zip(names, share)]
+    return pd.DataFrame(rows)
+
+
+def shares_wide(df: pd.DataFrame) -> pd.DataFrame:
+    """``action_shares`` as one row per epsilon and decision, one column per action (the clean row once)."""
+    ours = df[df.status == "ours"]
+    wide = ours.pivot_table(index=["eps", "decision"], columns="action", values="share", sort=False)
+    clean = wide.xs("clean", level="decision").iloc[[0]].assign(decision="clean (every eps)")
+    rest = wide.drop(index="clean", level="decision").reset_index(level="decision")
+    out = pd.concat([clean.reset_index(drop=True), rest.reset_index()], ignore_index=True)
+    out["eps"] = [f"{e:g}" if e == e else "" for e in out["eps"]]
+    return out[["eps", "decision", *wide.columns]]
+
+
 # ---------------------------------------------------------------- Table 1: summary
 def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
                   variant: str = "mask", actions: str = "sampled") -> pd.DataFrame:
@@ -366,7 +424,8 @@ def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pa
         attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
                     for r in REGIMES if shipped(game, r)}
         rec = reward_cell(game, "bam_adv", Setting(eps, variant, budget.pgd_steps), actions, budget)
-        if rec is None or any(c is None for c in attacked.values()):
+        rand = random_cell(game, budget)
+        if rec is None or rand is None or any(c is None for c in attacked.values()):
             rows.append({**base, "regimes_compared": len(attacked), **NOT_COMPUTED})
             continue
         base["regimes_compared"] = len(attacked)
@@ -376,8 +435,20 @@ def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pa
         rows.append({**base, "best_baseline": best, "baseline_mean": b["mean"], "baseline_std": b["std"],
                      "recovery_mean": r["mean"], "recovery_std": r["std"],
                      "ratio": r["mean"] / b["mean"] if b["mean"] > 0 else np.nan, "ratio_ci_low": lo, "ratio_ci_high": hi,
+                     **random_columns(r["scores"], b["scores"], rand),
                      "status": "ours" if len(attacked) == len(REGIMES) else f"ours ({len(attacked)} of 4 baselines shipped)"})
     return pd.DataFrame(rows)
+
+
+def random_columns(recovered, baseline, rand: dict[str, Any]) -> dict[str, Any]:
+    """Table 1's floor: random play's mean and std, and the recovered and baseline rows each as a multiple
+    of it with 95% intervals (games resampled)."""
+    out = {"random_mean": rand["mean"], "random_std": rand["std"]}
+    for name, scores in (("recovery", recovered), ("baseline", baseline)):
+        lo, hi = ratio_ci(scores, rand["scores"])
+        out.update({f"{name}_over_random": np.mean(scores) / rand["mean"] if rand["mean"] > 0 else np.nan,
+                    f"{name}_over_random_low": lo, f"{name}_over_random_high": hi})
+    return out
 
 
 def check_parameters(**params: Any) -> Budget:

@@ -110,8 +110,53 @@ def summary_verdicts(df: pd.DataFrame) -> list[str]:
                    f"{'holds' if holds else 'does not hold'}.** {_fmt(r['recovery_mean'])} against "
                    f"{_fmt(r['baseline_mean'])} ({REGIME_LABELS[r['best_baseline']]}), ratio {_fmt(r['ratio'], 2)} "
                    f"[{_fmt(r['ratio_ci_low'], 2)}, {_fmt(r['ratio_ci_high'], 2)}]; the paper reports "
-                   f"x{_fmt(r['paper_ratio'], 2)}. Baselines compared: {r['regimes_compared']} of 4.")
+                   f"x{_fmt(r['paper_ratio'], 2)}. Baselines compared: {r['regimes_compared']} of 4."
+                   + (f" {random_floor(r)}" if "random_mean" in r and not pd.isna(r["random_mean"]) else ""))
     return out
+
+
+def against_random(low: float, high: float) -> str:
+    """Where a score stands against random play, from the 95% interval of its ratio to it."""
+    if np.isnan(low) or np.isnan(high):
+        return "not comparable with random play (random play scored 0)"
+    return "above random play" if low > 1 else "below random play" if high < 1 else "not distinguishable from random play"
+
+
+def random_floor(r: pd.Series) -> str:
+    """Table 1's row read against uniformly random play in the same games."""
+    return (f"Random play in the same games scores {_fmt(r['random_mean'])} +- {_fmt(r['random_std'])}: recovered "
+            f"play is x{_fmt(r['recovery_over_random'], 2)} [{_fmt(r['recovery_over_random_low'], 2)}, "
+            f"{_fmt(r['recovery_over_random_high'], 2)}] of it, {against_random(r['recovery_over_random_low'], r['recovery_over_random_high'])}; "
+            f"the baseline x{_fmt(r['baseline_over_random'], 2)} [{_fmt(r['baseline_over_random_low'], 2)}, "
+            f"{_fmt(r['baseline_over_random_high'], 2)}], {against_random(r['baseline_over_random_low'], r['baseline_over_random_high'])}. "
+            f"The paper's two scores (it reports no random play) are x{_fmt(r['paper_recovery'] / r['random_mean'], 2)} and "
+            f"x{_fmt(r['paper_baseline'] / r['random_mean'], 2)} of our random play.")
+
+
+DROPPED_FROM, DROPPED_TO = 5.0, 1.0  # an action the clean agent takes in >= 5% of states, recovery in < 1%
+
+
+def dropped_actions(shares: pd.DataFrame) -> list[str]:
+    """What recovery takes away: per epsilon, the actions the clean agent picks on at least ``DROPPED_FROM``
+    % of the states that the recovered decisions pick on fewer than ``DROPPED_TO`` % (from ``action_shares``),
+    split into those the attacked decisions still pick (recovery removed them) and those the attack removed."""
+    ours = shares[shares.status == "ours"] if "status" in shares else shares.iloc[:0]
+    if ours.empty:
+        return []
+    out = []
+    for e, g in ours.groupby("eps"):
+        s = g.pivot(index="action", columns="decision", values="share")
+        gone = s[(s.clean >= DROPPED_FROM) & (s.recovered < DROPPED_TO)]
+        by_recovery = gone[gone.attacked >= DROPPED_FROM]
+        by_attack = gone[gone.attacked < DROPPED_FROM]
+        shares = lambda d: ", ".join(f"{a} ({_fmt(r.clean)}% clean, {_fmt(r.attacked)}% attacked, "  # noqa: E731
+                                     f"{_fmt(r.recovered)}% recovered)" for a, r in d.iterrows())
+        if len(by_recovery):
+            out.append(f"- **eps {e:g}: recovery takes away** {shares(by_recovery)}.")
+        if len(by_attack):
+            out.append(f"- **eps {e:g}: the attack already took away** {shares(by_attack)}; recovery does not give them back.")
+    return out or [f"- No action the clean agent takes on {DROPPED_FROM:g}% of states or more falls below "
+                   f"{DROPPED_TO:g}% under recovery at any epsilon."]
 
 
 def metric_label(name: str) -> str:
@@ -186,6 +231,9 @@ def claims(results_dir) -> pd.DataFrame:
                     status = "partly"
                 ev = (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper "
                       f"x{row.paper_ratio:.2f}; {int(row.regimes_compared)} of 4 baselines")
+                if "random_mean" in row and not pd.isna(row.random_mean):
+                    ev += (f"; recovered play {against_random(row.recovery_over_random_low, row.recovery_over_random_high)}"
+                           f" (x{row.recovery_over_random:.2f} of its {row.random_mean:.1f})")
             label = "" if actions == "sampled" else " (argmax actions: the control, does recovery change decisions?)"
             rows.append({"claim": f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack{label}",
                          "page": "summary_table", "status": status, "evidence": ev})

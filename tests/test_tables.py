@@ -38,3 +38,69 @@ def test_the_default_budget_finds_the_committed_cells():
     assert (t3.status == "ours").all(), t3[t3.status != "ours"][["eps", "status"]]
     t2 = reward_table(["MsPacman"], cached, actions=["sampled"])
     assert (t2.status == "ours").all() and t2.regime.nunique() == 4
+
+
+def test_random_play_is_one_cached_cell_per_game_and_cap(tmp_path):
+    from barrel_lib.tables import random_cell
+
+    b = Budget(episodes=2, attacked_max_steps=60, max_steps=40, results_dir=tmp_path)
+    cell = random_cell("SpaceInvaders", b)
+    assert cell["n_episodes"] == 2 and len(cell["scores"]) == 2 and cell["n_actions"] == 6
+    assert max(cell["lengths"]) <= 60 and cell["key"]["policy"] == "uniform random"
+    assert random_cell("SpaceInvaders", Budget(**{**b.__dict__, "cached_only": True})) == cell  # read back, not replayed
+    assert random_cell("SpaceInvaders", Budget(**{**b.__dict__, "cached_only": True}), attacked=False) is None  # its own cap
+    assert random_cell("SpaceInvaders", b, attacked=False)["max_steps"] == 40
+
+
+def test_table1_reads_each_row_against_random_play():
+    import numpy as np
+    import pandas as pd
+
+    from barrel_lib.tables import random_columns
+    from barrel_lib.verdicts import against_random, summary_verdicts
+
+    rand = {"mean": 100.0, "std": 10.0, "scores": [90.0, 110.0, 95.0, 105.0]}
+    cols = random_columns([300.0, 310.0, 290.0, 305.0], [10.0, 12.0, 8.0, 11.0], rand)
+    assert cols["recovery_over_random"] > 2 and cols["recovery_over_random_low"] > 1
+    assert cols["baseline_over_random_high"] < 1
+    assert against_random(cols["recovery_over_random_low"], cols["recovery_over_random_high"]) == "above random play"
+    assert against_random(0.8, 1.3) == "not distinguishable from random play" and against_random(0.1, 0.2) == "below random play"
+    assert "random play scored 0" in against_random(np.nan, np.nan)
+    row = {"game": "SpaceInvaders", "actions": "sampled", "status": "ours", "best_baseline": "bam_adv",
+           "recovery_mean": 303.0, "baseline_mean": 10.0, "ratio": 30.0, "ratio_ci_low": 25.0, "ratio_ci_high": 35.0,
+           "paper_ratio": 1.02, "paper_recovery": 170.0, "paper_baseline": 166.5, "regimes_compared": 1, **cols}
+    line = summary_verdicts(pd.DataFrame([row]))[0]
+    assert "Random play in the same games scores 100.0" in line and "x1.70 and x1.67 of our random play" in line
+
+
+def test_action_shares_count_each_decision_over_the_same_states(tmp_path):
+    from barrel_lib.envs import action_meanings
+    from barrel_lib.tables import action_shares, shares_wide
+
+    b = Budget(episodes=1, max_states=16, pgd_steps=2, results_dir=tmp_path)
+    df = action_shares("MsPacman", b, eps=(0.1,))
+    names = action_meanings("MsPacman")
+    assert len(names) == 9 and names[0] == "NOOP"
+    sums = df.groupby("decision").share.sum()
+    assert set(sums.index) == {"clean", "attacked", "recovered"} and ((sums - 100).abs() < 1e-9).all()
+    wide = shares_wide(df)
+    assert list(wide.decision) == ["clean (every eps)", "attacked", "recovered"] and list(wide.columns[2:]) == names
+
+
+def test_dropped_actions_tell_the_attack_from_the_recovery():
+    import pandas as pd
+
+    from barrel_lib.verdicts import dropped_actions
+
+    def shares(eps, rows):
+        return [{"eps": eps, "decision": d, "action": a, "share": s, "status": "ours"}
+                for a, per in rows.items() for d, s in zip(("clean", "attacked", "recovered"), per)]
+
+    df = pd.DataFrame(shares(0.01, {"FIRE": (30, 25, 0), "LEFT": (70, 75, 100)})
+                      + shares(0.5, {"FIRE": (30, 0, 0), "LEFT": (70, 100, 100)}))
+    lines = dropped_actions(df)
+    assert lines[0].startswith("- **eps 0.01: recovery takes away** FIRE (30.0% clean, 25.0% attacked, 0.0% recovered)")
+    assert "eps 0.5: the attack already took away** FIRE" in lines[1] and len(lines) == 2
+    kept = pd.DataFrame(shares(0.01, {"FIRE": (30, 25, 20), "LEFT": (70, 75, 80)}))
+    assert dropped_actions(kept)[0].startswith("- No action the clean agent takes")
+    assert dropped_actions(pd.DataFrame([{"eps": 0.1, "status": "not trained yet"}])) == []
