@@ -8,7 +8,8 @@ sha256 and the parameters: there is no second attack-and-recover loop.
   from 1/255 to 0.5, for every regime and attack kind (L-inf PGD, FGSM, L2 PGD, uniform noise).
 - ``strength_table``: has the attack converged? Success against PGD steps and random restarts.
 - ``adaptive_table`` / ``adaptive_scores``: PGD through Algorithm 1, aimed at the recovered policy.
-- ``ablation_table`` / ``ablation_scores`` / ``polarization_bins``: what decides the recovery result.
+- ``ablation_table`` / ``ablation_scores`` / ``clean_action_shares`` / ``polarization_bins``: what decides the
+  recovery result.
 - ``inference_cost``: forward time of Nature-CNN, BAM-CNN and BAM-CNN + recovery, as ratios in one run.
 """
 
@@ -27,8 +28,8 @@ from barrel_lib.checkpoints import REGIMES, regime_arch
 from barrel_lib.decide import PGD_STEPS, Setting
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.recovery import VARIANTS
-from barrel_lib.tables import (NOT_COMPUTED, Budget, cell_decisions, missing_row, reward_cell, score_row, shipped,
-                               shipped_regimes, state_cell, state_source)
+from barrel_lib.tables import (NOT_COMPUTED, Budget, cell_decisions, missing_row, reward_cell, score_row, share_rows,
+                               shipped, shipped_regimes, state_cell, state_source)
 from barrel_lib.uncertainty import rate_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -217,6 +218,26 @@ def ablation_table(game: str, budget: Budget = Budget(max_states=1000), regimes=
                 probs = {"p_clean_plain": float(np.mean(cell["p_clean_plain"])),
                          "p_clean_recovered": float(np.mean(cell[f"p_clean_recovered_by/{reading}"]))}
                 rows.append({**base, **rates(d, games), **probs, "status": "ours"})
+    return pd.DataFrame(rows)
+
+
+def clean_action_shares(game: str, budget: Budget = Budget(max_states=1000), regimes=("bam_adv", "bam"),
+                        readings=VARIANTS) -> pd.DataFrame:
+    """On clean states (the ablation's clean cell, computed only if that table would compute it), the share
+    of states (%) on which each action is the argmax of the plain policy and of each reading's recovery."""
+    from barrel_lib.envs import action_meanings
+
+    rows: list[dict[str, Any]] = []
+    names = None
+    for regime, states in shipped_regimes(game, regimes, rows, budget):
+        cell = state_cell(game, regime, Setting(None, readings[0], budget.pgd_steps), budget, states, tuple(readings))
+        if cell is None:
+            rows.append({"game": game, "regime": regime, **NOT_COMPUTED})
+            continue
+        names = names or action_meanings(game)
+        rows += share_rows(cell["clean"], names, game=game, regime=regime, decision="plain")
+        for r in readings:
+            rows += share_rows(cell[f"recovered_by/{r}"], names, game=game, regime=regime, decision=r)
     return pd.DataFrame(rows)
 
 

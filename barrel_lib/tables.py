@@ -392,10 +392,14 @@ def action_shares(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
             rows.append({"game": game, "regime": regime, "eps": e, **NOT_COMPUTED})
             continue
         for decision in ("clean", "attacked", "recovered"):
-            share = 100.0 * np.bincount(np.asarray(cell[decision]), minlength=len(names)) / len(cell[decision])
-            rows += [{"game": game, "regime": regime, "eps": e, "decision": decision, "action": a, "share": s,
-                      "status": "ours"} for a, s in zip(names, share)]
+            rows += share_rows(cell[decision], names, game=game, regime=regime, eps=e, decision=decision)
     return pd.DataFrame(rows)
+
+
+def share_rows(actions, names: list[str], **label: Any) -> list[dict[str, Any]]:
+    """One row per action: the share (%) of ``actions`` (argmax actions, one per state) that are it."""
+    share = 100.0 * np.bincount(np.asarray(actions), minlength=len(names)) / len(actions)
+    return [{**label, "action": a, "share": s, "status": "ours"} for a, s in zip(names, share)]
 
 
 def shares_wide(df: pd.DataFrame) -> pd.DataFrame:

@@ -136,6 +136,27 @@ def random_floor(r: pd.Series) -> str:
 DROPPED_FROM, DROPPED_TO = 5.0, 1.0  # an action the clean agent takes in >= 5% of states, recovery in < 1%
 
 
+def gone_actions(s: pd.DataFrame, before: str, after: str) -> list[str]:
+    """The actions (rows of ``s``, one column per decision, shares in %) that ``before`` picks on at least
+    ``DROPPED_FROM`` % of the states and ``after`` on fewer than ``DROPPED_TO`` %."""
+    return list(s.index[(s[before] >= DROPPED_FROM) & (s[after] < DROPPED_TO)])
+
+
+def reading_dropped_actions(shares: pd.DataFrame) -> list[str]:
+    """On clean states, per agent and reading of Algorithm 1, the actions the plain policy uses that the
+    recovered policy gives up (from ``beyond.clean_action_shares``)."""
+    ours = shares[shares.status == "ours"] if "status" in shares else shares.iloc[:0]
+    out = []
+    for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
+        s = g.pivot(index="action", columns="decision", values="share")
+        for reading in [d for d in g.decision.unique() if d != "plain"]:
+            gone = gone_actions(s, "plain", reading)
+            what = (", ".join(f"{a} ({_fmt(s.loc[a, 'plain'])}% plain, {_fmt(s.loc[a, reading])}% recovered)" for a in gone)
+                    if gone else "none")
+            out.append(f"- {game} {REGIME_LABELS[regime]}, clean states, `{reading}`: actions given up: {what}.")
+    return out
+
+
 def dropped_actions(shares: pd.DataFrame) -> list[str]:
     """What recovery takes away: per epsilon, the actions the clean agent picks on at least ``DROPPED_FROM``
     % of the states that the recovered decisions pick on fewer than ``DROPPED_TO`` % (from ``action_shares``),
@@ -146,7 +167,7 @@ def dropped_actions(shares: pd.DataFrame) -> list[str]:
     out = []
     for e, g in ours.groupby("eps"):
         s = g.pivot(index="action", columns="decision", values="share")
-        gone = s[(s.clean >= DROPPED_FROM) & (s.recovered < DROPPED_TO)]
+        gone = s.loc[gone_actions(s, "clean", "recovered")]
         by_recovery = gone[gone.attacked >= DROPPED_FROM]
         by_attack = gone[gone.attacked < DROPPED_FROM]
         shares = lambda d: ", ".join(f"{a} ({_fmt(r.clean)}% clean, {_fmt(r.attacked)}% attacked, "  # noqa: E731

@@ -112,3 +112,18 @@ def test_the_clean_performance_claim_compares_each_agent_with_the_one_without_ba
     worse = nature + [row("bam", "default", 300, 250, 350), row("bam", "attacked", 90, 40, 140)]
     got = claim(worse)
     assert got.status == "not reproduced" and "clearly worse: bam vs nature" in got.evidence
+
+
+def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
+    from barrel_lib.verdicts import reading_dropped_actions
+
+    df = beyond.clean_action_shares("MsPacman", tiny, regimes=("bam_adv",), readings=("mask", "literal"))
+    ours = df[df.status == "ours"]
+    assert set(ours.decision) == {"plain", "mask", "literal"}
+    assert ((ours.groupby("decision").share.sum() - 100).abs() < 1e-9).all()
+    lines = reading_dropped_actions(df)
+    assert len(lines) == 2 and lines[0].startswith("- MsPacman BAM-CNN-Adv., clean states, `mask`: actions given up:")
+    made = pd.DataFrame([{"game": "SpaceInvaders", "regime": "bam_adv", "decision": d, "action": a, "share": s, "status": "ours"}
+                         for d, per in (("plain", (40, 60)), ("mask", (0, 100))) for a, s in zip(("LEFTFIRE", "RIGHT"), per)])
+    assert reading_dropped_actions(made) == [
+        "- SpaceInvaders BAM-CNN-Adv., clean states, `mask`: actions given up: LEFTFIRE (40.0% plain, 0.0% recovered)."]
