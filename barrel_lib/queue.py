@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from barrel_lib.checkpoints import read_sidecar
+from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, sidecar_mismatches, train
 
 # The priority order; a later experiment is one more line (any TrainConfig identity field may be set).
@@ -142,7 +142,16 @@ def models_readme(**overrides: Any) -> str:
                    meta.get("precision", "float32"), *agent_columns(meta, zoo, meta.get("training", {}))]
             command = f"`{meta['command']}`" if meta.get("command") else "not recorded (handed over)"
             lines.append("| " + " | ".join(row + [command]) + " |")
-        row = [cfg.game, cfg.name, s["state"], f"{s['steps']:,}", s.get("precision", "")]
+        parked = parked_point(cfg) if s["state"] != "done" else None
+        if parked is not None:  # what a fresh clone resumes from; a runs folder ahead of it is not in git
+            where = cfg.parked.relative_to(REPO_ROOT) if cfg.parked.is_relative_to(REPO_ROOT) else cfg.parked
+            state, steps = f"partial, parked (`{where}`)", parked["num_timesteps"]
+            s = {**s, "precision": parked.get("precision", "float32")}
+        elif s["state"] == "partial":
+            state, steps = "partial, not parked (a runs folder outside git)", s["steps"]
+        else:
+            state, steps = s["state"], s["steps"]
+        row = [cfg.game, cfg.name, state, f"{steps:,}", s.get("precision", "")]
         if s["state"] == "done":
             meta = read_sidecar(cfg.checkpoint)
             row += agent_columns(meta, zoo, {"last_steps_per_s": s.get("steps_per_s"), "last_cpu": s.get("cpu"),
@@ -153,6 +162,14 @@ def models_readme(**overrides: Any) -> str:
         row.append(f"`{cfg.command()}`")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
+
+
+def parked_point(cfg: TrainConfig) -> dict[str, Any] | None:
+    """``latest.json`` of a cell's parked resume point (the one in git), or None."""
+    import json
+
+    marker, zip_ = cfg.parked / "latest.json", cfg.parked / "latest.zip"
+    return json.loads(marker.read_text()) if marker.exists() and zip_.exists() else None
 
 
 def agent_columns(meta: dict[str, Any], zoo: float, training: dict[str, Any]) -> list[str]:

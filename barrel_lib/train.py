@@ -69,6 +69,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("train: --full-park only goes with --park")
     out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
     print(f"wrote {out}")
+    if a.park:  # the models table says what git now holds of the cell
+        from barrel_lib.queue import write_models_readme
+
+        print(f"wrote {write_models_readme(**overrides)}")
 
 
 if __name__ == "__main__":

@@ -119,3 +119,19 @@ def test_the_models_readme_lists_every_cell_with_its_state_and_command(tmp_path,
     rows = [l for l in text.splitlines() if l.startswith("| MsPacman") or l.startswith("| SpaceInvaders")]
     assert len(rows) == 2 and all(r.count("|") == 13 for r in rows)
     assert "| done |" in rows[0] and "+-" in rows[0] and "--timesteps 1024" in rows[0]
+
+
+def test_the_models_readme_says_what_git_holds_of_a_partial_cell_and_a_park_rewrites_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False)])
+    kw = dict(timesteps=2048, **folders(tmp_path))
+    cfg = q.cells(**kw)[0]
+    train(cfg.replace(timesteps=1024, runs_dir=tmp_path / "early"))
+    shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", cfg.run_dir)
+    row = lambda: next(l for l in q.models_readme(**kw).splitlines() if l.startswith("| MsPacman"))  # noqa: E731
+    assert "| partial, not parked (a runs folder outside git) | 1,024 |" in row()
+    argv = ["--game", "MsPacman", "--arch", "nature", "--park", "--timesteps", "2048"]
+    for k in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
+        argv += [f"--{k.replace('_', '-')}", str(kw[k])]
+    cli.main(argv)
+    assert f"| partial, parked (`{cfg.parked}`) | 1,024 |" in row()
+    assert f"partial, parked (`{cfg.parked}`)" in (tmp_path / "models" / "README.md").read_text()
