@@ -157,6 +157,16 @@ def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> 
 NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}
 
 
+def random_table(games=tuple(GAMES), budget: Budget = Budget()) -> pd.DataFrame:
+    """Uniformly random play per game (``random_cell``, the attacked games' cap: random games end long
+    before either cap), with a 95% interval over games: the floor of Tables 1 and 2."""
+    rows = []
+    for game in games:
+        cell = random_cell(game, budget)
+        rows.append({"game": game, **NOT_COMPUTED} if cell is None else {"game": game, **score_row(cell), "status": "ours"})
+    return pd.DataFrame(rows)
+
+
 def score_row(cell: dict[str, Any]) -> dict[str, Any]:
     lo, hi = mean_ci(cell["scores"])
     return {"mean": cell["mean"], "std": cell["std"], "ci_low": lo, "ci_high": hi, "n": cell["n_episodes"],

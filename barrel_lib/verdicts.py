@@ -115,6 +115,25 @@ def summary_verdicts(df: pd.DataFrame) -> list[str]:
     return out
 
 
+def random_floor_lines(df: pd.DataFrame, rand: pd.DataFrame, actions: str = "sampled", paper: bool = True) -> list[str]:
+    """Table 2 against random play (``tables.random_table``): per game, which of our cells score clearly
+    below it (the top of their interval under the bottom of random play's) and which of the paper's means
+    lie below our random play's mean."""
+    out = []
+    ours = _ours(df)
+    ours = ours[ours["actions"] == actions] if "actions" in ours else ours
+    for _, r in _ours(rand).iterrows():
+        game = r["game"]
+        mine = ours[ours.game == game]
+        below = [f"{REGIME_LABELS[x.regime]} {x.env} {_fmt(x['mean'])}" for _, x in mine.iterrows() if x.ci_high < r.ci_low]
+        p = df[df.game == game][["regime", "env", "paper_mean"]].drop_duplicates()
+        paper_below = [f"{REGIME_LABELS[x.regime]} {x.env} {_fmt(x.paper_mean)}" for _, x in p.iterrows() if x.paper_mean < r["mean"]]
+        out.append(f"- **{game}: random play {_fmt(r['mean'])} [{_fmt(r.ci_low)}, {_fmt(r.ci_high)}].** Ours clearly below it "
+                   f"({actions} actions): {', '.join(below) or 'none'}."
+                   + (f" The paper's means below it: {', '.join(paper_below) or 'none'}." if paper else ""))
+    return out
+
+
 def against_random(low: float, high: float) -> str:
     """Where a score stands against random play, from the 95% interval of its ratio to it."""
     if np.isnan(low) or np.isnan(high):

@@ -104,3 +104,19 @@ def test_dropped_actions_tell_the_attack_from_the_recovery():
     kept = pd.DataFrame(shares(0.01, {"FIRE": (30, 25, 20), "LEFT": (70, 75, 80)}))
     assert dropped_actions(kept)[0].startswith("- No action the clean agent takes")
     assert dropped_actions(pd.DataFrame([{"eps": 0.1, "status": "not trained yet"}])) == []
+
+
+def test_table2_names_the_cells_below_random_play_ours_and_the_papers():
+    import pandas as pd
+
+    from barrel_lib.verdicts import random_floor_lines
+
+    rand = pd.DataFrame([{"game": "SpaceInvaders", "mean": 170.0, "ci_low": 120.0, "ci_high": 220.0, "status": "ours"}])
+    df = pd.DataFrame([{"game": "SpaceInvaders", "regime": "bam_adv", "env": env, "actions": "sampled", "mean": m,
+                        "ci_low": m - 10, "ci_high": m + 10, "paper_mean": p, "status": "ours"}
+                       for env, m, p in (("default", 400.0, 734.5), ("attacked", 20.0, 42.0))])
+    line = random_floor_lines(df, rand)[0]
+    assert "Ours clearly below it (sampled actions): BAM-CNN-Adv. attacked 20.0." in line
+    assert line.endswith("The paper's means below it: BAM-CNN-Adv. attacked 42.0.")
+    assert "paper" not in random_floor_lines(df.assign(mean=125.0, ci_high=135.0), rand, paper=False)[0]
+    assert "below it (sampled actions): none." in random_floor_lines(df.assign(ci_high=125.0), rand)[0]
