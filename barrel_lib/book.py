@@ -20,7 +20,7 @@ from typing import Any
 
 from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.envs import GAMES
-from barrel_lib.queue import cell_state, cells, interim_agents
+from barrel_lib.queue import cell_state, cells, committed_state, interim_agents
 from barrel_lib.results import RESULTS_DIR, write_atomic
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
@@ -147,10 +147,10 @@ def status_page(path: Path) -> Path:
              "row saying so.", "", "| game | regime | state | steps | last run | precision | evaluation (sampled) |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for cfg in cells():
-        s = cell_state(cfg)
+        state, steps, s = committed_state(cfg, cell_state(cfg))
         rate = f"{s['steps_per_s']} steps/s on {s.get('cpu')}" if s.get("steps_per_s") else ""
         ev = f"{s['evaluation']:.1f}" if s["state"] == "done" else ""
-        lines.append(f"| {cfg.game} | {cfg.name} | {s['state']} | {s['steps']:,} | {rate} | {s.get('precision', '')} | {ev} |")
+        lines.append(f"| {cfg.game} | {cfg.name} | {state} | {steps:,} | {rate} | {s.get('precision', '')} | {ev} |")
     lines += [""] + [f"- {line}" for line in interim_agents()]
     lines += ["", "Train the rest with `make train` (resumable; one queue at a time)."]
     return write_atomic(path, "\n".join(lines) + "\n")

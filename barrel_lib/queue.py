@@ -142,15 +142,7 @@ def models_readme(**overrides: Any) -> str:
                    meta.get("precision", "float32"), *agent_columns(meta, zoo, meta.get("training", {}))]
             command = f"`{meta['command']}`" if meta.get("command") else "not recorded (handed over)"
             lines.append("| " + " | ".join(row + [command]) + " |")
-        parked = parked_point(cfg) if s["state"] != "done" else None
-        if parked is not None:  # what a fresh clone resumes from; a runs folder ahead of it is not in git
-            where = cfg.parked.relative_to(REPO_ROOT) if cfg.parked.is_relative_to(REPO_ROOT) else cfg.parked
-            state, steps = f"partial, parked (`{where}`)", parked["num_timesteps"]
-            s = {**s, "precision": parked.get("precision", "float32")}
-        elif s["state"] == "partial":
-            state, steps = "partial, not parked (a runs folder outside git)", s["steps"]
-        else:
-            state, steps = s["state"], s["steps"]
+        state, steps, s = committed_state(cfg, s)
         row = [cfg.game, cfg.name, state, f"{steps:,}", s.get("precision", "")]
         if s["state"] == "done":
             meta = read_sidecar(cfg.checkpoint)
@@ -162,6 +154,19 @@ def models_readme(**overrides: Any) -> str:
         row.append(f"`{cfg.command()}`")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
+
+
+def committed_state(cfg: TrainConfig, s: dict[str, Any]) -> tuple[str, int, dict[str, Any]]:
+    """A cell's state as the committed tables give it (``cell_state`` is this machine's): a partial cell
+    at its park, what a fresh clone resumes from, or marked as a runs folder outside git. Returns the
+    state's text, its steps and ``s`` with the park's precision."""
+    parked = parked_point(cfg) if s["state"] != "done" else None
+    if parked is not None:
+        where = cfg.parked.relative_to(REPO_ROOT) if cfg.parked.is_relative_to(REPO_ROOT) else cfg.parked
+        return f"partial, parked (`{where}`)", parked["num_timesteps"], {**s, "precision": parked.get("precision", "float32")}
+    if s["state"] == "partial":
+        return "partial, not parked (a runs folder outside git)", s["steps"], s
+    return s["state"], s["steps"], s
 
 
 def parked_point(cfg: TrainConfig) -> dict[str, Any] | None:
