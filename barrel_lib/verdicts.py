@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from barrel_lib import paper
 from barrel_lib.paper import REGIME_LABELS, METRIC_LABELS
 
 
@@ -35,6 +36,17 @@ def clean_pairs(g: pd.DataFrame) -> list[tuple[str, str, bool, pd.Series, pd.Ser
             for a, b in CLEAN_PAIRS if a in clean.index and b in clean.index]
 
 
+ADV_PAIRS = (("nature_adv", "nature"), ("bam_adv", "bam"))  # the paper: adversarial training "can improve" clean play
+
+
+def clearly_better(g: pd.DataFrame, pairs=ADV_PAIRS) -> list[tuple[str, str, bool, pd.Series, pd.Series]]:
+    """For each pair whose two default cells ``g`` holds: (with, without, better, its row, the other's),
+    better when the bottom of the first's 95% interval lies above the top of the second's."""
+    clean = g[g.env == "default"].set_index("regime")
+    return [(a, b, bool(clean.loc[a, "ci_low"] > clean.loc[b, "ci_high"]), clean.loc[a], clean.loc[b])
+            for a, b in pairs if a in clean.index and b in clean.index]
+
+
 def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
     """Table 2's claims: attacks hurt every regime; BAM and adversarial training cost nothing clean."""
     out = []
@@ -56,6 +68,11 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
             out.append(f"- **{game}: {REGIME_LABELS[better]} does not lose clean performance against "
                        f"{REGIME_LABELS[base]}: {'holds' if holds else 'does not hold'}.** "
                        f"{_fmt(b['mean'])} [{_fmt(b['ci_low'])}, {_fmt(b['ci_high'])}] against "
+                       f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
+        for adv, base, better, a, n in clearly_better(g):
+            out.append(f"- **{game}: {REGIME_LABELS[adv]} scores better clean than {REGIME_LABELS[base]} (the paper: "
+                       f"adversarial training \"can improve\" it): {'holds' if better else 'does not hold'}.** "
+                       f"{_fmt(a['mean'])} [{_fmt(a['ci_low'])}, {_fmt(a['ci_high'])}] against "
                        f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
     missing = df[df["status"] == "not trained yet"][["game", "regime"]].drop_duplicates()
     if len(missing):
@@ -299,6 +316,16 @@ def claims(results_dir) -> pd.DataFrame:
               + (f"; clearly worse: {', '.join(lost)}" if lost else "")) if pairs else \
             "needs an agent with and one without BAM or adversarial training"
         rows.append({"claim": f"Table 2, {game}: neither the BAM layer nor adversarial training lowers clean performance",
+                     "page": "reward_table", "status": status, "evidence": ev})
+        better = clearly_better(g) if len(g) else []
+        ref = paper.table2().set_index(["game", "regime", "env"])["mean"]
+        said = ", ".join(f"{a} {ref[(game, a, 'default')]:.1f} vs {b} {ref[(game, b, 'default')]:.1f}" for a, b in ADV_PAIRS)
+        status = ("not yet trained" if not better else "reproduced" if any(x[2] for x in better) else "not reproduced")
+        ev = ("needs an agent with and one without adversarial training" if not better else
+              "; ".join(f"{a} {_fmt(x['mean'])} [{_fmt(x.ci_low)}, {_fmt(x.ci_high)}] vs {b} {_fmt(y['mean'])} "
+                        f"[{_fmt(y.ci_low)}, {_fmt(y.ci_high)}]: {'clearly better' if ok else 'not clearly better'}"
+                        for a, b, ok, x, y in better) + f" ({len(better)} of {len(ADV_PAIRS)} pairs)") + f"; the paper: {said}"
+        rows.append({"claim": f"Table 2, {game}: adversarial training can improve clean performance",
                      "page": "reward_table", "status": status, "evidence": ev})
     for game in GAMES:
         t3 = read(f"table3_defense_{game}.csv")

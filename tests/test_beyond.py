@@ -127,3 +127,22 @@ def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
                          for d, per in (("plain", (40, 60)), ("mask", (0, 100))) for a, s in zip(("LEFTFIRE", "RIGHT"), per)])
     assert reading_dropped_actions(made) == [
         "- SpaceInvaders BAM-CNN-Adv., clean states, `mask`: actions given up: LEFTFIRE (40.0% plain, 0.0% recovered)."]
+
+
+def test_the_adversarial_improvement_claim_needs_an_adversarial_agent_clearly_better_clean(tmp_path):
+    from barrel_lib.verdicts import claims
+
+    def row(regime, env, mean, lo, hi):
+        return {"game": "MsPacman", "regime": regime, "env": env, "actions": "sampled", "mean": mean, "ci_low": lo,
+                "ci_high": hi, "status": "ours"}
+
+    def claim(rows):
+        pd.DataFrame(rows).to_csv(tmp_path / "table2_reward.csv", index=False)
+        return claims(tmp_path).set_index("claim").loc["Table 2, MsPacman: adversarial training can improve clean performance"]
+
+    nature = [row("nature", "default", 700, 600, 800), row("nature", "attacked", 100, 50, 150)]
+    assert claim(nature).status == "not yet trained" and "the paper: nature_adv 1802.0 vs nature 1736.0" in claim(nature).evidence
+    alike = nature + [row("nature_adv", "default", 780, 650, 900), row("nature_adv", "attacked", 90, 40, 140)]
+    assert claim(alike).status == "not reproduced" and "not clearly better (1 of 2 pairs)" in claim(alike).evidence
+    better = nature + [row("nature_adv", "default", 950, 850, 1050), row("nature_adv", "attacked", 90, 40, 140)]
+    assert claim(better).status == "reproduced" and ": clearly better (1 of 2 pairs)" in claim(better).evidence
