@@ -260,6 +260,45 @@ def beyond_findings(results_dir) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+FEW_RESTORED = 5.0  # % of states: a Reversed-TOP-1 below it restores almost no decisions
+
+
+def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -> dict[str, str]:
+    """The Results paragraph: Table 1's gains "scale with the success rate of the defense". Per pair of games
+    with both numbers, Table 1's ratio (sampled actions) and Reversed-TOP-1 at Table 1's epsilon: the pair
+    agrees when both order the two games alike, contradicts when both orders are clear (95% intervals
+    apart) and opposite, else is undecided. The paper's own numbers are ordered alike for all three games."""
+    from itertools import combinations
+
+    eps = paper.TABLE2_EPSILON
+    have: dict[str, tuple] = {}
+    for game, t in t3.items():
+        r1 = t1[(t1.game == game) & (t1.actions == "sampled")] if t1 is not None and "actions" in t1 else pd.DataFrame()
+        r3 = t[(t.metric == "reversed_top1") & (t.eps == eps) & (t.status == "ours")] if t is not None and "status" in t else pd.DataFrame()
+        if len(r1) and str(r1.status.iloc[0]).startswith("ours") and len(r3):
+            a, b = r1.iloc[0], r3.iloc[0]
+            have[game] = ((a.ratio, a.ratio_ci_low, a.ratio_ci_high), (b.ours, b.ci_low, b.ci_high))
+    claim = {"claim": f"Results: Table 1's gain scales with the defense's success rate (Reversed-TOP-1 at eps {eps:g})",
+             "page": "summary_table"}
+    if len(have) < 2:
+        return {**claim, "status": "not yet trained", "evidence": f"needs two games with Tables 1 and 3; have {len(have)}"}
+    verdicts = []
+    for g, h in combinations(sorted(have), 2):
+        (rg, rh) = have[g][0], have[h][0]
+        (dg, dh) = have[g][1], have[h][1]
+        agree = np.sign(rg[0] - rh[0]) == np.sign(dg[0] - dh[0])
+        clear = (rg[1] > rh[2] or rh[1] > rg[2]) and (dg[1] > dh[2] or dh[1] > dg[2])
+        verdicts.append((g, h, "agrees" if agree else "contradicts" if clear else "undecided"))
+    status = ("not reproduced" if any(v == "contradicts" for *_, v in verdicts) else
+              "reproduced" if len(have) == len(t3) and all(v == "agrees" for *_, v in verdicts) else "partly")
+    ev = "; ".join(f"{g}: x{_fmt(have[g][0][0], 2)}, {_fmt(have[g][1][0])}%" for g in sorted(have)) + " (ratio, Reversed-TOP-1); " + \
+        ", ".join(f"{g} vs {h} {v}" for g, h, v in verdicts)
+    if max(d[1][0] for d in have.values()) < FEW_RESTORED:
+        ev += (f"; every Reversed-TOP-1 is under {FEW_RESTORED:g}%: recovery restores almost no argmax decision at this "
+               "epsilon, so the order alone says little about why the scores differ")
+    return {**claim, "status": status, "evidence": ev}
+
+
 def claims(results_dir) -> pd.DataFrame:
     """The paper's claims, each marked reproduced / partly / not reproduced / not yet trained from the
     tables the pages wrote to ``results_dir`` (95% intervals over games, one training seed)."""
@@ -347,6 +386,7 @@ def claims(results_dir) -> pd.DataFrame:
                      "status": "reproduced" if len(helps) == len(t1_) else "partly" if helps else "not reproduced",
                      "evidence": f"Reversed-TOP-1 clearly above no recovery at eps {', '.join(f'{e:g}' for e in helps) or 'none'}"
                                  f" of {len(t1_)}"})
+    rows.append(scaling_claim(t1, {g: read(f"table3_defense_{g}.csv") for g in GAMES}))
     cost = read("beyond_inference_cost.csv")
     if cost is not None and len(cost):
         b = cost[cost.batch == cost.batch.min()].set_index("model")

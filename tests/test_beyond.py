@@ -146,3 +146,27 @@ def test_the_adversarial_improvement_claim_needs_an_adversarial_agent_clearly_be
     assert claim(alike).status == "not reproduced" and "not clearly better (1 of 2 pairs)" in claim(alike).evidence
     better = nature + [row("nature_adv", "default", 950, 850, 1050), row("nature_adv", "attacked", 90, 40, 140)]
     assert claim(better).status == "reproduced" and ": clearly better (1 of 2 pairs)" in claim(better).evidence
+
+
+def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
+    from barrel_lib.verdicts import scaling_claim
+
+    def t1(rows):
+        return pd.DataFrame([{"game": g, "actions": "sampled", "status": "ours", "ratio": r, "ratio_ci_low": r - 0.2,
+                              "ratio_ci_high": r + 0.2} for g, r in rows])
+
+    def t3(v):
+        return pd.DataFrame([{"metric": "reversed_top1", "eps": 0.05, "status": "ours", "ours": v, "ci_low": v - 2, "ci_high": v + 2}])
+
+    games = ("Breakout", "MsPacman", "SpaceInvaders")
+    one = scaling_claim(t1([("MsPacman", 1.4)]), {"Breakout": None, "MsPacman": t3(20), "SpaceInvaders": None})
+    assert one["status"] == "not yet trained"
+    alike = scaling_claim(t1([("Breakout", 4.0), ("MsPacman", 1.4), ("SpaceInvaders", 1.0)]),
+                          {g: t3(v) for g, v in zip(games, (35, 22, 10))})
+    assert alike["status"] == "reproduced" and alike["evidence"].count("agrees") == 3 and "under 5%" not in alike["evidence"]
+    opposite = scaling_claim(t1([("MsPacman", 1.4), ("SpaceInvaders", 3.0)]),
+                             {"Breakout": None, "MsPacman": t3(22), "SpaceInvaders": t3(10)})
+    assert opposite["status"] == "not reproduced" and "contradicts" in opposite["evidence"]
+    few = scaling_claim(t1([("MsPacman", 1.4), ("SpaceInvaders", 3.0)]),
+                        {"Breakout": None, "MsPacman": t3(0.0), "SpaceInvaders": t3(0.3)})
+    assert few["status"] == "partly" and "under 5%" in few["evidence"]
