@@ -260,6 +260,35 @@ def beyond_findings(results_dir) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def recovers_at(g: pd.DataFrame) -> list[float]:
+    """The epsilons at which one agent's recovery (one reading's ablation rows) restores clearly more clean
+    actions than no recovery: the bottom of Reversed-TOP-1's interval above 100 - % successful attacks."""
+    att = g[g.eps.notna()]
+    return [e for e, lo, s in zip(att.eps, att.reversed_top1_low, att.successful_attacks) if lo > 100 - s]
+
+
+def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[dict[str, str]]:
+    """The Training paragraph: adversarial training "seems to be necessary to learn appropriate attention
+    maps"; BAM-CNN's maps "were generally not suited to support the recovery". Per game with both BAM
+    agents in the ablation: BAM-CNN-Adv.'s recovery clearly beats no recovery at some epsilon, BAM-CNN's at none."""
+    from barrel_lib.envs import GAMES
+
+    out = []
+    for game in GAMES:
+        claim = {"claim": f"Training, {game}: only adversarial training gives attention maps that support recovery",
+                 "page": "beyond_ablation"}
+        g = ab[(ab.game == game) & (ab.reading == reading) & (ab.status == "ours")] if ab is not None and "reading" in ab else pd.DataFrame()
+        if set(g.regime) != {"bam", "bam_adv"}:
+            out.append({**claim, "status": "not yet trained", "evidence": "needs BAM-CNN and BAM-CNN-Adv. in the ablation"})
+            continue
+        adv, plain = recovers_at(g[g.regime == "bam_adv"]), recovers_at(g[g.regime == "bam"])
+        status = "reproduced" if adv and not plain else "not reproduced"
+        fmt = lambda es: ", ".join(f"{e:g}" for e in es) or "none"  # noqa: E731
+        out.append({**claim, "status": status, "evidence": f"`{reading}` recovery clearly above no recovery at eps: "
+                    f"BAM-CNN-Adv. {fmt(adv)}; BAM-CNN {fmt(plain)} (of {g.eps.nunique()} epsilons)"})
+    return out
+
+
 FEW_RESTORED = 5.0  # % of states: a Reversed-TOP-1 below it restores almost no decisions
 
 
@@ -387,6 +416,7 @@ def claims(results_dir) -> pd.DataFrame:
                      "evidence": f"Reversed-TOP-1 clearly above no recovery at eps {', '.join(f'{e:g}' for e in helps) or 'none'}"
                                  f" of {len(t1_)}"})
     rows.append(scaling_claim(t1, {g: read(f"table3_defense_{g}.csv") for g in GAMES}))
+    rows += maps_claims(read("beyond_ablation.csv"))
     cost = read("beyond_inference_cost.csv")
     if cost is not None and len(cost):
         b = cost[cost.batch == cost.batch.min()].set_index("model")

@@ -170,3 +170,18 @@ def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
     few = scaling_claim(t1([("MsPacman", 1.4), ("SpaceInvaders", 3.0)]),
                         {"Breakout": None, "MsPacman": t3(0.0), "SpaceInvaders": t3(0.3)})
     assert few["status"] == "partly" and "under 5%" in few["evidence"]
+
+
+def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_do_not():
+    from barrel_lib.verdicts import maps_claims
+
+    def rows(regime, top1_low):  # at eps 0.01 no recovery keeps 100 - 90 = 10%
+        return [{"game": "MsPacman", "regime": regime, "reading": "mask", "status": "ours", "eps": e, "successful_attacks": s,
+                 "reversed_top1_low": lo} for e, s, lo in ((float("nan"), 0.0, 80.0), (0.01, 90.0, top1_low), (0.1, 100.0, 0.0))]
+
+    claim = lambda ab: next(c for c in maps_claims(pd.DataFrame(ab)) if "MsPacman" in c["claim"])  # noqa: E731
+    assert claim(rows("bam_adv", 15.0))["status"] == "not yet trained"
+    got = claim(rows("bam_adv", 15.0) + rows("bam", 8.0))
+    assert got["status"] == "reproduced" and "BAM-CNN-Adv. 0.01; BAM-CNN none (of 2 epsilons)" in got["evidence"]
+    assert claim(rows("bam_adv", 15.0) + rows("bam", 12.0))["status"] == "not reproduced"
+    assert claim(rows("bam_adv", 9.0) + rows("bam", 8.0))["status"] == "not reproduced"
