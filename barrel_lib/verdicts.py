@@ -278,7 +278,7 @@ def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[dict[str
         claim = {"claim": f"Training, {game}: only adversarial training gives attention maps that support recovery",
                  "page": "beyond_ablation"}
         g = ab[(ab.game == game) & (ab.reading == reading) & (ab.status == "ours")] if ab is not None and "reading" in ab else pd.DataFrame()
-        if set(g.regime) != {"bam", "bam_adv"}:
+        if "regime" not in g or set(g.regime) != {"bam", "bam_adv"}:
             out.append({**claim, "status": "not yet trained", "evidence": "needs BAM-CNN and BAM-CNN-Adv. in the ablation"})
             continue
         adv, plain = recovers_at(g[g.regime == "bam_adv"]), recovers_at(g[g.regime == "bam"])
