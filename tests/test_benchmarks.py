@@ -73,3 +73,19 @@ def test_precision_parity_compares_one_batchs_gradient_in_both_precisions():
     rows = pd.DataFrame({"arm": ["float32"] * 5 + ["bfloat16"] * 5, "timesteps": list(range(100_000, 1_100_000, 200_000)) * 2,
                          "score": [1, 2, 3, 10, 20, 1, 2, 3, 30, 40.0]})
     assert late_scores(arm_fifths(rows)) == {"float32": 15.0, "bfloat16": 35.0}
+
+
+def test_compile_speed_times_an_update_to_the_parameters_and_a_pgd_step_to_the_input_only():
+    import torch
+
+    from benchmarks.compile_speed import input_pass, update_pass
+    from barrel_lib.models import build_policy
+
+    policy = build_policy("bam", 6)
+    x = torch.rand(4, 4, 84, 84) * 255
+    update_pass(policy, policy.features_extractor, x)
+    assert all(p.grad is not None for p in policy.parameters() if p.requires_grad)
+    policy.zero_grad(set_to_none=True)
+    g = input_pass(policy, policy.features_extractor, x)
+    assert g.shape == x.shape and g.abs().sum() > 0
+    assert all(p.grad is None for p in policy.parameters()) and all(p.requires_grad for p in policy.parameters())
