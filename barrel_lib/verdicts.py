@@ -165,8 +165,13 @@ def random_floor(r: pd.Series) -> str:
             f"{_fmt(r['recovery_over_random_high'], 2)}] of it, {against_random(r['recovery_over_random_low'], r['recovery_over_random_high'])}; "
             f"the baseline x{_fmt(r['baseline_over_random'], 2)} [{_fmt(r['baseline_over_random_low'], 2)}, "
             f"{_fmt(r['baseline_over_random_high'], 2)}], {against_random(r['baseline_over_random_low'], r['baseline_over_random_high'])}. "
-            f"The paper's two scores (it reports no random play) are x{_fmt(r['paper_recovery'] / r['random_mean'], 2)} and "
-            f"x{_fmt(r['paper_baseline'] / r['random_mean'], 2)} of our random play.")
+            f"The paper's two scores (it reports no random play) are x{_fmt(_over(r['paper_recovery'], r['random_mean']), 2)} and "
+            f"x{_fmt(_over(r['paper_baseline'], r['random_mean']), 2)} of our random play.")
+
+
+def _over(a: float, b: float) -> float:
+    """a / b, or nan where b is 0 (random play that scored nothing, as in the quick profile's short games)."""
+    return a / b if b else float("nan")
 
 
 DROPPED_FROM, DROPPED_TO = 5.0, 1.0  # an action the clean agent takes in >= 5% of states, recovery in < 1%
@@ -431,7 +436,7 @@ def claims(results_dir) -> pd.DataFrame:
             continue
         final = a[(a.states == "clean") & a.get("snapshot", pd.Series(index=a.index, dtype=object)).isna()]
         for _, x in final.iterrows():
-            rows.append({"claim": f"Attention, {game} {x.regime}: the maps are highly polarized", "page": "attention",
+            rows.append({"claim": f"Attention, {game} {x.regime}: the maps are highly polarized", "page": f"attention_{game}",
                          "status": "reproduced" if x.polarization > 0.8 else "not reproduced",
                          "evidence": f"polarization {x.polarization:.3f} (1 = binary; our bar 0.8)"})
     return pd.DataFrame(rows)

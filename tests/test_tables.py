@@ -71,6 +71,9 @@ def test_table1_reads_each_row_against_random_play():
            "paper_ratio": 1.02, "paper_recovery": 170.0, "paper_baseline": 166.5, "regimes_compared": 1, **cols}
     line = summary_verdicts(pd.DataFrame([row]))[0]
     assert "Random play in the same games scores 100.0" in line and "x1.70 and x1.67 of our random play" in line
+    zero = {**row, **random_columns([3.0, 1.0], [0.0, 1.0], {"mean": 0.0, "std": 0.0, "scores": [0.0, 0.0]})}
+    line = summary_verdicts(pd.DataFrame([zero]))[0]  # random play that scored nothing (short quick games)
+    assert "not comparable with random play" in line and "xn/a and xn/a of our random play" in line
 
 
 def test_action_shares_count_each_decision_over_the_same_states(tmp_path):
