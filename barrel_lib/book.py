@@ -25,15 +25,15 @@ from barrel_lib.results import RESULTS_DIR, write_atomic
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 BOOK_DIR = REPO_ROOT / "book"
-# page name -> (notebook, parameters); the defense table is one page per game
+# page name -> (notebook, parameters); the per-game notebooks are one page per game
 PAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "architecture": ("architecture", {}),
     "training_curves": ("training_curves", {}),
     "reward_table": ("reward_table", {}),
     **{f"defense_{g}": ("defense_table", {"game": g}) for g in GAMES},
     "summary_table": ("summary_table", {}),
-    "qualitative": ("qualitative", {}),
-    "attention": ("attention", {}),
+    **{f"qualitative_{g}": ("qualitative", {"game": g}) for g in GAMES},
+    **{f"attention_{g}": ("attention", {"game": g}) for g in GAMES},
     **{f"beyond_sweep_{g}": ("attack_sweep", {"game": g}) for g in GAMES},
     "beyond_strength": ("attack_strength", {}),
     "beyond_adaptive": ("adaptive_attack", {}),

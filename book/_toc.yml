@@ -9,8 +9,12 @@ parts:
       - file: pages/defense_MsPacman
       - file: pages/defense_Breakout
       - file: pages/defense_SpaceInvaders
-      - file: pages/qualitative
-      - file: pages/attention
+      - file: pages/qualitative_MsPacman
+      - file: pages/qualitative_Breakout
+      - file: pages/qualitative_SpaceInvaders
+      - file: pages/attention_MsPacman
+      - file: pages/attention_Breakout
+      - file: pages/attention_SpaceInvaders
       - file: pages/architecture
   - caption: Beyond the paper
     chapters:
