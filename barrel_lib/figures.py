@@ -108,6 +108,30 @@ def qualitative(game: str, states: torch.Tensor, eps: float = 0.1, variant: str 
                         "recovered": out.recovered.argmax(1).tolist()}}
 
 
+def perturbation_kept(game: str, states: torch.Tensor, eps: float = 0.1, variant: str = "mask",
+                      batch: int = 64) -> pd.DataFrame:
+    """Figure 2's claim as a number, per state: the perturbation in conv1's activations relative to their
+    clean size, before recovery (||F(s_A) - F(s)|| / ||F(s)||) and after (the same with the recovered
+    activations of both states, ||F_rec(s_A) - F_rec(s)|| / ||F_rec(s)||, so that shrinking everything by
+    M < 1 does not count as removing perturbation); ``kept`` is after / before (below 1: recovery removed a
+    share of the perturbation, relative to what it keeps of the signal)."""
+    policy, _ = load_model(game, "bam_adv")
+    fx = policy.features_extractor
+    torch.manual_seed(0)  # PGD's random start
+    rows = []
+    for i in range(0, len(states), batch):
+        obs = states[i:i + batch]
+        adv = decide(policy, obs, Setting(eps)).adversarial
+        x = obs.float() / 255.0
+        with torch.no_grad():
+            f, f_adv = fx.conv1_activations(x), fx.conv1_activations(adv)
+            r, r_adv = recovered_activations(fx, x, variant), recovered_activations(fx, adv, variant)
+        rel = lambda a, b: ((a - b).flatten(1).norm(dim=1) / b.flatten(1).norm(dim=1).clamp_min(1e-12)).numpy()  # noqa: E731
+        rows.append(pd.DataFrame({"before": rel(f_adv, f), "after": rel(r_adv, r)}))
+    df = pd.concat(rows, ignore_index=True)
+    return df.assign(kept=df.after / df.before)
+
+
 def qualitative_figure(q: dict[str, Any], eps: float):
     """Figure 2's layout: one row per state."""
     cols = [("obs", "observation (last frame)"), ("obs_adv", f"attacked, eps {eps:g}"), ("F", "conv1 activations"),

@@ -225,6 +225,7 @@ def metric_label(name: str) -> str:
     return METRIC_LABELS.get(name, name)
 
 
+KEPT_BAR = 0.75  # Figure 2's "a significant part" of the perturbation removed: at most 3/4 of it kept (median)
 MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature-CNN forward pass
 
 
@@ -422,6 +423,15 @@ def claims(results_dir) -> pd.DataFrame:
                                  f" of {len(t1_)}"})
     rows.append(scaling_claim(t1, {g: read(f"table3_defense_{g}.csv") for g in GAMES}))
     rows += maps_claims(read("beyond_ablation.csv"))
+    for game in GAMES:
+        f2 = read(f"figure2_perturbation_{game}.csv")
+        if f2 is None or f2.empty:
+            continue
+        x = f2.iloc[0]
+        rows.append({"claim": f"Figure 2, {game}: recovery removes a significant part of the perturbation",
+                     "page": f"qualitative_{game}", "status": "reproduced" if x.kept_median < KEPT_BAR else "not reproduced",
+                     "evidence": f"median share of the relative perturbation kept {x.kept_median:.3f} at eps {x.eps:g} "
+                                 f"(`{x.variant}`, {int(x.n_states)} states; our bar {KEPT_BAR:g})"})
     cost = read("beyond_inference_cost.csv")
     if cost is not None and len(cost):
         b = cost[cost.batch == cost.batch.min()].set_index("model")

@@ -185,3 +185,15 @@ def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_
     assert got["status"] == "reproduced" and "BAM-CNN-Adv. 0.01; BAM-CNN none (of 2 epsilons)" in got["evidence"]
     assert claim(rows("bam_adv", 15.0) + rows("bam", 12.0))["status"] == "not reproduced"
     assert claim(rows("bam_adv", 9.0) + rows("bam", 8.0))["status"] == "not reproduced"
+
+
+def test_the_figure2_claim_reads_the_median_share_of_perturbation_kept(tmp_path):
+    from barrel_lib.verdicts import claims
+
+    def claim(kept):
+        pd.DataFrame([{"game": "MsPacman", "eps": 0.1, "variant": "mask", "n_states": 64, "kept_median": kept}]).to_csv(
+            tmp_path / "figure2_perturbation_MsPacman.csv", index=False)
+        return claims(tmp_path).set_index("claim").loc["Figure 2, MsPacman: recovery removes a significant part of the perturbation"]
+
+    assert claim(1.26).status == "not reproduced" and "kept 1.260 at eps 0.1" in claim(1.26).evidence
+    assert claim(0.5).status == "reproduced" and claim(0.5).page == "qualitative_MsPacman"

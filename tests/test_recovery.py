@@ -51,3 +51,19 @@ def test_recover_refuses_nature_cnn_and_unknown_variant(nature_policy, bam_polic
         recover(nature_policy, x)
     with pytest.raises(ValueError, match="mask, mask-skip, literal, literal-skip"):
         recover(bam_policy, x, "prune")
+
+
+def test_the_perturbation_measure_does_not_count_shrinking_as_removal(monkeypatch):
+    import torch
+
+    from barrel_lib.figures import perturbation_kept
+    from barrel_lib.models import BAM
+    from barrel_lib.tables import defense_states
+
+    states, _ = defense_states("MsPacman", episodes=1, max_states=4)
+    got = perturbation_kept("MsPacman", states, 0.1, "mask")
+    assert len(got) == 4 and (got.before > 0).all() and (got.after > 0).all()
+    # a map that shrinks every activation by the same factor removes nothing: kept is 1
+    monkeypatch.setattr(BAM, "attention", lambda self, f: torch.full_like(f, 0.3))
+    flat = perturbation_kept("MsPacman", states, 0.1, "mask")
+    assert abs(flat.kept - 1).max() < 1e-5
