@@ -520,7 +520,7 @@ QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes
     "reward_table": {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2},
     "defense_table": {"episodes": 1, "max_states": 16, "pgd_steps": 2},
     "summary_table": {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2},
-    "qualitative": {"n_states": 2, "n_measure": 4},
+    "qualitative": {"n_states": 2, "n_measure": 4, "measure_eps": [0.1]},
     "attention": {"episodes": 1, "max_states": 16},
     "attack_sweep": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.01, 0.1]},
     "attack_strength": {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]},

@@ -427,7 +427,7 @@ def claims(results_dir) -> pd.DataFrame:
         f2 = read(f"figure2_perturbation_{game}.csv")
         if f2 is None or f2.empty:
             continue
-        x = f2.iloc[0]
+        x = f2[f2.figure].iloc[0] if "figure" in f2 else f2.iloc[0]
         rows.append({"claim": f"Figure 2, {game}: recovery removes a significant part of the perturbation",
                      "page": f"qualitative_{game}", "status": "reproduced" if x.kept_median < KEPT_BAR else "not reproduced",
                      "evidence": f"median share of the relative perturbation kept {x.kept_median:.3f} at eps {x.eps:g} "
