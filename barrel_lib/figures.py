@@ -194,8 +194,41 @@ def our_curve(game: str, regime: str) -> pd.DataFrame | None:
     return pd.read_csv(path) if path.exists() else None
 
 
+def protocol_note(game: str, regime: str) -> str:
+    """What a shipped agent's legend adds when it was trained in another env protocol than its cell (the
+    handed-over Breakout agent, trained before the FIRE adapter)."""
+    from barrel_lib.checkpoints import read_sidecar
+    from barrel_lib.envs import fire_after_life_loss
+
+    path = checkpoint_path(game, regime)
+    if not path.exists() or read_sidecar(path).get("fire_after_life_loss", False) == fire_after_life_loss(game):
+        return ""
+    return " (trained without the FIRE adapter)"
+
+
+def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataFrame]]:
+    """The learning curves of this game's queue cells that are parked in git (``data/partial``, what a fresh
+    clone has): (cell name, steps, curve up to the park's step count), in the queue's order; ``overrides``
+    as for ``queue.cells`` (other folders)."""
+    import json
+
+    from barrel_lib.queue import cells
+    from barrel_lib.training import curve_of
+
+    out = []
+    for cfg in cells(**overrides):
+        marker, log = cfg.parked / "latest.json", cfg.parked / "episodes.csv"
+        if cfg.game != game or cfg.is_done() or not (marker.exists() and log.exists()):
+            continue
+        steps = json.loads(marker.read_text())["num_timesteps"]
+        games = pd.read_csv(log)
+        out.append((cfg.name, steps, curve_of(games[games.timesteps <= steps])))
+    return out
+
+
 def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
-    """Our learning curves (raw training-game scores) per game beside the zoo's evaluations."""
+    """Our learning curves (raw training-game scores) per game beside the zoo's evaluations; a cell parked
+    part way dashed, up to its park."""
     fig, axes = plt.subplots(1, len(games), figsize=(5 * len(games), 3.6), squeeze=False)
     for ax, game in zip(axes[0], games):
         z = zoo_curve(game)
@@ -204,7 +237,10 @@ def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
         for regime in REGIMES:
             c = our_curve(game, regime)
             if c is not None:
-                ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=paper.REGIME_LABELS[regime])
+                ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=paper.REGIME_LABELS[regime] + protocol_note(game, regime))
+        for name, steps, c in partial_curves(game):
+            label = paper.REGIME_LABELS.get(name, name)
+            ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), ls="--", label=f"{label} (partial, {steps:,} steps)")
         ax.set_title(game)
         ax.set_xlabel("agent steps")
         ax.set_ylabel("raw game score")

@@ -332,12 +332,17 @@ def truncate_log(episodes_csv: Path, timesteps: int) -> int:
     return len(df) - len(keep)
 
 
-def learning_curve(episodes_csv: Path, out_csv: Path, points: int = 200) -> Path:
-    """Downsample the per-game log to ``points`` rows of (timesteps, mean score of the games in that bin)."""
-    df = pd.read_csv(episodes_csv)
+def curve_of(games: pd.DataFrame, points: int = 200) -> pd.DataFrame:
+    """A per-game log downsampled to ``points`` rows of (timesteps, mean score of the games in that bin, games)."""
+    df = games.copy()
     bins = np.linspace(0, (df["timesteps"].max() if len(df) else 0) + 1, points + 1)
     df["bin"] = np.digitize(df["timesteps"], bins)
-    curve = df.groupby("bin").agg(timesteps=("timesteps", "max"), score=("score", "mean"), games=("score", "size"))
+    return df.groupby("bin").agg(timesteps=("timesteps", "max"), score=("score", "mean"), games=("score", "size"))
+
+
+def learning_curve(episodes_csv: Path, out_csv: Path, points: int = 200) -> Path:
+    """Downsample the per-game log to ``points`` rows (``curve_of``) and write them to ``out_csv``."""
+    curve = curve_of(pd.read_csv(episodes_csv), points)
     out_csv.parent.mkdir(parents=True, exist_ok=True)
     curve.to_csv(out_csv, index=False)
     return out_csv

@@ -135,3 +135,21 @@ def test_the_models_readme_says_what_git_holds_of_a_partial_cell_and_a_park_rewr
     cli.main(argv)
     assert f"| partial, parked (`{cfg.parked}`) | 1,024 |" in row()
     assert f"partial, parked (`{cfg.parked}`)" in (tmp_path / "models" / "README.md").read_text()
+
+
+def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
+    import json
+
+    import pandas as pd
+
+    from barrel_lib.figures import partial_curves
+
+    kw = dict(parked_dir=tmp_path / "partial", models_dir=tmp_path / "models")
+    cfg = next(c for c in q.cells(**kw) if c.game == "Breakout" and c.name == "bam")
+    cfg.parked.mkdir(parents=True)
+    (cfg.parked / "latest.json").write_text(json.dumps({"num_timesteps": 3000}))
+    pd.DataFrame({"timesteps": [1000, 2000, 3000, 4000], "score": [1.0, 2.0, 3.0, 9.0], "length": 1, "wall_time": 0.0}).to_csv(
+        cfg.parked / "episodes.csv", index=False)
+    assert partial_curves("MsPacman", **kw) == []
+    [(name, steps, curve)] = partial_curves("Breakout", **kw)
+    assert (name, steps) == ("bam", 3000) and curve.timesteps.max() == 3000 and curve.games.sum() == 3
