@@ -225,6 +225,7 @@ def metric_label(name: str) -> str:
     return METRIC_LABELS.get(name, name)
 
 
+TABLE3_CLAIMS = ("attacks switch most actions, even at small eps", "recovery restores clean actions the attack switched")
 KEPT_BAR = 0.75  # Figure 2's "a significant part" of the perturbation removed: at most 3/4 of it kept (median)
 MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature-CNN forward pass
 
@@ -408,16 +409,16 @@ def claims(results_dir) -> pd.DataFrame:
             computed = t3 is not None and (t3.status == "not computed yet").any()
             rows += [{"claim": f"Table 3, {game}: {c}", "page": f"defense_{game}",
                       "status": "not computed yet" if computed else "not yet trained",
-                      "evidence": "run `make book`" if computed else "BAM-CNN-Adv. not shipped"} for c in ("attacks switch most actions", "recovery restores clean actions")]
+                      "evidence": "run `make book`" if computed else "BAM-CNN-Adv. not shipped"} for c in TABLE3_CLAIMS]
             continue
         s = ours[ours.metric == "successful_attacks"].set_index("eps")
         t1_ = ours[ours.metric == "reversed_top1"].set_index("eps")
         most = int((s.ours > 50).sum())
-        rows.append({"claim": f"Table 3, {game}: attacks switch most actions, even at small eps", "page": f"defense_{game}",
+        rows.append({"claim": f"Table 3, {game}: {TABLE3_CLAIMS[0]}", "page": f"defense_{game}",
                      "status": "reproduced" if most == len(s) else "partly" if most else "not reproduced",
                      "evidence": f"success > 50% at {most} of {len(s)} epsilons"})
         helps = [e for e in t1_.index if t1_.loc[e, "ci_low"] > 100 - s.loc[e, "ours"]]
-        rows.append({"claim": f"Table 3, {game}: recovery restores clean actions the attack switched", "page": f"defense_{game}",
+        rows.append({"claim": f"Table 3, {game}: {TABLE3_CLAIMS[1]}", "page": f"defense_{game}",
                      "status": "reproduced" if len(helps) == len(t1_) else "partly" if helps else "not reproduced",
                      "evidence": f"Reversed-TOP-1 clearly above no recovery at eps {', '.join(f'{e:g}' for e in helps) or 'none'}"
                                  f" of {len(t1_)}"})
