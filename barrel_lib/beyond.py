@@ -204,8 +204,12 @@ def adaptive_scores(game: str, budget: Budget = Budget(), eps: float = paper.TAB
 def ablation_table(game: str, budget: Budget = Budget(max_states=1000), regimes=("bam_adv", "bam"),
                    eps=paper.EPSILONS, readings=VARIANTS) -> pd.DataFrame:
     """Every reading of Algorithm 1 on the same attacked states (one attack per epsilon shared by all
-    readings), and on the clean states (``eps`` None: what recovery costs when nothing is attacked)."""
+    readings), and on the clean states (``eps`` None: what recovery costs when nothing is attacked), with the
+    mean entropy of the plain and the recovered action distributions beside uniform play's (log n)."""
+    from barrel_lib.envs import action_meanings
+
     rows: list[dict[str, Any]] = []
+    uniform = float(np.log(len(action_meanings(game))))
     for regime, states in shipped_regimes(game, regimes, rows, budget):
         for e in (None, *eps):
             cell = state_cell(game, regime, Setting(e, readings[0], budget.pgd_steps), budget, states, tuple(readings))
@@ -216,7 +220,10 @@ def ablation_table(game: str, budget: Budget = Budget(max_states=1000), regimes=
                     continue
                 d, games = cell_decisions(cell, reading), np.asarray(cell["game"])
                 probs = {"p_clean_plain": float(np.mean(cell["p_clean_plain"])),
-                         "p_clean_recovered": float(np.mean(cell[f"p_clean_recovered_by/{reading}"]))}
+                         "p_clean_recovered": float(np.mean(cell[f"p_clean_recovered_by/{reading}"])),
+                         "entropy_plain": float(np.mean(cell["entropy_plain"])),
+                         "entropy_recovered": float(np.mean(cell[f"entropy_recovered_by/{reading}"])),
+                         "entropy_uniform": uniform}
                 rows.append({**base, **rates(d, games), **probs, "status": "ours"})
     return pd.DataFrame(rows)
 

@@ -124,6 +124,7 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
     path = budget.results_dir / "cells" / "reward" / game / f"{regime}-{setting.slug}-{actions}.json"
 
     def compute() -> dict[str, Any]:
+        torch.manual_seed(EVAL_SEED)  # PGD's random starts: a recomputed cell is the same cell
         policy, _ = load_model(game, regime)
         games = Games(game, episodes, EVAL_SEED, n_envs=EVAL_ENVS, max_steps=max_steps)
         return evaluate(policy, games, setting, deterministic=actions == "argmax")
@@ -298,9 +299,14 @@ def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tupl
                 **{f"recovered_by/{r}": o.recovered_by[r].argmax(1).numpy() for r in readings}}
         clean_action = o.clean.argmax(1, keepdim=True)
         p_of_clean = lambda logits: logits.softmax(1).gather(1, clean_action)[:, 0].numpy()  # noqa: E731
-        part["p_clean_plain"] = p_of_clean(o.clean if o.attacked is None else o.attacked)
+        plain = o.clean if o.attacked is None else o.attacked
+        part["p_clean_plain"] = p_of_clean(plain)
         for r in readings:
             part[f"p_clean_recovered_by/{r}"] = p_of_clean(o.recovered_by[r])
+        if readings:  # how flat each distribution is (nats; uniform over n actions: log n)
+            part["entropy_plain"] = entropy(plain)
+            for r in readings:
+                part[f"entropy_recovered_by/{r}"] = entropy(o.recovered_by[r])
         if o.polarization is not None:
             part["polarization"] = o.polarization.numpy()
         if o.adversarial is not None:
@@ -309,6 +315,12 @@ def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tupl
         for k, v in part.items():
             out.setdefault(k, []).append(v)
     return {k: np.concatenate(v).tolist() for k, v in out.items()}
+
+
+def entropy(logits: torch.Tensor) -> np.ndarray:
+    """Entropy (nats) of the action distribution of each row of logits."""
+    logp = logits.log_softmax(1)
+    return (-(logp.exp() * logp).sum(1)).numpy()
 
 
 def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BATCH) -> Decisions:
@@ -330,12 +342,14 @@ def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget
     if readings:
         key["readings"] = list(readings)
         key["probabilities"] = True  # readings cells also hold the clean action's probabilities
+        key["entropy"] = True  # and each distribution's entropy
     path = budget.results_dir / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
     if max_states != 2000:  # Table 3's cells keep their names; other state counts live beside them
         path = path.with_name(f"{path.stem}-n{max_states}.json")
 
     def compute() -> dict[str, Any]:
         obs, games = states() if states is not None else defense_states(game, episodes, max_states, regime)
+        torch.manual_seed(EVAL_SEED)  # PGD's random starts: a recomputed cell is the same cell
         policy, _ = load_model(game, regime)
         return {**decide_states(policy, obs, setting, readings), "game": games.tolist()}
 

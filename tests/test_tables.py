@@ -123,3 +123,20 @@ def test_table2_names_the_cells_below_random_play_ours_and_the_papers():
     assert line.endswith("The paper's means below it: BAM-CNN-Adv. attacked 42.0.")
     assert "paper" not in random_floor_lines(df.assign(mean=125.0, ci_high=135.0), rand, paper=False)[0]
     assert "below it (sampled actions): none." in random_floor_lines(df.assign(ci_high=125.0), rand)[0]
+
+
+def test_a_state_cell_recomputed_is_the_same_cell_and_readings_cells_hold_entropies(tmp_path):
+    import numpy as np
+
+    from barrel_lib.tables import state_cell
+
+    b = Budget(episodes=1, max_states=8, pgd_steps=3, results_dir=tmp_path)
+    setting = Setting(0.05, "mask", 3)
+    first = state_cell("MsPacman", "bam_adv", setting, b, readings=("mask", "literal"))
+    for p in tmp_path.rglob("*.json"):
+        p.unlink()
+    torch_noise = __import__("torch").rand(5)  # the global generator moved on: the cell must not depend on it
+    again = state_cell("MsPacman", "bam_adv", setting, b, readings=("mask", "literal"))
+    assert again["attacked"] == first["attacked"] and again["linf"] == first["linf"] and len(torch_noise) == 5
+    h, u = np.asarray(first["entropy_recovered_by/literal"]), np.log(9)
+    assert len(h) == 8 and (h >= 0).all() and (h <= u + 1e-6).all() and (np.asarray(first["entropy_plain"]) <= u + 1e-6).all()
