@@ -458,7 +458,10 @@ def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
                 f"{r}: {h.loc[r, 'reversed_top1']:.1f}" for r in h.index) +
                 f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery."
                 + (f" Probability of the clean action: attacked {h.p_clean_plain.iloc[0]:.3f}, recovered ({best}) "
-                   f"{h.loc[best, 'p_clean_recovered']:.3f}." if "p_clean_plain" in h else ""))
+                   f"{h.loc[best, 'p_clean_recovered']:.3f}." if "p_clean_plain" in h else "")
+                + (f" Entropy (nats): attacked {h.entropy_plain.iloc[0]:.2f}, recovered " + ", ".join(
+                    f"{r} {h.loc[r, 'entropy_recovered']:.2f}" for r in h.index) + f" (uniform {h.entropy_uniform.iloc[0]:.2f})."
+                   if "entropy_plain" in h and not np.isnan(h.entropy_plain.iloc[0]) else ""))
     for (game, regime), g in _groups(scores, ["game", "regime"]):
         s = g.set_index("reading")
         out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +

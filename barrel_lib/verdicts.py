@@ -277,7 +277,8 @@ def recovers_at(g: pd.DataFrame) -> list[float]:
 def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[dict[str, str]]:
     """The Training paragraph: adversarial training "seems to be necessary to learn appropriate attention
     maps"; BAM-CNN's maps "were generally not suited to support the recovery". Per game with both BAM
-    agents in the ablation: BAM-CNN-Adv.'s recovery clearly beats no recovery at some epsilon, BAM-CNN's at none."""
+    agents in the ablation: BAM-CNN-Adv.'s recovery clearly beats no recovery at some epsilon, BAM-CNN's at none
+    (under ``reading``; partly if another reading recovers BAM-CNN's decisions)."""
     from barrel_lib.envs import GAMES
 
     out = []
@@ -289,10 +290,14 @@ def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[dict[str
             out.append({**claim, "status": "not yet trained", "evidence": "needs BAM-CNN and BAM-CNN-Adv. in the ablation"})
             continue
         adv, plain = recovers_at(g[g.regime == "bam_adv"]), recovers_at(g[g.regime == "bam"])
-        status = "reproduced" if adv and not plain else "not reproduced"
         fmt = lambda es: ", ".join(f"{e:g}" for e in es) or "none"  # noqa: E731
+        others = ab[(ab.game == game) & (ab.reading != reading) & (ab.status == "ours") & (ab.regime == "bam")]
+        also = [f"`{r}` at {fmt(recovers_at(x))}" for r, x in others.groupby("reading", sort=False) if recovers_at(x)]
+        # holds under the default reading; partly where another reading of Algorithm 1 recovers BAM-CNN too
+        status = ("partly" if also else "reproduced") if adv and not plain else "not reproduced"
         out.append({**claim, "status": status, "evidence": f"`{reading}` recovery clearly above no recovery at eps: "
-                    f"BAM-CNN-Adv. {fmt(adv)}; BAM-CNN {fmt(plain)} (of {g.eps.nunique()} epsilons)"})
+                    f"BAM-CNN-Adv. {fmt(adv)}; BAM-CNN {fmt(plain)} (of {g.eps.nunique()} epsilons)"
+                    + (f"; other readings recover BAM-CNN's decisions too: {', '.join(also)}" if also else "")})
     return out
 
 

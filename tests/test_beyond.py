@@ -185,6 +185,9 @@ def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_
     assert got["status"] == "reproduced" and "BAM-CNN-Adv. 0.01; BAM-CNN none (of 2 epsilons)" in got["evidence"]
     assert claim(rows("bam_adv", 15.0) + rows("bam", 12.0))["status"] == "not reproduced"
     assert claim(rows("bam_adv", 9.0) + rows("bam", 8.0))["status"] == "not reproduced"
+    literal = [{**r, "reading": "literal"} for r in rows("bam", 12.0)]
+    got = claim(rows("bam_adv", 15.0) + rows("bam", 8.0) + literal)
+    assert got["status"] == "partly" and "other readings recover BAM-CNN's decisions too: `literal` at 0.01" in got["evidence"]
 
 
 def test_the_figure2_claim_reads_the_median_share_of_perturbation_kept(tmp_path):
