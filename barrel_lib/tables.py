@@ -433,7 +433,7 @@ def shares_wide(df: pd.DataFrame) -> pd.DataFrame:
     clean = wide.xs("clean", level="decision").iloc[[0]].assign(decision="clean (every eps)")
     rest = wide.drop(index="clean", level="decision").reset_index(level="decision")
     out = pd.concat([clean.reset_index(drop=True), rest.reset_index()], ignore_index=True)
-    out["eps"] = [f"{e:g}" if e == e else "" for e in out["eps"]]
+    out["eps"] = [f"eps {e:g}" if e == e else "" for e in out["eps"]]  # text, so a table's float format leaves it
     return out[["eps", "decision", *wide.columns]]
 
 
