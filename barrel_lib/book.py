@@ -218,16 +218,27 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
     return failures
 
 
+def pages_for(game: str) -> list[str]:
+    """The pages that show ``game``: its per-game pages and every page whose notebook covers all games."""
+    return [name for name, (_, params) in PAGES.items() if params.get("game", game) == game]
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Execute the notebooks and build the report book.")
     parser.add_argument("--quick", action="store_true", help="tiny parameters (smoke test of the whole pipeline)")
     parser.add_argument("--results-dir", type=Path, default=None, help=f"where results go (default {RESULTS_DIR})")
     parser.add_argument("--book-dir", type=Path, default=BOOK_DIR)
     parser.add_argument("--only", nargs="*", choices=list(PAGES), help="execute only these pages")
+    parser.add_argument("--game", choices=list(GAMES), help="execute only the pages that show this game (its own "
+                        "pages and every page over all games): what a newly shipped agent of that game changes")
     parser.add_argument("--no-html", action="store_true", help="execute the pages but do not build the site")
     parser.add_argument("--cached-only", action="store_true",
                         help="render only the cells data/results holds (rows say which are missing); no PGD games")
     a = parser.parse_args(argv)
+    if a.game is not None:
+        if a.only:
+            raise SystemExit("book: give --only or --game, not both")
+        a.only = pages_for(a.game)
     if a.quick and a.results_dir is None:
         a.results_dir = Path(tempfile.mkdtemp(prefix="barrel-quick-"))  # data/results keeps the real ones
     failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only)

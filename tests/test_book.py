@@ -197,3 +197,11 @@ def test_a_page_keeps_what_its_cells_show_but_not_their_progress_bars(tmp_path):
     out = nbformat.read(path, as_version=4)
     assert [o.get("name", o["output_type"]) for o in out.cells[1].outputs] == ["stdout", "display_data"]
     assert out.cells[0].source.strip() == "# Sweep: Breakout" and "hide-input" in out.cells[1].metadata["tags"]
+
+
+def test_a_game_selects_its_own_pages_and_every_page_over_all_games():
+    pages = book.pages_for("Breakout")
+    assert {"defense_Breakout", "beyond_sweep_Breakout", "qualitative_Breakout", "attention_Breakout", "summary_table"} <= set(pages)
+    assert not any(g in p for p in pages for g in GAMES if g != "Breakout")
+    with pytest.raises(SystemExit, match="--only or --game"):
+        book.main(["--game", "Breakout", "--only", "reward_table", "--no-html"])
