@@ -249,14 +249,17 @@ def clean_action_shares(game: str, budget: Budget = Budget(max_states=1000), reg
 
 
 def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv", readings=VARIANTS,
-                    actions: str = "sampled") -> pd.DataFrame:
-    """Clean game scores with recovery applied at every step, per reading, beside the plain policy's."""
+                    actions: str = "sampled", eps: float | None = None) -> pd.DataFrame:
+    """Game scores with recovery applied at every step, per reading, beside the plain policy's: clean games,
+    or with every step attacked by PGD at ``eps`` (Table 1's setting at eps 0.05; the `mask` row is Table 1's
+    own cell)."""
     if not shipped(game, regime):
         return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
     rows = []
     for reading in (None, *readings):
-        cell = reward_cell(game, regime, Setting(recovery=reading), actions, budget)
-        base = {"game": game, "regime": regime, "reading": reading or "none (plain policy)", "actions": actions}
+        setting = Setting(eps, reading, budget.pgd_steps) if eps is not None else Setting(recovery=reading)
+        cell = reward_cell(game, regime, setting, actions, budget)
+        base = {"game": game, "regime": regime, "eps": eps, "reading": reading or "none (plain policy)", "actions": actions}
         rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
     return pd.DataFrame(rows)
 

@@ -540,7 +540,8 @@ QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes
     "attack_strength": {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]},
     "adaptive_attack": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100,
                         "attacked_max_steps": 30},
-    "recovery_ablation": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100},
+    "recovery_ablation": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100,
+                          "attacked_max_steps": 30},
     "inference_cost": {"repeats": 2},
     "bam_form": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]},
 }

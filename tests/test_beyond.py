@@ -200,3 +200,15 @@ def test_the_figure2_claim_reads_the_median_share_of_perturbation_kept(tmp_path)
 
     assert claim(1.26).status == "not reproduced" and "kept 1.260 at eps 0.1" in claim(1.26).evidence
     assert claim(0.5).status == "reproduced" and claim(0.5).page == "qualitative_MsPacman"
+
+
+def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_path):
+    from barrel_lib.decide import Setting
+
+    b = Budget(episodes=1, max_steps=50, attacked_max_steps=20, pgd_steps=2, results_dir=tmp_path)
+    df = beyond.ablation_scores("MsPacman", b, "bam_adv", ("mask",), "sampled", eps=0.1)
+    assert list(df.reading) == ["none (plain policy)", "mask"] and (df.status == "ours").all() and (df.eps == 0.1).all()
+    assert sorted(p.name for p in (tmp_path / "cells" / "reward" / "MsPacman").iterdir()) == [
+        f"bam_adv-{Setting(0.1, 'mask', 2).slug}-sampled.json", f"bam_adv-{Setting(0.1, None, 2).slug}-sampled.json"]  # Tables 1 and 2's cells
+    clean = beyond.ablation_scores("MsPacman", b, "bam_adv", ("mask",), "sampled")
+    assert clean.eps.isna().all() and len(list((tmp_path / "cells" / "reward" / "MsPacman").iterdir())) == 4
