@@ -93,18 +93,24 @@ def test_reward_verdicts_say_which_cell_is_missing_when_only_one_is_computed():
     assert lines and "attacked cell (argmax actions) is not computed yet" in lines[0]
 
 
-def test_the_clean_performance_claim_compares_each_agent_with_the_one_without_bam_or_attacks(tmp_path):
+def table2_row(regime, env, mean, lo, hi):
+    """One computed Table 2 cell of MsPacman (sampled actions), for the claims' tests."""
+    return {"game": "MsPacman", "regime": regime, "env": env, "actions": "sampled", "mean": mean, "ci_low": lo,
+            "ci_high": hi, "status": "ours"}
+
+
+def table2_claim(tmp_path, rows, claim):
+    """The claims page's row ``claim`` when Table 2 holds ``rows``."""
     from barrel_lib.verdicts import claims
 
-    def row(regime, env, mean, lo, hi):
-        return {"game": "MsPacman", "regime": regime, "env": env, "actions": "sampled", "mean": mean, "ci_low": lo,
-                "ci_high": hi, "status": "ours"}
+    pd.DataFrame(rows).to_csv(tmp_path / "table2_reward.csv", index=False)
+    return claims(tmp_path).set_index("claim").loc[claim]
 
-    def claim(rows):
-        pd.DataFrame(rows).to_csv(tmp_path / "table2_reward.csv", index=False)
-        df = claims(tmp_path).set_index("claim")
-        return df.loc["Table 2, MsPacman: neither the BAM layer nor adversarial training lowers clean performance"]
 
+def test_the_clean_performance_claim_compares_each_agent_with_the_one_without_bam_or_attacks(tmp_path):
+    row = table2_row
+    claim = lambda rows: table2_claim(  # noqa: E731
+        tmp_path, rows, "Table 2, MsPacman: neither the BAM layer nor adversarial training lowers clean performance")
     nature = [row("nature", "default", 700, 600, 800), row("nature", "attacked", 100, 50, 150)]
     assert claim(nature).status == "not yet trained"  # nothing to compare it with
     alike = nature + [row("bam", "default", 650, 560, 740), row("bam", "attacked", 90, 40, 140)]
@@ -130,16 +136,8 @@ def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
 
 
 def test_the_adversarial_improvement_claim_needs_an_adversarial_agent_clearly_better_clean(tmp_path):
-    from barrel_lib.verdicts import claims
-
-    def row(regime, env, mean, lo, hi):
-        return {"game": "MsPacman", "regime": regime, "env": env, "actions": "sampled", "mean": mean, "ci_low": lo,
-                "ci_high": hi, "status": "ours"}
-
-    def claim(rows):
-        pd.DataFrame(rows).to_csv(tmp_path / "table2_reward.csv", index=False)
-        return claims(tmp_path).set_index("claim").loc["Table 2, MsPacman: adversarial training can improve clean performance"]
-
+    row = table2_row
+    claim = lambda rows: table2_claim(tmp_path, rows, "Table 2, MsPacman: adversarial training can improve clean performance")  # noqa: E731
     nature = [row("nature", "default", 700, 600, 800), row("nature", "attacked", 100, 50, 150)]
     assert claim(nature).status == "not yet trained" and "the paper: nature_adv 1802.0 vs nature 1736.0" in claim(nature).evidence
     alike = nature + [row("nature_adv", "default", 780, 650, 900), row("nature_adv", "attacked", 90, 40, 140)]

@@ -62,12 +62,18 @@ def test_the_queue_trains_each_unfinished_cell_once_and_then_has_nothing_to_do(t
     assert table.count("done") == 2 and "steps/s" in table
 
 
-def test_the_queue_resumes_a_partial_cell_where_it_stopped(tmp_path, monkeypatch):
+def partial_cell(tmp_path, monkeypatch):
+    """A one-cell queue (MsPacman nature, budget 2048) whose run folder holds a run stopped at 1024 steps."""
     monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False)])
     kw = dict(timesteps=2048, **folders(tmp_path))
     cfg = q.cells(**kw)[0]
     train(cfg.replace(timesteps=1024, runs_dir=tmp_path / "early"))
     shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", cfg.run_dir)
+    return kw, cfg
+
+
+def test_the_queue_resumes_a_partial_cell_where_it_stopped(tmp_path, monkeypatch):
+    kw, cfg = partial_cell(tmp_path, monkeypatch)
     assert q.cell_state(cfg)["state"] == "partial" and q.cell_state(cfg)["steps"] == 1024
     q.run_queue(**kw)
     _, meta = load_checkpoint(cfg.checkpoint, "nature")
@@ -122,11 +128,7 @@ def test_the_models_readme_lists_every_cell_with_its_state_and_command(tmp_path,
 
 
 def test_the_models_readme_says_what_git_holds_of_a_partial_cell_and_a_park_rewrites_it(tmp_path, monkeypatch):
-    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False)])
-    kw = dict(timesteps=2048, **folders(tmp_path))
-    cfg = q.cells(**kw)[0]
-    train(cfg.replace(timesteps=1024, runs_dir=tmp_path / "early"))
-    shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", cfg.run_dir)
+    kw, cfg = partial_cell(tmp_path, monkeypatch)
     row = lambda: next(l for l in q.models_readme(**kw).splitlines() if l.startswith("| MsPacman"))  # noqa: E731
     assert "| partial, not parked (a runs folder outside git) | 1,024 |" in row()
     argv = ["--game", "MsPacman", "--arch", "nature", "--park", "--timesteps", "2048"]
