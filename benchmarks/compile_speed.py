@@ -9,10 +9,11 @@ eager; above 1 is faster) and the compile time.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import torch
+
+from benchmarks import timing_args
 
 from barrel_lib.attacks import frozen
 from barrel_lib.models import build_policy
@@ -46,11 +47,7 @@ def rate(fn, samples: int, repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--repeats", type=int, default=10)
-    parser.add_argument("--threads", type=int, default=2)
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    args = timing_args(__doc__, 10)
     print(f"machine: {cpu_name()}, {args.threads} threads, float32, torch {torch.__version__}")
     batch = PPO_HYPERPARAMS["batch_size"]
     for arch in ("nature", "bam"):

@@ -8,10 +8,11 @@ Pause the training queue first (README, "Sharing the two cores"). Checks that bo
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import torch
+
+from benchmarks import timing_args
 
 from barrel_lib.attacks import frozen, linf_pgd_examples, pgd_policy
 from barrel_lib.models import obs_logits
@@ -28,11 +29,7 @@ def floor(policy, obs: torch.Tensor, labels: torch.Tensor, steps: int) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--threads", type=int, default=2)
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    args = timing_args(__doc__, 20)
     print(f"machine: {cpu_name()}, {args.threads} threads, float32; batch {N_ENVS}, PGD-{ADV_STEPS}, eps {ADV_EPSILON}")
     for arch in ("nature", "bam"):
         policy = make_ppo(make_train_env("MsPacman", 0, False), arch, 0, device="cpu").policy
