@@ -160,21 +160,13 @@ def committed_state(cfg: TrainConfig, s: dict[str, Any]) -> tuple[str, int, dict
     """A cell's state as the committed tables give it (``cell_state`` is this machine's): a partial cell
     at its park, what a fresh clone resumes from, or marked as a runs folder outside git. Returns the
     state's text, its steps and ``s`` with the park's precision."""
-    parked = parked_point(cfg) if s["state"] != "done" else None
+    parked = cfg.resume_point(parked_only=True) if s["state"] != "done" else None
     if parked is not None:
         where = cfg.parked.relative_to(REPO_ROOT) if cfg.parked.is_relative_to(REPO_ROOT) else cfg.parked
         return f"partial, parked (`{where}`)", parked["num_timesteps"], {**s, "precision": parked.get("precision", "float32")}
     if s["state"] == "partial":
         return "partial, not parked (a runs folder outside git)", s["steps"], s
     return s["state"], s["steps"], s
-
-
-def parked_point(cfg: TrainConfig) -> dict[str, Any] | None:
-    """``latest.json`` of a cell's parked resume point (the one in git), or None."""
-    import json
-
-    marker, zip_ = cfg.parked / "latest.json", cfg.parked / "latest.zip"
-    return json.loads(marker.read_text()) if marker.exists() and zip_.exists() else None
 
 
 def agent_columns(meta: dict[str, Any], zoo: float, training: dict[str, Any]) -> list[str]:

@@ -467,9 +467,10 @@ class TrainConfig:
             return False
         return not sidecar_mismatches(self, read_sidecar(self.checkpoint))
 
-    def resume_point(self) -> dict[str, Any] | None:
-        """``latest.json`` of the run folder, else of the parked copy; None if the cell was never started."""
-        for folder in (self.run_dir, self.parked):
+    def resume_point(self, parked_only: bool = False) -> dict[str, Any] | None:
+        """``latest.json`` of the run folder, else of the parked copy (only the parked one, the one in git,
+        with ``parked_only``), with ``where`` it lies; None if there is none."""
+        for folder in (self.parked,) if parked_only else (self.run_dir, self.parked):
             if (folder / "latest.json").exists() and (folder / "latest.zip").exists():
                 return {**json.loads((folder / "latest.json").read_text()), "where": str(folder)}
         return None
