@@ -28,9 +28,9 @@ from barrel_lib.checkpoints import REGIMES, regime_arch
 from barrel_lib.decide import PGD_STEPS, Setting
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.recovery import VARIANTS
-from barrel_lib.tables import (NOT_COMPUTED, Budget, cell_decisions, missing_row, reward_cell, score_row, share_rows,
-                               shipped, shipped_regimes, state_cell, state_source)
-from barrel_lib.uncertainty import rate_ci
+from barrel_lib.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row, reward_cell,
+                               score_row, share_rows, shipped, shipped_regimes, state_cell, state_source)
+from barrel_lib.uncertainty import rate_ci, ratio_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 ROBUST_RL_EPS = (1 / 255, 3 / 255)  # the budgets robust-RL work on Atari uses (SA-DQN, RADIAL-RL)
@@ -255,12 +255,23 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
     own cell)."""
     if not shipped(game, regime):
         return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
+    best, attacked = best_attacked_baseline(game, budget, eps, actions) if eps is not None else (None, {})
     rows = []
     for reading in (None, *readings):
         setting = Setting(eps, reading, budget.pgd_steps) if eps is not None else Setting(recovery=reading)
         cell = reward_cell(game, regime, setting, actions, budget)
         base = {"game": game, "regime": regime, "eps": eps, "reading": reading or "none (plain policy)", "actions": actions}
-        rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
+        if cell is None:
+            rows.append({**base, **NOT_COMPUTED})
+            continue
+        row = {**base, **score_row(cell), "status": "ours"}
+        if best is not None and reading is not None:  # Table 1's ratio under this reading, games resampled
+            b = attacked[best]
+            lo, hi = ratio_ci(cell["scores"], b["scores"])
+            row.update({"best_baseline": best, "baseline_mean": b["mean"], "baseline_regimes": len(attacked),
+                        "over_baseline": cell["mean"] / b["mean"] if b["mean"] > 0 else np.nan,
+                        "over_baseline_low": lo, "over_baseline_high": hi})
+        rows.append(row)
     return pd.DataFrame(rows)
 
 

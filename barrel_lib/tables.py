@@ -449,15 +449,13 @@ def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pa
         if not shipped(game, "bam_adv"):
             rows.append({**base, "regimes_compared": 0, **missing_row(game, "bam_adv")})
             continue
-        attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
-                    for r in REGIMES if shipped(game, r)}
+        best, attacked = best_attacked_baseline(game, budget, eps, actions)
         rec = reward_cell(game, "bam_adv", Setting(eps, variant, budget.pgd_steps), actions, budget)
         rand = random_cell(game, budget)
-        if rec is None or rand is None or any(c is None for c in attacked.values()):
+        if rec is None or rand is None or best is None:
             rows.append({**base, "regimes_compared": len(attacked), **NOT_COMPUTED})
             continue
         base["regimes_compared"] = len(attacked)
-        best = max(attacked, key=lambda r: attacked[r]["mean"])
         b, r = attacked[best], rec
         lo, hi = ratio_ci(r["scores"], b["scores"])
         rows.append({**base, "best_baseline": best, "baseline_mean": b["mean"], "baseline_std": b["std"],
@@ -466,6 +464,16 @@ def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pa
                      **random_columns(r["scores"], b["scores"], rand),
                      "status": "ours" if len(attacked) == len(REGIMES) else f"ours ({len(attacked)} of 4 baselines shipped)"})
     return pd.DataFrame(rows)
+
+
+def best_attacked_baseline(game: str, budget: Budget, eps: float, actions: str) -> tuple[str | None, dict[str, Any]]:
+    """Table 1's "existing best": of the shipped regimes' attacked cells (no recovery), the one with the
+    highest mean; returns its regime (None while a cell is not computed) and every regime's cell."""
+    attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
+                for r in REGIMES if shipped(game, r)}
+    if not attacked or any(c is None for c in attacked.values()):
+        return None, attacked
+    return max(attacked, key=lambda r: attacked[r]["mean"]), attacked
 
 
 def random_columns(recovered, baseline, rand: dict[str, Any]) -> dict[str, Any]:

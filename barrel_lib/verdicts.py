@@ -253,6 +253,16 @@ def beyond_findings(results_dir) -> pd.DataFrame:
             rows.append({"question": f"Recovery on clean states, {game} {regime}: does it keep the agent's actions?",
                          "page": "beyond_ablation",
                          "finding": ", ".join(f"{x.reading}: {x.reversed_top1:.1f}% kept" for x in g.itertuples())})
+    sc = read("beyond_ablation_attacked_scores.csv")
+    if sc is not None and "over_baseline" in sc:
+        for (game, e), g in sc[(sc.status == "ours") & sc.over_baseline.notna()].groupby(["game", "eps"]):
+            b = g.iloc[0]
+            rows.append({"question": f"Table 1 under every reading, {game}, eps {e:g}: does recovered play beat the best "
+                                     f"attacked baseline ({b.best_baseline}, {b.baseline_mean:.1f}) under each reading?",
+                         "page": "beyond_ablation",
+                         "finding": ", ".join(f"{x.reading}: x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, "
+                                              f"{x.over_baseline_high:.2f}]" for x in g.itertuples())
+                                    + f" (clearly above 1 under {sum(g.over_baseline_low > 1)} of {len(g)} readings)"})
     for game in ("MsPacman", "Breakout", "SpaceInvaders"):
         sw = read(f"beyond_sweep_{game}.csv")
         if sw is None or "attack" not in sw:

@@ -1,11 +1,14 @@
 """The chapters beyond the paper: tables from the same cells as the replication pages, on the shipped agent."""
 
+import json
+
 import pandas as pd
 import pytest
 
 from dataclasses import replace
 
 from barrel_lib import beyond, tables
+from barrel_lib.checkpoints import REGIMES
 from barrel_lib.results import page_table
 from barrel_lib.tables import Budget, check_parameters
 
@@ -206,7 +209,30 @@ def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_pa
     b = Budget(episodes=1, max_steps=50, attacked_max_steps=20, pgd_steps=2, results_dir=tmp_path)
     df = beyond.ablation_scores("MsPacman", b, "bam_adv", ("mask",), "sampled", eps=0.1)
     assert list(df.reading) == ["none (plain policy)", "mask"] and (df.status == "ours").all() and (df.eps == 0.1).all()
-    assert sorted(p.name for p in (tmp_path / "cells" / "reward" / "MsPacman").iterdir()) == [
-        f"bam_adv-{Setting(0.1, 'mask', 2).slug}-sampled.json", f"bam_adv-{Setting(0.1, None, 2).slug}-sampled.json"]  # Tables 1 and 2's cells
+    folder = tmp_path / "cells" / "reward" / "MsPacman"
+    attacked = {r: json.loads((folder / f"{r}-{Setting(0.1, None, 2).slug}-sampled.json").read_text())["mean"]
+                for r in REGIMES if tables.shipped("MsPacman", r)}  # Table 2's attacked cells: the baselines
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        [f"bam_adv-{Setting(0.1, 'mask', 2).slug}-sampled.json"] + [f"{r}-{Setting(0.1, None, 2).slug}-sampled.json" for r in attacked])
+    rec, best = df.set_index("reading").loc["mask"], max(attacked, key=attacked.get)
+    assert rec.best_baseline == best and rec.baseline_regimes == len(attacked) == 4
+    if attacked[best] > 0:  # Table 1's ratio under this reading, inside its interval
+        assert rec.over_baseline == pytest.approx(rec["mean"] / attacked[best])
+        assert rec.over_baseline_low <= rec.over_baseline + 1e-9 and rec.over_baseline <= rec.over_baseline_high + 1e-9
+    else:
+        assert pd.isna(rec.over_baseline)
+    assert pd.isna(df.set_index("reading").loc["none (plain policy)"].get("over_baseline"))
     clean = beyond.ablation_scores("MsPacman", b, "bam_adv", ("mask",), "sampled")
-    assert clean.eps.isna().all() and len(list((tmp_path / "cells" / "reward" / "MsPacman").iterdir())) == 4
+    assert clean.eps.isna().all() and "over_baseline" not in clean and len(list(folder.iterdir())) == len(attacked) + 3
+
+
+def test_the_findings_give_table1s_ratio_under_every_reading(tmp_path):
+    from barrel_lib.verdicts import beyond_findings
+
+    row = lambda reading, r, lo, hi: {"game": "MsPacman", "eps": 0.05, "reading": reading, "status": "ours", "best_baseline": "bam_adv",
+                                      "baseline_mean": 456.0, "over_baseline": r, "over_baseline_low": lo, "over_baseline_high": hi}
+    pd.DataFrame([{"game": "MsPacman", "eps": 0.05, "reading": "none (plain policy)", "status": "ours"},
+                  row("mask", 1.48, 1.15, 1.87), row("literal", 0.9, 0.7, 1.1)]).to_csv(tmp_path / "beyond_ablation_attacked_scores.csv", index=False)
+    f = beyond_findings(tmp_path)
+    (finding,) = f[f.question.str.startswith("Table 1 under every reading, MsPacman, eps 0.05")].finding
+    assert finding == "mask: x1.48 [1.15, 1.87], literal: x0.90 [0.70, 1.10] (clearly above 1 under 1 of 2 readings)"
