@@ -56,11 +56,15 @@ def cell_state(cfg: TrainConfig) -> dict[str, Any]:
     point = cfg.resume_point()
     if point is None:
         return {"state": "not started", "steps": 0, "replaces": replaces}
+    return {"state": "partial", "steps": point["num_timesteps"], **last_run(point), "where": point["where"],
+            "replaces": replaces}
+
+
+def last_run(point: dict[str, Any]) -> dict[str, Any]:
+    """A resume point's precision, and the throughput and CPU of the last process that trained it."""
     last = (point.get("segments") or [None])[-1]
     rate = round((last["end_step"] - last["start_step"]) / last["seconds"], 1) if last and last["seconds"] else None
-    return {"state": "partial", "steps": point["num_timesteps"], "steps_per_s": rate,
-            "cpu": last["cpu"] if last else None, "precision": point.get("precision", "float32"),
-            "where": point["where"], "replaces": replaces}
+    return {"steps_per_s": rate, "cpu": last["cpu"] if last else None, "precision": point.get("precision", "float32")}
 
 
 def status(**overrides: Any) -> str:
@@ -159,11 +163,11 @@ def models_readme(**overrides: Any) -> str:
 def committed_state(cfg: TrainConfig, s: dict[str, Any]) -> tuple[str, int, dict[str, Any]]:
     """A cell's state as the committed tables give it (``cell_state`` is this machine's): a partial cell
     at its park, what a fresh clone resumes from, or marked as a runs folder outside git. Returns the
-    state's text, its steps and ``s`` with the park's precision."""
+    state's text, its steps and ``s`` with the park's precision and last throughput."""
     parked = cfg.resume_point(parked_only=True) if s["state"] != "done" else None
     if parked is not None:
         where = cfg.parked.relative_to(REPO_ROOT) if cfg.parked.is_relative_to(REPO_ROOT) else cfg.parked
-        return f"partial, parked (`{where}`)", parked["num_timesteps"], {**s, "precision": parked.get("precision", "float32")}
+        return f"partial, parked (`{where}`)", parked["num_timesteps"], {**s, **last_run(parked)}
     if s["state"] == "partial":
         return "partial, not parked (a runs folder outside git)", s["steps"], s
     return s["state"], s["steps"], s

@@ -139,6 +139,21 @@ def test_the_models_readme_says_what_git_holds_of_a_partial_cell_and_a_park_rewr
     assert f"partial, parked (`{cfg.parked}`)" in (tmp_path / "models" / "README.md").read_text()
 
 
+def test_a_parked_cell_is_shown_with_the_steps_and_throughput_of_its_park_not_of_this_machines_run(tmp_path):
+    import json
+
+    cfg = q.cells(**folders(tmp_path))[0]
+    for folder, end, seconds in ((cfg.run_dir, 3000, 10.0), (cfg.parked, 2000, 20.0)):
+        folder.mkdir(parents=True)
+        (folder / "latest.zip").write_bytes(b"")
+        seg = {"start_step": 1000, "end_step": end, "seconds": seconds, "precision": "float32", "cpu": f"CPU{end}"}
+        (folder / "latest.json").write_text(json.dumps({"num_timesteps": end, "precision": "float32", "segments": [seg]}))
+    here = q.cell_state(cfg)
+    assert (here["steps"], here["steps_per_s"], here["cpu"]) == (3000, 200.0, "CPU3000")  # this machine's runs folder
+    text, steps, s = q.committed_state(cfg, here)
+    assert text.startswith("partial, parked") and (steps, s["steps_per_s"], s["cpu"]) == (2000, 50.0, "CPU2000")  # git's
+
+
 def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
     import json
 
