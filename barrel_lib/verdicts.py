@@ -7,6 +7,8 @@ one training seed.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 
@@ -350,6 +352,23 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
     return {**claim, "status": status, "evidence": ev}
 
 
+def table1_readings(status: str, ev: str, scores: pd.DataFrame | None, game: str, reading: str) -> tuple[str, str]:
+    """Table 1's verdict (under ``reading``) against the other readings of Algorithm 1 in the ablation's
+    attacked games: a reproduced claim that another reading does not reproduce is partly."""
+    if scores is None or "over_baseline" not in scores:
+        return status, ev
+    g = scores[(scores.game == game) & (scores.status == "ours") & scores.over_baseline.notna() & (scores.reading != reading)]
+    if not len(g):
+        return status, ev
+    fails = g[g.over_baseline_low <= 1]
+    ev += "; other readings: " + ", ".join(f"`{x.reading}` x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, "
+                                           f"{x.over_baseline_high:.2f}]" for x in g.itertuples())
+    if status == "reproduced" and len(fails):
+        status = "partly"
+        ev += f" (not reproduced under {', '.join(f'`{x}`' for x in fails.reading)})"
+    return status, ev
+
+
 def claims(results_dir) -> pd.DataFrame:
     """The paper's claims, each marked reproduced / partly / not reproduced / not yet trained from the
     tables the pages wrote to ``results_dir`` (95% intervals over games, one training seed)."""
@@ -361,6 +380,9 @@ def claims(results_dir) -> pd.DataFrame:
     read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
     rows = []
     t1 = read("table1_summary.csv")
+    t1_json = r / "table1_summary.json"  # the reading Table 1 was computed under (its page's `variant`)
+    t1_reading = json.loads(t1_json.read_text()).get("parameters", {}).get("variant", "mask") if t1_json.exists() else "mask"
+    readings_scores = read("beyond_ablation_attacked_scores.csv")
     for game in GAMES:
         for actions in ("sampled", "argmax"):
             sel = t1[(t1.game == game) & (t1.actions == actions)] if t1 is not None and "actions" in t1 else None
@@ -381,6 +403,8 @@ def claims(results_dir) -> pd.DataFrame:
                 if "random_mean" in row and not pd.isna(row.random_mean):
                     ev += (f"; recovered play {against_random(row.recovery_over_random_low, row.recovery_over_random_high)}"
                            f" (x{row.recovery_over_random:.2f} of its {row.random_mean:.1f})")
+                if actions == "sampled":
+                    status, ev = table1_readings(status, ev, readings_scores, game, t1_reading)
             label = "" if actions == "sampled" else " (argmax actions: the control, does recovery change decisions?)"
             rows.append({"claim": f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack{label}",
                          "page": "summary_table", "status": status, "evidence": ev})

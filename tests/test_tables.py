@@ -140,3 +140,21 @@ def test_a_state_cell_recomputed_is_the_same_cell_and_readings_cells_hold_entrop
     assert again["attacked"] == first["attacked"] and again["linf"] == first["linf"] and len(torch_noise) == 5
     h, u = np.asarray(first["entropy_recovered_by/literal"]), np.log(9)
     assert len(h) == 8 and (h >= 0).all() and (h <= u + 1e-6).all() and (np.asarray(first["entropy_plain"]) <= u + 1e-6).all()
+
+
+def test_table1s_verdict_is_partly_where_another_reading_of_algorithm1_does_not_reproduce_it():
+    import pandas as pd
+
+    from barrel_lib.verdicts import table1_readings
+
+    row = lambda reading, r, lo, hi: {"game": "MsPacman", "reading": reading, "status": "ours", "over_baseline": r,  # noqa: E731
+                                      "over_baseline_low": lo, "over_baseline_high": hi}
+    scores = pd.DataFrame([{"game": "MsPacman", "reading": "none (plain policy)", "status": "ours", "over_baseline": float("nan")},
+                           row("mask", 1.48, 1.15, 1.87), row("mask-skip", 1.87, 1.38, 2.47), row("literal", 1.09, 0.78, 1.52)])
+    status, ev = table1_readings("reproduced", "ratio 1.48", scores, "MsPacman", "mask")
+    assert status == "partly" and ev == ("ratio 1.48; other readings: `mask-skip` x1.87 [1.38, 2.47], `literal` x1.09 "
+                                         "[0.78, 1.52] (not reproduced under `literal`)")
+    assert table1_readings("reproduced", "r", scores[scores.reading != "literal"], "MsPacman", "mask")[0] == "reproduced"
+    assert table1_readings("not reproduced", "r", scores, "MsPacman", "mask")[0] == "not reproduced"
+    assert table1_readings("reproduced", "r", scores, "Breakout", "mask") == ("reproduced", "r")  # no readings computed there
+    assert table1_readings("reproduced", "r", None, "MsPacman", "mask") == ("reproduced", "r")
