@@ -257,10 +257,12 @@ def beyond_findings(results_dir) -> pd.DataFrame:
                          "finding": ", ".join(f"{x.reading}: {x.reversed_top1:.1f}% kept" for x in g.itertuples())})
     sc = read("beyond_ablation_attacked_scores.csv")
     if sc is not None and "over_baseline" in sc:
-        for (game, e), g in sc[(sc.status == "ours") & sc.over_baseline.notna()].groupby(["game", "eps"]):
+        if "actions" not in sc:
+            sc = sc.assign(actions="sampled")
+        for (game, e, acts), g in sc[(sc.status == "ours") & sc.over_baseline.notna()].groupby(["game", "eps", "actions"], sort=False):
             b = g.iloc[0]
-            rows.append({"question": f"Table 1 under every reading, {game}, eps {e:g}: does recovered play beat the best "
-                                     f"attacked baseline ({b.best_baseline}, {b.baseline_mean:.1f}) under each reading?",
+            rows.append({"question": f"Table 1 under every reading, {game}, eps {e:g}, {acts} actions: does recovered play beat "
+                                     f"the best attacked baseline ({b.best_baseline}, {b.baseline_mean:.1f}) under each reading?",
                          "page": "beyond_ablation",
                          "finding": ", ".join(f"{x.reading}: x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, "
                                               f"{x.over_baseline_high:.2f}]" for x in g.itertuples())
@@ -357,7 +359,8 @@ def table1_readings(status: str, ev: str, scores: pd.DataFrame | None, game: str
     attacked games: a reproduced claim that another reading does not reproduce is partly."""
     if scores is None or "over_baseline" not in scores:
         return status, ev
-    g = scores[(scores.game == game) & (scores.status == "ours") & scores.over_baseline.notna() & (scores.reading != reading)]
+    g = scores[(scores.game == game) & (scores.status == "ours") & scores.over_baseline.notna() & (scores.reading != reading)
+               & ((scores.actions == "sampled") if "actions" in scores else True)]  # sampled actions carry Table 1's verdict
     if not len(g):
         return status, ev
     fails = g[g.over_baseline_low <= 1]

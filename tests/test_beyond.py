@@ -234,5 +234,5 @@ def test_the_findings_give_table1s_ratio_under_every_reading(tmp_path):
     pd.DataFrame([{"game": "MsPacman", "eps": 0.05, "reading": "none (plain policy)", "status": "ours"},
                   row("mask", 1.48, 1.15, 1.87), row("literal", 0.9, 0.7, 1.1)]).to_csv(tmp_path / "beyond_ablation_attacked_scores.csv", index=False)
     f = beyond_findings(tmp_path)
-    (finding,) = f[f.question.str.startswith("Table 1 under every reading, MsPacman, eps 0.05")].finding
+    (finding,) = f[f.question.str.startswith("Table 1 under every reading, MsPacman, eps 0.05, sampled actions")].finding
     assert finding == "mask: x1.48 [1.15, 1.87], literal: x0.90 [0.70, 1.10] (clearly above 1 under 1 of 2 readings)"

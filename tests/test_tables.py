@@ -158,3 +158,6 @@ def test_table1s_verdict_is_partly_where_another_reading_of_algorithm1_does_not_
     assert table1_readings("not reproduced", "r", scores, "MsPacman", "mask")[0] == "not reproduced"
     assert table1_readings("reproduced", "r", scores, "Breakout", "mask") == ("reproduced", "r")  # no readings computed there
     assert table1_readings("reproduced", "r", None, "MsPacman", "mask") == ("reproduced", "r")
+    argmax = scores.assign(actions="argmax")  # argmax rows are the control, not the verdict
+    both = pd.concat([scores[scores.reading != "literal"].assign(actions="sampled"), argmax])
+    assert table1_readings("reproduced", "r", both, "MsPacman", "mask")[0] == "reproduced"
