@@ -99,15 +99,35 @@ def weights(policy: ActorCriticPolicy) -> dict[str, torch.Tensor]:
     return {k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items() if not k.startswith(ALIASES)}
 
 
-def save_checkpoint(policy: ActorCriticPolicy, path: Path, meta: dict[str, Any]) -> Path:
-    """Write the policy's weights as safetensors and a JSON sidecar with provenance and checksum."""
+SHIP_WEIGHTS = torch.float16  # how an exported checkpoint stores its weights (see ``round_weights``)
+
+
+def round_weights(policy: ActorCriticPolicy, dtype: torch.dtype = SHIP_WEIGHTS) -> ActorCriticPolicy:
+    """Round a float32 policy's floating-point weights to ``dtype`` and back, in place: the policy that a
+    checkpoint stored in ``dtype`` loads as (``load_state_dict`` copies into float32 parameters), so an
+    export evaluates exactly the weights it ships. float16 moves a trained policy by a KL of ~6e-9 and
+    changes no argmax action on 512 probe states (``benchmarks.park_precision``), and halves the file."""
+    with torch.no_grad():
+        for t in policy.state_dict().values():
+            if t.is_floating_point():
+                t.copy_(t.to(dtype))
+    return policy
+
+
+def save_checkpoint(policy: ActorCriticPolicy, path: Path, meta: dict[str, Any], dtype: torch.dtype | None = None) -> Path:
+    """Write the policy's weights as safetensors (in ``dtype`` if given, else as they are) and a JSON sidecar
+    with provenance and checksum."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    save_file(weights(policy), str(tmp))
+    tensors = weights(policy)
+    if dtype is not None:
+        tensors = {k: v.to(dtype) if v.is_floating_point() else v for k, v in tensors.items()}
+    save_file(tensors, str(tmp))
     tmp.replace(path)
     sidecar = {
         **meta,
+        "weights_dtype": str(next(v.dtype for v in tensors.values() if v.is_floating_point())).removeprefix("torch."),
         "n_actions": int(policy.action_space.n),
         "package_versions": package_versions(),
         "git_commit": git_commit(),

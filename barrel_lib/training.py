@@ -24,7 +24,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from tqdm.auto import tqdm
 
 from barrel_lib.attacks import check_epsilon, pgd_policy
-from barrel_lib.checkpoints import MODELS_DIR, REPO_ROOT, read_sidecar, regime_name, save_checkpoint, weights
+from barrel_lib.checkpoints import (MODELS_DIR, REPO_ROOT, SHIP_WEIGHTS, read_sidecar, regime_name, round_weights,
+                                   save_checkpoint, weights)
 from barrel_lib.envs import Backend, check_game, fire_after_life_loss, gym_env_id, make_vec_env
 from barrel_lib.evaluation import Games, evaluate
 from barrel_lib.models import BAM_FORMS, build_policy, check_arch, policy_kwargs
@@ -588,8 +589,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
 
 
 def export(cfg: TrainConfig, model: PPO) -> Path:
-    """Evaluate a trained model in float32 (sampled and argmax actions) and write checkpoint, sidecar, curve."""
-    policy = float32_policy(model, cfg.arch, cfg.bam_form)
+    """Evaluate a trained model in float32 (sampled and argmax actions) and write checkpoint, sidecar, curve.
+    The checkpoint stores the weights in float16 (``checkpoints.SHIP_WEIGHTS``: half the bytes in git); the
+    evaluation runs on those rounded weights, the policy the checkpoint loads as."""
+    policy = round_weights(float32_policy(model, cfg.arch, cfg.bam_form))
     games = Games(cfg.game, cfg.eval_episodes, seed=cfg.seed + 1000, fire=cfg.fire)
     history = RunHistory(cfg.run_dir)
     meta = {
@@ -606,7 +609,7 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
         "evaluation": evaluate(policy, games),
         "evaluation_argmax": evaluate(policy, games, deterministic=True),
     }
-    save_checkpoint(policy, cfg.checkpoint, meta)
+    save_checkpoint(policy, cfg.checkpoint, meta, SHIP_WEIGHTS)
     learning_curve(cfg.run_dir / "episodes.csv", cfg.curve)
     discard_parked(cfg.parked, model.num_timesteps)
     return cfg.checkpoint

@@ -5,7 +5,7 @@ import torch
 from safetensors.torch import load_file
 
 from barrel_lib.models import build_policy
-from barrel_lib.checkpoints import CheckpointError, checkpoint_path, load_checkpoint, load_model, save_checkpoint
+from barrel_lib.checkpoints import CheckpointError, checkpoint_path, load_checkpoint, load_model, read_sidecar, save_checkpoint
 
 META = {"game": "Breakout", "architecture": "bam", "regime": "bam", "env_id": "BreakoutNoFrameskip-v4",
         "timesteps": 0, "seed": 0, "hyperparameters": {}}
@@ -23,6 +23,26 @@ def test_round_trip_is_bit_for_bit(tmp_path, bam_policy):
         torch.testing.assert_close(loaded.get_distribution(x).distribution.logits,
                                    bam_policy.get_distribution(x).distribution.logits)
     assert set(load_file(str(path))) == {k for k in bam_policy.state_dict() if k.startswith(("features_extractor", "action_net", "value_net"))}
+
+
+def test_a_float16_checkpoint_loads_as_exactly_the_rounded_policy_an_export_evaluates(tmp_path):
+    import copy
+
+    from barrel_lib.checkpoints import SHIP_WEIGHTS, round_weights
+
+    policy = build_policy("bam", 9)
+    rounded = round_weights(copy.deepcopy(policy))
+    moved = [not torch.equal(a, b) for a, b in zip(policy.state_dict().values(), rounded.state_dict().values())]
+    assert any(moved)  # float32 weights that float16 cannot hold were rounded
+    for a, b in zip(policy.state_dict().values(), rounded.state_dict().values()):
+        assert b.dtype == torch.float32 and torch.allclose(a, b, rtol=1e-3, atol=1e-7)
+    path = save_checkpoint(rounded, tmp_path / "m.safetensors", META | {"architecture": "bam"}, SHIP_WEIGHTS)
+    assert {v.dtype for v in load_file(str(path)).values()} == {torch.float16}
+    assert path.stat().st_size < 0.55 * save_checkpoint(policy, tmp_path / "f.safetensors", META).stat().st_size
+    loaded, meta = load_checkpoint(path, "bam")
+    assert meta["weights_dtype"] == "float16" and read_sidecar(tmp_path / "f.safetensors")["weights_dtype"] == "float32"
+    for a, b in zip(rounded.state_dict().values(), loaded.state_dict().values()):
+        assert b.dtype == torch.float32 and torch.equal(a, b)  # bit for bit what the export evaluated
 
 
 def test_corrupted_checkpoint_is_refused(tmp_path, bam_policy):

@@ -87,6 +87,7 @@ def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
     assert meta["precision"] == "float32" and meta["training"]["segments"][0]["end_step"] == 1024
     assert meta["command"] == cfg.command() and sidecar_mismatches(cfg, meta) == []
     assert (cfg.run_dir / "latest.zip").exists() and cfg.curve.exists()
+    assert meta["weights_dtype"] == "float16" and {v.dtype for v in policy.parameters()} == {torch.float32}
 
 
 def test_the_bam_form_is_a_cell_of_its_own_and_recorded_in_the_sidecar(tmp_path):
