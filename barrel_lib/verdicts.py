@@ -255,18 +255,7 @@ def beyond_findings(results_dir) -> pd.DataFrame:
             rows.append({"question": f"Recovery on clean states, {game} {regime}: does it keep the agent's actions?",
                          "page": "beyond_ablation",
                          "finding": ", ".join(f"{x.reading}: {x.reversed_top1:.1f}% kept" for x in g.itertuples())})
-    sc = read("beyond_ablation_attacked_scores.csv")
-    if sc is not None and "over_baseline" in sc:
-        if "actions" not in sc:
-            sc = sc.assign(actions="sampled")
-        for (game, e, acts), g in sc[(sc.status == "ours") & sc.over_baseline.notna()].groupby(["game", "eps", "actions"], sort=False):
-            b = g.iloc[0]
-            rows.append({"question": f"Table 1 under every reading, {game}, eps {e:g}, {acts} actions: does recovered play beat "
-                                     f"the best attacked baseline ({b.best_baseline}, {b.baseline_mean:.1f}) under each reading?",
-                         "page": "beyond_ablation",
-                         "finding": ", ".join(f"{x.reading}: x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, "
-                                              f"{x.over_baseline_high:.2f}]" for x in g.itertuples())
-                                    + f" (clearly above 1 under {sum(g.over_baseline_low > 1)} of {len(g)} readings)"})
+    rows += readings_table1_findings(read("beyond_ablation_attacked_scores.csv"))
     for game in ("MsPacman", "Breakout", "SpaceInvaders"):
         sw = read(f"beyond_sweep_{game}.csv")
         if sw is None or "attack" not in sw:
@@ -279,6 +268,25 @@ def beyond_findings(results_dir) -> pd.DataFrame:
                          "page": f"beyond_sweep_{game}",
                          "finding": f"{x.successful_attacks:.1f}% [{x.success_low:.1f}, {x.success_high:.1f}] of actions switched"})
     return pd.DataFrame(rows)
+
+
+def readings_table1_findings(sc: pd.DataFrame | None) -> list[dict[str, str]]:
+    """The ablation's "Table 1 under every reading", one finding per game, epsilon and way of acting: Table 1's
+    ratio over the best attacked baseline under each reading, and under how many it is clearly above 1."""
+    if sc is None or "over_baseline" not in sc:
+        return []
+    if "actions" not in sc:
+        sc = sc.assign(actions="sampled")
+    rows = []
+    for (game, e, acts), g in sc[(sc.status == "ours") & sc.over_baseline.notna()].groupby(["game", "eps", "actions"], sort=False):
+        b = g.iloc[0]
+        rows.append({"question": f"Table 1 under every reading, {game}, eps {e:g}, {acts} actions: does recovered play beat "
+                                 f"the best attacked baseline ({b.best_baseline}, {b.baseline_mean:.1f}) under each reading?",
+                     "page": "beyond_ablation",
+                     "finding": ", ".join(f"{x.reading}: x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, "
+                                          f"{x.over_baseline_high:.2f}]" for x in g.itertuples())
+                                + f" (clearly above 1 under {sum(g.over_baseline_low > 1)} of {len(g)} readings)"})
+    return rows
 
 
 def recovers_at(g: pd.DataFrame) -> list[float]:
