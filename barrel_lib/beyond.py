@@ -256,7 +256,7 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
     if not shipped(game, regime):
         return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
     best, attacked = best_attacked_baseline(game, budget, eps, actions) if eps is not None else (None, {})
-    rows = []
+    rows, plain = [], None
     for reading in (None, *readings):
         setting = Setting(eps, reading, budget.pgd_steps) if eps is not None else Setting(recovery=reading)
         cell = reward_cell(game, regime, setting, actions, budget)
@@ -264,7 +264,10 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
         if cell is None:
             rows.append({**base, **NOT_COMPUTED})
             continue
+        plain = cell if reading is None else plain
         row = {**base, **score_row(cell), "status": "ours"}
+        if reading is not None and plain is not None:  # the same games to the step: recovery changed no action that mattered
+            row["same_games_as_plain"] = (cell["scores"], cell["lengths"]) == (plain["scores"], plain["lengths"])
         if best is not None and reading is not None:  # Table 1's ratio under this reading, games resampled
             b = attacked[best]
             lo, hi = ratio_ci(cell["scores"], b["scores"])
