@@ -266,7 +266,8 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
             continue
         plain = cell if reading is None else plain
         row = {**base, **score_row(cell), "status": "ours"}
-        if reading is not None and plain is not None:  # the same games to the step: recovery changed no action that mattered
+        if reading is not None and plain is not None and "lengths" in cell and "lengths" in plain:
+            # the same games to the step: recovery changed no action that mattered (cells before lengths were kept: n/a)
             row["same_games_as_plain"] = (cell["scores"], cell["lengths"]) == (plain["scores"], plain["lengths"])
         if best is not None and reading is not None:  # Table 1's ratio under this reading, games resampled
             b = attacked[best]
