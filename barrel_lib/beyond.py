@@ -268,7 +268,7 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
         row = {**base, **score_row(cell), "status": "ours"}
         if reading is not None and plain is not None and "lengths" in cell and "lengths" in plain:
             # the same games to the step: recovery changed no action that mattered (cells before lengths were kept: n/a)
-            row["same_games_as_plain"] = (cell["scores"], cell["lengths"]) == (plain["scores"], plain["lengths"])
+            row["same_games_as_plain"] = "yes" if (cell["scores"], cell["lengths"]) == (plain["scores"], plain["lengths"]) else "no"
         if best is not None and reading is not None:  # Table 1's ratio under this reading, games resampled
             b = attacked[best]
             lo, hi = ratio_ci(cell["scores"], b["scores"])

@@ -224,7 +224,7 @@ def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_pa
     assert pd.isna(df.set_index("reading").loc["none (plain policy)"].get("over_baseline"))
     cell = lambda reading: json.loads((folder / f"bam_adv-{Setting(0.1, reading, 2).slug}-sampled.json").read_text())  # noqa: E731
     same = (cell("mask")["scores"], cell("mask")["lengths"]) == (cell(None)["scores"], cell(None)["lengths"])
-    assert bool(rec.same_games_as_plain) is same
+    assert rec.same_games_as_plain == ("yes" if same else "no")
     clean = beyond.ablation_scores("MsPacman", b, "bam_adv", ("mask",), "sampled")
     assert clean.eps.isna().all() and "over_baseline" not in clean and len(list(folder.iterdir())) == len(attacked) + 3
 
