@@ -525,16 +525,23 @@ def set_precision(model: PPO, precision: str) -> None:
 
 
 def resume_precision(model: PPO, requested: str) -> str:
-    """The precision a resumed run goes on in: its own, unless another is asked for explicitly."""
+    """The precision a resumed run goes on in: its own, unless another is asked for explicitly, or unless it is
+    bfloat16, ``requested`` is ``auto`` and this CPU has no bf16 instructions: then float32, as ``auto`` would
+    choose here (bf16 and float32 learn alike, ``benchmarks.precision_parity``); the switch is recorded in the
+    run's segments. An explicit ``bfloat16`` on such a CPU raises ``PrecisionUnavailable``."""
     stored = model.policy.features_extractor.precision
+    emulated = stored == "bfloat16" and model.device.type == "cpu" and not cpu_has_bf16()
+    if requested == "auto" and emulated:
+        requested = "float32"
+        print(f"{cpu_name()} has no bf16 instructions (bfloat16 emulated about 10x slower): going on in float32", flush=True)
     if requested != "auto" and requested != stored:
         print(f"switching precision {stored} -> {requested} at step {model.num_timesteps} (recorded)", flush=True)
         set_precision(model, requested)
         return requested
-    if stored == "bfloat16" and model.device.type == "cpu" and not cpu_has_bf16():
+    if emulated:
         raise PrecisionUnavailable(
             f"this run computes in bfloat16, which {cpu_name()} emulates about 10x slower: resume it on a CPU "
-            "with avx512_bf16 or AMX, or pass --precision float32 to go on in float32 (the switch is recorded)")
+            "with avx512_bf16 or AMX, or pass --precision float32 (or auto) to go on in float32 (the switch is recorded)")
     return stored
 
 

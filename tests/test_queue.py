@@ -87,19 +87,17 @@ def test_a_second_queue_refuses_to_start(tmp_path):
             q.run_queue(**kw)
 
 
-def test_a_bf16_run_is_deferred_on_a_cpu_without_bf16_and_the_next_cell_trains(tmp_path, monkeypatch):
-    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False),
-                                     dict(game="SpaceInvaders", arch="nature", adversarial=False)])
+def test_a_bf16_run_goes_on_in_float32_on_a_cpu_without_bf16_and_the_switch_is_recorded(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False)])
     kw = dict(timesteps=2048, **folders(tmp_path))
     first = q.cells(**kw)[0]
     train(first.replace(timesteps=1024, precision="bfloat16", runs_dir=tmp_path / "early"))
     shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", first.run_dir)
     assert q.cell_state(first)["precision"] == "bfloat16"
     monkeypatch.setattr(training, "cpu_has_bf16", lambda flags=None: False)
-    assert q.run_queue(**kw) == ["skipped MsPacman nature-t2048", "exported SpaceInvaders nature-t2048"]
-    with pytest.raises(PrecisionUnavailable, match="--precision float32"):
-        train(first, resume=True)
-    train(first.replace(precision="float32"), resume=True)  # the explicit switch goes on and is recorded
+    with pytest.raises(PrecisionUnavailable, match="--precision float32"):  # asked for bf16 explicitly: refused
+        train(first.replace(precision="bfloat16"), resume=True)
+    assert q.run_queue(**kw) == ["exported MsPacman nature-t2048"]  # auto: goes on in float32
     _, meta = load_checkpoint(first.checkpoint, "nature")
     assert [s["precision"] for s in meta["training"]["segments"]] == ["bfloat16", "float32"]
     assert meta["precision"] == "float32"

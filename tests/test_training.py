@@ -25,8 +25,9 @@ from barrel_lib.training import (
 
 
 def tiny(tmp_path, game="MsPacman", arch="nature", adversarial=False, **kw):
-    """A config that trains in seconds, with every folder under tmp_path."""
-    base = dict(timesteps=1024, eval_episodes=1, save_every=512, adv_steps=2, runs_dir=tmp_path / "runs",
+    """A config that trains in seconds, with every folder under tmp_path; float32, so that a test does not
+    depend on which precision ``auto`` picks on this machine (``tests/test_precision.py`` tests that)."""
+    base = dict(precision="float32", timesteps=1024, eval_episodes=1, save_every=512, adv_steps=2, runs_dir=tmp_path / "runs",
                 models_dir=tmp_path / "models", training_dir=tmp_path / "training", parked_dir=tmp_path / "partial")
     return TrainConfig(game, arch, adversarial, **{**base, **kw})
 
