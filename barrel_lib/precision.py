@@ -77,15 +77,16 @@ def _samples_per_second(precision: str, seconds: float = 1.0) -> float:
         torch.nn.Conv2d(64, 64, 3, 1), torch.nn.ReLU(), torch.nn.Flatten(), torch.nn.Linear(3136, 512),
     )
     x = torch.rand(256, 4, 84, 84).contiguous(memory_format=torch.channels_last)
-    n, start = 0, None
-    while start is None or time.perf_counter() - start < seconds:
+    def step() -> None:
         with autocast(precision):
             loss = net(x).float().sum()
         loss.backward()
+
+    step()  # warm-up, not timed
+    n, start = 0, time.perf_counter()
+    while n == 0 or time.perf_counter() - start < seconds:
+        step()
         n += 1
-        if n == 1:
-            start = time.perf_counter()  # the first pass is warm-up
-            n = 0
     return n * len(x) / (time.perf_counter() - start)
 
 

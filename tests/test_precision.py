@@ -26,6 +26,17 @@ def test_on_a_bf16_cpu_the_faster_precision_wins_by_a_margin(monkeypatch, fp32, 
     assert choice == want and f"{fp32}" in why
 
 
+def test_the_timing_ends_after_its_seconds_and_counts_the_passes_after_the_warm_up(monkeypatch):
+    # a clock that moves 0.25 s per reading: the warm-up is not timed, then passes until a second has gone by
+    # (a loop that restarts its clock would read it forever: the fake clock stops it after 50 readings)
+    readings = iter([0.25 * i for i in range(50)])
+    monkeypatch.setattr(precision.time, "perf_counter", lambda: next(readings))
+    monkeypatch.setattr(torch, "rand", lambda *shape: torch.zeros(2, *shape[1:]))  # a small batch: fast
+    rate = precision._samples_per_second("float32", seconds=1.0)
+    # clock 0 at the start; passes end at readings 0.25, 0.5, 0.75, 1.0 (then 1.0 >= 1 s: stop); last read 1.25
+    assert rate == pytest.approx(4 * 2 / 1.25)
+
+
 def test_bf16_is_not_chosen_for_training_until_it_is_shown_to_learn_like_float32(monkeypatch, tmp_path):
     monkeypatch.setattr(precision, "_samples_per_second", lambda p, seconds=1.0: {"float32": 1000, "bfloat16": 1500}[p])
     monkeypatch.setattr(precision, "bf16_shown_to_learn", lambda results_dir=None: (False, "no result yet"))
