@@ -82,6 +82,8 @@ def main() -> None:
     stock = stock_model(args.game, 0)
     ours = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu", precision=precision)
     models = {"stock": stock, "ours": ours}
+    if precision != "float32":  # the same loop in float32, for the precision's own ratio in this run
+        models["ours_float32"] = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu", precision="float32")
     if args.adv:
         models["ours_adv"] = make_ppo(make_train_env(args.game, 0, True), args.arch, 0, device="cpu", precision=precision)
     for model in models.values():
@@ -98,6 +100,8 @@ def main() -> None:
     print(f"limit (network alone, {args.arch}, {precision} channels-last): {limit:.0f} steps/s")
     print(f"ratio vs stock: {best['ours'] / best['stock']:.2f}")
     print(f"fraction of limit: {best['ours'] / limit:.2f}")
+    if "ours_float32" in best:
+        print(f"{precision} vs float32 (ours): {best['ours'] / best['ours_float32']:.2f}")
     if args.adv:
         print(f"adversarial cost: {best['ours'] / best['ours_adv']:.2f}x slower than plain")
 
