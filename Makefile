@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test book lock benchmark clean-book train status
+.PHONY: test book lock benchmark clean-book train train-beside status
 
 # Two torch processes on two cores: OpenMP threads that spin while waiting starve the other process.
 # Every job started from here waits passively (see README, "Sharing the two cores").
@@ -32,6 +32,11 @@ book: $(STAMP)
 # The training queue: every unfinished cell in priority order, resumable; a second start refuses.
 train: $(STAMP)
 	$(PY) -m barrel_lib.train --all --save-every 20000
+
+# The queue while one job runs beside it on a bf16 run (README, "Sharing the two cores", rule 5): one thread
+# pinned to core 0; start the job under `taskset -c 1`, and `make train` again (after a save) when it ends.
+train-beside: $(STAMP)
+	OMP_NUM_THREADS=1 taskset -c 0 $(PY) -m barrel_lib.train --all --save-every 20000
 
 status: $(STAMP)
 	$(PY) -m barrel_lib.train --status
