@@ -93,7 +93,11 @@ def test_the_claims_page_marks_every_claim_from_the_numbers(built):
     status = [[c.strip() for c in r.split("|")][3] for r in rows]
     assert all(s in marks or s.startswith("undetermined") for s in status), status
     assert all(f"Table 3, {g}" in claims for g in GAMES)
-    assert ("not yet trained" in claims) == any(not shipped(g, "bam_adv") for g in GAMES)
+    for g in GAMES:  # Table 3 needs only the game's BAM-CNN-Adv.
+        table3 = [st for r, st in zip(rows, status) if r.startswith(f"| Table 3, {g}")]
+        assert len(table3) == 2 and ("not yet trained" in table3) == (not shipped(g, "bam_adv")), (g, table3)
+    if all(shipped(g, r) for g in GAMES for r in REGIMES):
+        assert "not yet trained" not in status
 
 
 def test_pages_name_the_checkpoints_they_were_computed_from(built):
