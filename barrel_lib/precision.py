@@ -77,6 +77,7 @@ def _samples_per_second(precision: str, seconds: float = 1.0) -> float:
         torch.nn.Conv2d(64, 64, 3, 1), torch.nn.ReLU(), torch.nn.Flatten(), torch.nn.Linear(3136, 512),
     )
     x = torch.rand(256, 4, 84, 84).contiguous(memory_format=torch.channels_last)
+
     def step() -> None:
         with autocast(precision):
             loss = net(x).float().sum()
