@@ -4,7 +4,10 @@
 optimizer stay float32) where the CPU has bf16 instructions (AVX512-BF16 or AMX) and a timing of both
 says it is faster, once bf16 training has been shown to learn like float32 (``bf16_shown_to_learn``: a
 passing result of ``benchmarks.precision_parity`` in ``data/results/``; until then ``auto`` stays float32,
-so no bf16 agent is trained, let alone shipped, on speed alone). On a CPU without bf16 instructions it is
+so no bf16 agent is trained, let alone shipped, on speed alone). The adversarial regimes' PGD runs through
+the same CNN, so a bf16 adversarial run also finds its examples with bf16 gradients: ``auto`` gives it bf16
+only once a passing ``benchmarks.pgd_precision`` shows those examples as strong against the float32
+network as float32's (``pgd_verdict``). On a CPU without bf16 instructions it is
 emulated, about 10x slower (AMD EPYC, AVX2 only), so it is never chosen there. Evaluations and the book's
 tables always compute in float32.
 """
@@ -26,6 +29,11 @@ MIN_GAIN = 1.1  # bf16 must be this much faster in the timing to be chosen
 # per arm: stock SB3 and ours differed by up to 1.3x per fifth on Breakout) and bf16 turns one batch's PPO
 # gradient less than drawing another batch does (``parity_verdict``)
 PARITY_MARGIN = 1.25
+# bf16's PGD (adversarial regimes) is as strong as float32's when, on every agent measured, the float32 network
+# is fooled by bf16's examples at most PGD_MARGIN less often than by float32's, and its loss on them is at least
+# PGD_CE_RATIO of its loss on float32's (``pgd_verdict``)
+PGD_MARGIN = 0.05
+PGD_CE_RATIO = 0.9
 
 
 def check_precision(precision: str, allow_auto: bool = True) -> str:
@@ -104,25 +112,62 @@ def parity_verdict(late_float32: float, late_bf16: float, grad_cosine: float, be
     return scores_ok and grads_ok, why
 
 
-def bf16_shown_to_learn(results_dir: Path | None = None) -> tuple[bool, str]:
-    """(shown, why): whether a ``precision_parity_*`` result in ``results_dir`` (default ``data/results``)
-    passed ``parity_verdict``; the gate ``choose_precision`` puts before bf16 training."""
+def pgd_verdict(summary) -> tuple[bool, str]:
+    """(passes, why): is PGD computed under bf16 autocast as strong as float32's? ``summary``: one row per model
+    and arm (``benchmarks.pgd_precision``) with ``fooling_rate`` and ``ce_clean_action`` (the examples judged by
+    the float32 network: how often its argmax action changed, and its cross-entropy of the clean action) and
+    ``minus_float32`` (the arm's fooling rate minus the float32 arm's, paired by state). Passes when on every
+    model the bfloat16 arm fools at most ``PGD_MARGIN`` less often than float32 and its cross-entropy is at
+    least ``PGD_CE_RATIO`` of float32's (the fooling rate alone saturates at 1 on a weak defense)."""
+    bf16 = summary[summary.arm == "bfloat16"].set_index("model")
+    fp32 = summary[summary.arm == "float32"].set_index("model")
+    if bf16.empty or fp32.empty:
+        return False, "needs a float32 and a bfloat16 arm"
+    ce_ratio = bf16.ce_clean_action / fp32.ce_clean_action.reindex(bf16.index)
+    worst = bf16.minus_float32.idxmin()
+    restart = summary[summary.arm == "float32_restart"].minus_float32.abs().max()
+    why = (f"over {len(bf16)} agents, bf16 PGD's fooling rate minus float32's, judged in float32: worst "
+           f"{bf16.minus_float32[worst]:+.3f} ({worst}: {bf16.fooling_rate[worst]:.3f}; bar -{PGD_MARGIN}; another "
+           f"float32 random start moves it by up to {restart:.3f}); float32 cross-entropy of the clean action, "
+           f"bf16/float32: lowest {ce_ratio.min():.3f} ({ce_ratio.idxmin()}; bar {PGD_CE_RATIO})")
+    return bool(bf16.minus_float32.min() >= -PGD_MARGIN and ce_ratio.min() >= PGD_CE_RATIO), why
+
+
+def _passing(results_dir: Path, pattern: str) -> str | None:
+    """``name: why`` of the first result matching ``pattern`` in ``results_dir`` whose verdict passed, else None."""
+    for path in sorted(Path(results_dir).glob(pattern)):
+        verdict = json.loads(path.read_text()).get("parameters", {}).get("verdict", {})
+        if verdict.get("passes"):
+            return f"{path.name}: {verdict['why']}"
+    return None
+
+
+def bf16_shown_to_learn(results_dir: Path | None = None, adversarial: bool = False) -> tuple[bool, str]:
+    """(shown, why): the gate ``choose_precision`` puts before bf16 training: a ``precision_parity_*`` result in
+    ``results_dir`` (default ``data/results``) that passed ``parity_verdict``, and for an ``adversarial`` run,
+    whose PGD computes in bf16 too, a ``pgd_precision`` result that passed ``pgd_verdict``."""
     if results_dir is None:
         from barrel_lib.results import RESULTS_DIR
 
         results_dir = RESULTS_DIR
-    for path in sorted(Path(results_dir).glob("precision_parity_*.json")):
-        verdict = json.loads(path.read_text()).get("parameters", {}).get("verdict", {})
-        if verdict.get("passes"):
-            return True, f"{path.name}: {verdict['why']}"
-    return False, ("no result shows bf16 training learns like float32 yet (run `python -m benchmarks.precision_parity` "
-                   "on a bf16 CPU with the queue paused)")
+    learns = _passing(results_dir, "precision_parity_*.json")
+    if learns is None:
+        return False, ("no result shows bf16 training learns like float32 yet (run `python -m benchmarks.precision_parity` "
+                       "on a bf16 CPU with the queue paused)")
+    if not adversarial:
+        return True, learns
+    attacks = _passing(results_dir, "pgd_precision.json")
+    if attacks is None:
+        return False, ("no result shows bf16 PGD is as strong as float32's yet, which an adversarial run needs (run "
+                       "`python -m benchmarks.pgd_precision` on a bf16 CPU with the queue paused)")
+    return True, f"{learns}; {attacks}"
 
 
 def choose_precision(requested: str = "auto", device: str = "cpu", flags: set[str] | None = None,
-                     require_parity: bool = True) -> tuple[str, str]:
+                     require_parity: bool = True, adversarial: bool = False) -> tuple[str, str]:
     """(precision, why): ``requested`` unless ``auto``; then bf16 only on a bf16 CPU where it times faster and
-    (``require_parity``, as training does; a speed benchmark need not) ``bf16_shown_to_learn``."""
+    (``require_parity``, as training does; a speed benchmark need not) ``bf16_shown_to_learn`` for the regime
+    (``adversarial``: its PGD too)."""
     check_precision(requested)
     if requested != "auto":
         return requested, "asked for"
@@ -135,7 +180,7 @@ def choose_precision(requested: str = "auto", device: str = "cpu", flags: set[st
     if bf16 <= MIN_GAIN * fp32:
         return "float32", timing
     if require_parity:
-        shown, why = bf16_shown_to_learn()
+        shown, why = bf16_shown_to_learn(adversarial=adversarial)
         if not shown:
             return "float32", f"{timing}; bfloat16 is faster, but {why}"
         timing += f"; bf16 learns like float32: {why}"

@@ -582,7 +582,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             if isinstance(env, AdversarialObservations):
                 env.policy = model.policy
         else:
-            precision, why = choose_precision(cfg.precision, "cuda" if cfg.device == "cuda" else "cpu")
+            precision, why = choose_precision(cfg.precision, "cuda" if cfg.device == "cuda" else "cpu",
+                                              adversarial=cfg.adversarial)
             print(f"precision {precision}: {why}", flush=True)
             env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, fire=cfg.fire, **cfg.adv)
             model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), precision, cfg.bam_form)

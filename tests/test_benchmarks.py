@@ -89,3 +89,24 @@ def test_compile_speed_times_an_update_to_the_parameters_and_a_pgd_step_to_the_i
     g = input_pass(policy, policy.features_extractor, x)
     assert g.shape == x.shape and g.abs().sum() > 0
     assert all(p.grad is None for p in policy.parameters()) and all(p.requires_grad for p in policy.parameters())
+
+
+def test_pgd_precision_judges_every_arms_examples_in_float32_from_the_same_start_for_bf16():
+    from benchmarks.pgd_precision import ARMS, attack_batches, summarize, training_states
+    from barrel_lib.precision import pgd_verdict
+    from barrel_lib.training import make_ppo, make_train_env
+
+    policy = make_ppo(make_train_env("MsPacman", 0, False), "nature", 0, device="cpu").policy
+    batches = training_states(policy, "MsPacman", 2, seed=0)
+    assert len(batches) == 2 and batches[0].shape == (8, 4, 84, 84) and 0 <= batches[0].min() and batches[0].max() <= 1
+    df = attack_batches(policy, batches, seed=0)
+    assert policy.features_extractor.precision == "float32"  # restored
+    assert len(df) == 2 * 8 * len(ARMS)
+    agree = df.groupby("arm").sign_agreement_with_float32.mean()
+    assert agree["float32"] == 1.0
+    # bf16 starts where float32 does, the restart elsewhere: bf16's signs follow float32's more closely
+    assert agree["bfloat16"] > agree["float32_restart"]
+    summary = summarize(df.assign(model="MsPacman/nature"))
+    assert set(summary.arm) == set(ARMS) and (summary.states == 16).all()
+    assert summary.set_index("arm").minus_float32["float32"] == 0.0
+    assert isinstance(pgd_verdict(summary)[0], bool)
