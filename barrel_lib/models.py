@@ -90,11 +90,14 @@ class NatureCNN(BaseFeaturesExtractor):
     """SB3's Nature CNN (8x8/4 -> 32, 4x4/2 -> 64, 3x3/1 -> 64, fc 512), optionally with BAM after conv1.
 
     Inputs are already scaled to [0, 1] by the SB3 policy (``normalize_images``). Observations are
-    made channels-last, which oneDNN's convolutions run about 1.25x faster on CPU (the same function:
-    only the input's memory layout changes). ``precision="bfloat16"`` runs ``forward`` under bf16
-    autocast and returns float32 features; training chooses it per machine (``barrel_lib.precision``),
-    and every loaded checkpoint computes in float32.
+    made channels-last (``channels_last``), which oneDNN's convolutions run faster on CPU (the same
+    function: only the input's memory layout changes): the PPO update 1.25x (AMD EPYC) to 1.4x (Intel
+    Xeon) in float32, 1.03-1.15x under bf16 on the Intel Xeon (``benchmarks.layout_speed``).
+    ``precision="bfloat16"`` runs ``forward`` under bf16 autocast and returns float32 features; training
+    chooses it per machine (``barrel_lib.precision``), and every loaded checkpoint computes in float32.
     """
+
+    channels_last = True  # the input layout; False (the stock NCHW) only to compare (benchmarks.layout_speed)
 
     def __init__(
         self,
@@ -122,7 +125,7 @@ class NatureCNN(BaseFeaturesExtractor):
 
     def conv1_activations(self, x: torch.Tensor) -> torch.Tensor:
         """F = psi[1:l-1](x): the first convolution's (ReLU) activations, computed channels-last."""
-        return self.conv1(x.contiguous(memory_format=torch.channels_last))
+        return self.conv1(x.contiguous(memory_format=torch.channels_last) if self.channels_last else x)
 
     def after_conv1(self, f: torch.Tensor) -> torch.Tensor:
         """psi[l:N]: the network from the BAM layer (identity for Nature-CNN) on, applied to conv1 activations."""

@@ -73,3 +73,13 @@ def test_the_two_bam_forms_share_parameters_but_not_the_gate():
     assert not torch.allclose(s(f), p(f))
     with pytest.raises(ValueError, match="unknown BAM form"):
         BAM(32, form="max")
+
+
+def test_the_channels_last_input_layout_computes_the_same_function_as_the_stock_one():
+    torch.manual_seed(0)
+    net = NatureCNN(gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8"), bam=True)
+    x = torch.rand(4, 4, 84, 84)
+    fast = net(x)
+    net.channels_last = False
+    stock = net(x)
+    assert torch.allclose(fast, stock, atol=1e-5) and fast.abs().sum() > 0
