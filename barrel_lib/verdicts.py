@@ -362,6 +362,23 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
     return {**claim, "status": status, "evidence": ev}
 
 
+def table1_status(row) -> tuple[str, str]:
+    """Table 1's verdict on one game's row, and its evidence: reproduced when the ratio's 95% interval lies
+    above 1 (an interval that includes 1 shows no gain). A best baseline that scored 0 in every game leaves
+    no ratio: then not reproduced if the recovered agent scored 0 in every game too (it beats nothing), and
+    undetermined if it scored more."""
+    baselines = f"{int(row.regimes_compared)} of 4 baselines"
+    if not np.isfinite(row.ratio):
+        if row.recovery_mean == 0:
+            return "not reproduced", (f"the recovered agent and the best baseline scored 0 in every game (no ratio) vs "
+                                      f"paper x{row.paper_ratio:.2f}; {baselines}")
+        return "undetermined (the baseline scored 0)", (f"recovered {row.recovery_mean:.1f} against a best baseline of 0 "
+                                                        f"(no ratio) vs paper x{row.paper_ratio:.2f}; {baselines}")
+    status = "reproduced" if row.ratio_ci_low > 1 else "not reproduced"
+    return status, (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper "
+                    f"x{row.paper_ratio:.2f}; {baselines}")
+
+
 def table1_readings(status: str, ev: str, scores: pd.DataFrame | None, game: str, reading: str) -> tuple[str, str]:
     """Table 1's verdict (under ``reading``) against the other readings of Algorithm 1 in the ablation's
     attacked games: a reproduced claim that another reading does not reproduce is partly."""
@@ -405,12 +422,9 @@ def claims(results_dir) -> pd.DataFrame:
             elif row is None or not str(row.get("status", "")).startswith("ours"):
                 status, ev = "not yet trained", "BAM-CNN-Adv. not shipped"
             else:
-                status = ("undetermined (the baseline scored 0)" if np.isnan(row.ratio) else "reproduced"
-                          if row.ratio_ci_low > 1 else "not reproduced")  # a ratio whose interval includes 1 is not shown
+                status, ev = table1_status(row)
                 if "of 4" in str(row.status) and status == "reproduced":
                     status = "partly"
-                ev = (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper "
-                      f"x{row.paper_ratio:.2f}; {int(row.regimes_compared)} of 4 baselines")
                 if "random_mean" in row and not pd.isna(row.random_mean):
                     ev += (f"; recovered play {against_random(row.recovery_over_random_low, row.recovery_over_random_high)}"
                            f" (x{row.recovery_over_random:.2f} of its {row.random_mean:.1f})")

@@ -161,3 +161,18 @@ def test_table1s_verdict_is_partly_where_another_reading_of_algorithm1_does_not_
     argmax = scores.assign(actions="argmax")  # argmax rows are the control, not the verdict
     both = pd.concat([scores[scores.reading != "literal"].assign(actions="sampled"), argmax])
     assert table1_readings("reproduced", "r", both, "MsPacman", "mask")[0] == "reproduced"
+
+
+def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored_anything():
+    import pandas as pd
+
+    from barrel_lib.verdicts import table1_status
+
+    row = lambda **kw: pd.Series({"regimes_compared": 2, "paper_ratio": 4.2, "ratio_ci_low": float("nan"),  # noqa: E731
+                                  "ratio_ci_high": float("nan"), **kw})
+    status, ev = table1_status(row(ratio=float("nan"), recovery_mean=0.0))  # 0 / 0: beats nothing
+    assert status == "not reproduced" and "scored 0 in every game" in ev and "nan" not in ev
+    status, ev = table1_status(row(ratio=float("inf"), recovery_mean=3.5))
+    assert status.startswith("undetermined") and "recovered 3.5" in ev
+    assert table1_status(row(ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, recovery_mean=9.0))[0] == "reproduced"
+    assert table1_status(row(ratio=1.5, ratio_ci_low=0.9, ratio_ci_high=2.0, recovery_mean=9.0))[0] == "not reproduced"
