@@ -209,3 +209,17 @@ def test_a_game_selects_its_own_pages_and_every_page_over_all_games():
     assert not any(g in p for p in pages for g in GAMES if g != "Breakout")
     with pytest.raises(SystemExit, match="--only or --game"):
         book.main(["--game", "Breakout", "--only", "reward_table", "--no-html"])
+
+
+def test_the_notebooks_are_committed_without_outputs_and_with_cell_ids_and_a_parameters_cell_first():
+    import nbformat
+
+    for path in sorted((REPO_ROOT / "notebooks").glob("*.ipynb")):
+        raw = json.loads(path.read_text())  # nbformat.read would add missing ids itself, with a warning
+        # nbformat 4.5: every cell needs an id (a missing one is a warning today, an error later)
+        assert all("id" in c for c in raw["cells"]), f"{path.name}: a cell without an id"
+        nb = nbformat.reads(path.read_text(), as_version=4)
+        nbformat.validate(nb)
+        assert "parameters" in nb.cells[0].metadata.get("tags", []), f"{path.name}: the first cell is not tagged parameters"
+        assert not any(c.get("outputs") or c.get("execution_count") for c in nb.cells if c.cell_type == "code"), \
+            f"{path.name}: committed with outputs (clear them)"
