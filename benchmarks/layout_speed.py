@@ -39,13 +39,10 @@ def workloads(net: NatureCNN, head: torch.nn.Module) -> dict:
     return {"update@256": (update, 256), "rollout@8": (rollout, 8), "pgd_step@8": (pgd_step, 8)}
 
 
-def seconds(fn, x, repeats: int) -> list[float]:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn(x)
-        times.append(time.perf_counter() - start)
-    return times
+def seconds(fn, x) -> float:
+    start = time.perf_counter()
+    fn(x)
+    return time.perf_counter() - start
 
 
 def main() -> None:
@@ -59,7 +56,6 @@ def main() -> None:
             head = torch.nn.Linear(512, 9)
             for name, (fn, batch) in workloads(net, head).items():
                 x = torch.randint(0, 256, (batch, 4, 84, 84), generator=gen).float() / 255
-                ms = {}
                 for layout in (True, False):
                     net.channels_last = layout
                     fn(x)  # warm-up
@@ -67,9 +63,8 @@ def main() -> None:
                 for _ in range(args.repeats):
                     for layout in (True, False):
                         net.channels_last = layout
-                        times[layout] += seconds(fn, x, 1)
-                for layout, t in times.items():
-                    ms[layout] = 1000 * sorted(t)[len(t) // 2]
+                        times[layout].append(seconds(fn, x))
+                ms = {layout: 1000 * sorted(t)[len(t) // 2] for layout, t in times.items()}
                 print(f"{precision:9} {arch:6} {name:11} channels-last {ms[True]:7.2f} ms, NCHW {ms[False]:7.2f} ms: "
                       f"NCHW / channels-last {ms[False] / ms[True]:.2f}", flush=True)
                 net.channels_last = True
