@@ -1,4 +1,5 @@
-"""The training queue: every cell of the paper's grid, in priority order, trained one at a time.
+"""The training queue: every cell of the paper's grid, in priority order (``machine_order``: a bf16 run waits
+for a bf16 CPU while other cells are left), trained one at a time.
 
 ``python -m barrel_lib.train --all`` trains each cell that has no exported checkpoint yet, resuming a
 partial run (in the runs folder, or parked in ``data/partial``) where there is one. It is safe to kill
@@ -12,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
+from barrel_lib.precision import cpu_has_bf16
 from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, sidecar_mismatches, train
 
 # The priority order; a later experiment is one more line (any TrainConfig identity field may be set).
@@ -40,6 +42,23 @@ QUEUE: list[dict[str, Any]] = [
 def cells(**overrides: Any) -> list[TrainConfig]:
     """The queue's cells as configs, with the same overrides (budget, seed, folders, ...) applied to each."""
     return [TrainConfig(**{**entry, **overrides}) for entry in QUEUE]
+
+
+def waits_for_bf16(cfg: TrainConfig, bf16_here: bool | None = None) -> bool:
+    """A partial run computing in bfloat16, under ``auto``, on a CPU without bf16 instructions (``bf16_here``:
+    this one's flags unless given). Here it could only go on in float32, and would stay float32 after (a
+    resumed run keeps its precision); on a bf16 CPU its rest runs about 3x faster (adversarial regime, README
+    "Which cell a machine trains"), so the queue trains it last here."""
+    if cfg.precision != "auto" or cfg.device == "cuda" or (cpu_has_bf16() if bf16_here is None else bf16_here):
+        return False
+    point = None if cfg.is_done() else cfg.resume_point()
+    return point is not None and point.get("precision") == "bfloat16"
+
+
+def machine_order(cfgs: list[TrainConfig], bf16_here: bool | None = None) -> list[TrainConfig]:
+    """The order this machine trains the cells in: the queue's, with ``waits_for_bf16`` cells moved last
+    (they are still trained here, in float32, once nothing else is left)."""
+    return sorted(cfgs, key=lambda cfg: waits_for_bf16(cfg, bf16_here))  # stable: the queue's order otherwise
 
 
 def cell_state(cfg: TrainConfig) -> dict[str, Any]:
@@ -77,6 +96,8 @@ def status(**overrides: Any) -> str:
         extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else ""
         if s.get("replaces"):
             extra += f"  (replaces the shipped agent: {'; '.join(s['replaces'])})"
+        if waits_for_bf16(cfg):
+            extra += "  (trained last on this CPU, which has no bf16: it goes on faster on one that has)"
         lines.append(f"{cfg.game + ' ' + cfg.name:<28} {s['state']:<12} {steps:>21}  {rate:<28} "
                      f"{s.get('precision', '-')}{extra}")
     return "\n".join(lines)
@@ -116,7 +137,7 @@ def run_queue(**overrides: Any) -> list[str]:
     probe = TrainConfig(**{**QUEUE[0], **overrides})
     done: list[str] = []
     with exclusive(probe.runs_dir / ".queue.lock", "the training queue"):
-        for cfg in cells(**overrides):
+        for cfg in machine_order(cells(**overrides)):
             outcome = train_cell(cfg)
             if outcome == "done already":
                 continue

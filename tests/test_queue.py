@@ -168,3 +168,27 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
     assert partial_curves("MsPacman", **kw) == []
     [(name, steps, curve)] = partial_curves("Breakout", **kw)
     assert (name, steps) == ("bam", 3000) and curve.timesteps.max() == 3000 and curve.games.sum() == 3
+
+
+def test_on_a_cpu_without_bf16_the_queue_trains_a_bf16_partial_run_last_and_says_so(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=True),
+                                     dict(game="SpaceInvaders", arch="bam", adversarial=False)])
+    kw = dict(timesteps=2048, **folders(tmp_path))
+    bf16_run, fresh = q.cells(**kw)
+    bf16_run.run_dir.mkdir(parents=True)
+    (bf16_run.run_dir / "latest.json").write_text('{"num_timesteps": 1024, "precision": "bfloat16", "segments": []}')
+    (bf16_run.run_dir / "latest.zip").write_bytes(b"")
+    names = lambda cfgs: [c.game for c in cfgs]
+    assert names(q.machine_order(q.cells(**kw), bf16_here=True)) == ["MsPacman", "SpaceInvaders"]
+    assert names(q.machine_order(q.cells(**kw), bf16_here=False)) == ["SpaceInvaders", "MsPacman"]
+    asked = q.cells(**{**kw, "precision": "float32"})  # an explicit precision: the run switches, nothing waits
+    assert names(q.machine_order(asked, bf16_here=False)) == ["MsPacman", "SpaceInvaders"]
+    monkeypatch.setattr(q, "cpu_has_bf16", lambda flags=None: False)
+    trained = []
+    monkeypatch.setattr(q, "train_cell", lambda cfg: trained.append(cfg.game) or "skipped: test")
+    assert q.run_queue(**kw) == [f"skipped SpaceInvaders {fresh.name}", f"skipped MsPacman {bf16_run.name}"]
+    assert trained == ["SpaceInvaders", "MsPacman"]  # still trained here once nothing else is left
+    table = q.status(**kw).splitlines()
+    assert "trained last on this CPU" in table[1] and "trained last" not in table[2]
+    monkeypatch.setattr(q, "cpu_has_bf16", lambda flags=None: True)
+    assert "trained last" not in q.status(**kw)
