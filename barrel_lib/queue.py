@@ -47,8 +47,8 @@ def cells(**overrides: Any) -> list[TrainConfig]:
 def waits_for_bf16(cfg: TrainConfig, bf16_here: bool | None = None) -> bool:
     """A partial run computing in bfloat16, under ``auto``, on a CPU without bf16 instructions (``bf16_here``:
     this one's flags unless given). Here it could only go on in float32, and would stay float32 after (a
-    resumed run keeps its precision); on a bf16 CPU its rest runs about 2.7x faster (adversarial regime, README
-    "Which cell a machine trains"), so the queue trains it last here."""
+    resumed run keeps its precision); on a bf16 CPU its rest runs 2.7x faster (adversarial regime; most hours saved,
+    README "Which cell a machine trains"), so the queue trains it last here."""
     if cfg.precision != "auto" or cfg.device == "cuda" or (cpu_has_bf16() if bf16_here is None else bf16_here):
         return False
     point = None if cfg.is_done() else cfg.resume_point()
