@@ -92,7 +92,8 @@ class NatureCNN(BaseFeaturesExtractor):
     Inputs are already scaled to [0, 1] by the SB3 policy (``normalize_images``). Observations are
     made channels-last (``channels_last``), which oneDNN's convolutions run faster on CPU (the same
     function: only the input's memory layout changes): the PPO update 1.25x (AMD EPYC) to 1.4x (Intel
-    Xeon) in float32, 1.03-1.15x under bf16 on the Intel Xeon (``benchmarks.layout_speed``).
+    Xeon) in float32, 1.03-1.15x under bf16 on the Intel Xeon (``benchmarks.layout_speed``). In training the
+    rollout buffer hands the update channels-last batches already (``training.ChannelsLastRolloutBuffer``).
     ``precision="bfloat16"`` runs ``forward`` under bf16 autocast and returns float32 features; training
     chooses it per machine (``barrel_lib.precision``), and every loaded checkpoint computes in float32.
     """

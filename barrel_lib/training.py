@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
@@ -92,14 +93,40 @@ def make_train_env(game: str, seed: int, adversarial: bool, backend: Backend = "
     return AdversarialObservations(env, **adv) if adversarial else env
 
 
+class ChannelsLastRolloutBuffer(RolloutBuffer):
+    """SB3's ``RolloutBuffer`` keeping image observations channels-last, (H, W, C) per state, in the dtype SB3
+    keeps them in (the observation space's: uint8), and handing them to the policy as (N, C, H, W) views with
+    channels-last strides. SB3's ``obs.float() / 255`` keeps that layout, so conv1 gets its input without the
+    copy ``NatureCNN.conv1_activations`` makes otherwise: the same values in the same strides, so an update is
+    bitwise the stock buffer's (``tests/test_training.py``); ``benchmarks.layout_speed`` times the copy.
+    As in the stock buffer, an attacked observation (float32 in [0, 255]) is stored as its floor in uint8
+    (``benchmarks.adv_buffer_rounding`` measures what that changes)."""
+
+    def reset(self) -> None:
+        super().reset()
+        if len(self.obs_shape) != 3:
+            raise ValueError(f"ChannelsLastRolloutBuffer takes image observations (C, H, W), not {self.obs_shape}")
+        c, h, w = self.obs_shape
+        self.observations = np.zeros((self.buffer_size, self.n_envs, h, w, c), dtype=self.observations.dtype)
+
+    def add(self, obs: np.ndarray, *args: Any, **kwargs: Any) -> None:
+        super().add(np.moveaxis(obs, 1, -1), *args, **kwargs)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None):
+        samples = super()._get_samples(batch_inds, env)
+        return samples._replace(observations=samples.observations.permute(0, 3, 1, 2))
+
+
 def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboard_log: str | None = None,
-             precision: str = "float32", bam_form: str = "sum") -> PPO:
-    """SB3 PPO with the RL Zoo Atari hyperparameters (linear decay of lr and clip range) and our CNN."""
+             precision: str = "float32", bam_form: str = "sum",
+             rollout_buffer_class: type[RolloutBuffer] = ChannelsLastRolloutBuffer) -> PPO:
+    """SB3 PPO with the RL Zoo Atari hyperparameters (linear decay of lr and clip range) and our CNN;
+    ``rollout_buffer_class=RolloutBuffer``: SB3's own buffer (only to compare)."""
     hp = dict(PPO_HYPERPARAMS)
     hp["learning_rate"] = LinearSchedule(hp["learning_rate"], 0.0, 1.0)
     hp["clip_range"] = LinearSchedule(hp["clip_range"], 0.0, 1.0)
     model = PPO("CnnPolicy", env, seed=seed, device=device, tensorboard_log=tensorboard_log,
-                policy_kwargs=policy_kwargs(arch, precision, bam_form), **hp)
+                policy_kwargs=policy_kwargs(arch, precision, bam_form), rollout_buffer_class=rollout_buffer_class, **hp)
     if isinstance(env, AdversarialObservations):
         env.policy = model.policy
     return model
@@ -570,7 +597,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         if latest.exists():
             check_resume_env(cfg, json.loads((run_dir / "latest.json").read_text()))
             env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, fire=cfg.fire, **cfg.adv)
-            model = PPO.load(latest, env=env, device=cfg.device, tensorboard_log=str(run_dir / "tb"))
+            model = PPO.load(latest, env=env, device=cfg.device, tensorboard_log=str(run_dir / "tb"),
+                             custom_objects={"rollout_buffer_class": ChannelsLastRolloutBuffer})  # older zips: SB3's
             try:
                 precision = resume_precision(model, cfg.precision)
             except PrecisionUnavailable:

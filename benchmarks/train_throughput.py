@@ -1,6 +1,6 @@
 """PPO training throughput: stock SB3 vs ours on one game, alternating in one process, against the network limit.
 
-python -m benchmarks.train_throughput --game MsPacman --steps 8192 --rounds 2 [--adv]
+python -m benchmarks.train_throughput --game MsPacman --steps 8192 --rounds 2 [--adv] [--stock-buffer]
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ import time
 
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecFrameStack
@@ -75,6 +76,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=8192)
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--adv", action="store_true", help="also time the adversarial regime")
+    parser.add_argument("--stock-buffer", action="store_true",
+                        help="also time ours with SB3's own rollout buffer (what the channels-last buffer buys)")
     args = parser.parse_args()
     torch.set_num_threads(2)
     precision, why = choose_precision("auto", require_parity=False)  # the speed bf16 would give, learning aside
@@ -84,6 +87,9 @@ def main() -> None:
     models = {"stock": stock, "ours": ours}
     if precision != "float32":  # the same loop in float32, for the precision's own ratio in this run
         models["ours_float32"] = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu", precision="float32")
+    if args.stock_buffer:
+        models["ours_sb3_buffer"] = make_ppo(make_train_env(args.game, 0, False), args.arch, 0, device="cpu",
+                                             precision=precision, rollout_buffer_class=RolloutBuffer)
     if args.adv:
         models["ours_adv"] = make_ppo(make_train_env(args.game, 0, True), args.arch, 0, device="cpu", precision=precision)
     for model in models.values():
@@ -102,6 +108,8 @@ def main() -> None:
     print(f"fraction of limit: {best['ours'] / limit:.2f}")
     if "ours_float32" in best:
         print(f"{precision} vs float32 (ours): {best['ours'] / best['ours_float32']:.2f}")
+    if "ours_sb3_buffer" in best:
+        print(f"channels-last buffer vs SB3's (ours): {best['ours'] / best['ours_sb3_buffer']:.2f}")
     if args.adv:
         print(f"adversarial cost: {best['ours'] / best['ours_adv']:.2f}x slower than plain")
 

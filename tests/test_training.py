@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from barrel_lib import train as cli
@@ -19,8 +20,8 @@ from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
 from barrel_lib.training import (
-    PARKED_FILES, AdversarialObservations, RunLocked, TrainConfig, append_games, discard_parked, exclusive,
-    learning_curve, make_ppo, park, sidecar_mismatches, train, truncate_log,
+    PARKED_FILES, AdversarialObservations, ChannelsLastRolloutBuffer, RunLocked, TrainConfig, append_games,
+    discard_parked, exclusive, learning_curve, make_ppo, make_train_env, park, sidecar_mismatches, train, truncate_log,
 )
 
 
@@ -75,6 +76,29 @@ def test_ppo_uses_rl_zoo_atari_hyperparameters():
     assert (model.n_steps, model.n_epochs, model.batch_size, model.ent_coef, model.vf_coef) == (128, 4, 256, 0.01, 0.5)
     assert model.learning_rate(1.0) == pytest.approx(2.5e-4) and model.learning_rate(0.5) == pytest.approx(1.25e-4)
     assert model.clip_range(1.0) == pytest.approx(0.1) and model.clip_range(0.0) == 0.0
+
+
+@pytest.mark.parametrize("adversarial", [False, True], ids=["plain", "adversarial"])
+def test_the_channels_last_buffer_trains_bitwise_as_sb3s_own(adversarial):
+    """One rollout and update from the same seed with each buffer: the same parameters, bit for bit; the
+    minibatches reach conv1 channels-last, and attacked observations are stored as their floor, as SB3 does."""
+    models = {}
+    for buffer in (RolloutBuffer, ChannelsLastRolloutBuffer):  # each constructor reseeds every generator
+        model = make_ppo(make_train_env("MsPacman", 0, adversarial, steps=2), "nature", 0, device="cpu",
+                         rollout_buffer_class=buffer)
+        model.learn(1024)
+        models[buffer] = model
+    stock, ours = models[RolloutBuffer], models[ChannelsLastRolloutBuffer]
+    for (name, a), b in zip(stock.policy.state_dict().items(), ours.policy.state_dict().values()):
+        assert torch.equal(a, b), name
+    batch = next(ours.rollout_buffer.get(256)).observations
+    assert batch.shape == (256, 4, 84, 84) and batch.dtype == torch.uint8
+    assert batch.is_contiguous(memory_format=torch.channels_last)
+    assert np.array_equal(ours.rollout_buffer.observations, np.moveaxis(stock.rollout_buffer.observations, 1, -1))
+    buf = ChannelsLastRolloutBuffer(1, stock.observation_space, stock.action_space, "cpu", n_envs=1)
+    attacked = np.full((1, 4, 84, 84), 127.9, dtype=np.float32)
+    buf.add(attacked, np.zeros(1), np.zeros(1), np.zeros(1), torch.zeros(1), torch.zeros(1))
+    assert (buf.observations == 127).all()
 
 
 @pytest.mark.parametrize("arch,adv", [("nature", False), ("bam", False), ("nature", True), ("bam", True)])
