@@ -110,3 +110,19 @@ def test_pgd_precision_judges_every_arms_examples_in_float32_from_the_same_start
     assert set(summary.arm) == set(ARMS) and (summary.states == 16).all()
     assert summary.set_index("arm").minus_float32["float32"] == 0.0
     assert isinstance(pgd_verdict(summary)[0], bool)
+
+
+def test_adv_buffer_rounding_compares_attacked_states_as_acted_on_and_as_stored():
+    import torch
+
+    from benchmarks.adv_buffer_rounding import rounding_effect, stored
+    from barrel_lib.models import build_policy
+
+    policy = build_policy("nature", 4)
+    attacked = np.tile(np.array([0.5, 254.99, 7.0], dtype=np.float32), (2, 4, 84, 28))  # (2, 4, 84, 84)
+    kept = stored(policy, attacked)
+    assert kept.shape == attacked.shape and (kept[..., :3] == torch.tensor([0.0, 254.0, 7.0])).all()  # the floor (uint8)
+    torch.manual_seed(0)
+    effect = rounding_effect(policy, torch.rand(8, 4, 84, 84), steps=2, generator=torch.Generator().manual_seed(0))
+    assert 0.3 < effect["pixel_loss"] < 0.7  # a floor of uniform fractions loses about 0.5
+    assert effect["argmax_same"] >= 0.5 and effect["kl"] < 1e-3 and effect["ratio_outside_clip"] == 0.0
