@@ -98,7 +98,7 @@ class ChannelsLastRolloutBuffer(RolloutBuffer):
     keeps them in (the observation space's: uint8), and handing them to the policy as (N, C, H, W) views with
     channels-last strides. SB3's ``obs.float() / 255`` keeps that layout, so conv1 gets its input without the
     copy ``NatureCNN.conv1_activations`` makes otherwise: the same values in the same strides, so an update is
-    bitwise the stock buffer's (``tests/test_training.py``); ``benchmarks.layout_speed`` times the copy.
+    bitwise the stock buffer's (``tests/test_training.py``); ``benchmarks.train_throughput --stock-buffer`` times both.
     As in the stock buffer, an attacked observation (float32 in [0, 255]) is stored as its floor in uint8
     (``benchmarks.adv_buffer_rounding`` measures what that changes)."""
 
