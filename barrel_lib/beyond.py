@@ -10,7 +10,8 @@ sha256 and the parameters: there is no second attack-and-recover loop.
 - ``adaptive_table`` / ``adaptive_scores``: PGD through Algorithm 1, aimed at the recovered policy.
 - ``ablation_table`` / ``ablation_scores`` / ``clean_action_shares`` / ``polarization_bins``: what decides the
   recovery result.
-- ``inference_cost``: forward time of Nature-CNN, BAM-CNN and BAM-CNN + recovery, as ratios in one run.
+- ``inference_cost``: forward time of Nature-CNN, BAM-CNN and BAM-CNN + recovery, as ratios in one run;
+  ``inference_by_cpu`` keeps the latest such table of every CPU.
 """
 
 from __future__ import annotations
@@ -371,6 +372,24 @@ def inference_cost(batches=(1, 64), repeats: int = 30, n_actions: int = 9, readi
                          "ms_p90": 1000 * float(np.quantile(ts, 0.9)), "ratio_to_nature": float(np.median(ts)) / base,
                          "ratio_to_bam": float(np.median(ts)) / bam_t})
     return pd.DataFrame(rows)
+
+
+def inference_by_cpu(df: pd.DataFrame, previous: pd.DataFrame | None, cpu: str, bf16: bool, threads: int,
+                     date: str) -> pd.DataFrame:
+    """The latest ``inference_cost`` table of every CPU the book has run on: ``previous`` without ``cpu``'s rows,
+    plus ``df`` labelled with ``cpu``, whether it has bf16 instructions, the torch threads and the date.
+
+    The ratios are not a constant of the architectures: where the convolutions are fast, BAM's dozen small
+    operations weigh more. So the verdict on "marginal" reads every CPU's table, not the last one run."""
+    new = df.assign(cpu=cpu, bf16=bool(bf16), threads=int(threads), date=date)
+    if previous is None or previous.empty:
+        return new.reset_index(drop=True)
+    missing = {"cpu", "batch", "model", "ratio_to_nature"} - set(previous.columns)
+    if missing:
+        raise ValueError(f"the previous per-CPU inference table lacks columns {sorted(missing)}; delete it "
+                         "(data/results/beyond_inference_by_cpu.csv) and rerun the page to start it afresh")
+    kept = previous[previous.cpu != cpu]
+    return pd.concat([kept, new], ignore_index=True).sort_values(["cpu", "batch"], kind="stable").reset_index(drop=True)
 
 
 # ---------------------------------------------------------------- findings, computed from the tables

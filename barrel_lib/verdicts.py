@@ -397,6 +397,25 @@ def table1_readings(status: str, ev: str, scores: pd.DataFrame | None, game: str
     return status, ev
 
 
+def inference_claim(cost: pd.DataFrame) -> dict[str, str]:
+    """"BAM and recovery add only marginal inference time", at batch 1 (one agent acting), on every CPU in
+    ``cost`` (``beyond.inference_by_cpu``'s table, or one ``inference_cost`` table): reproduced if the slowest
+    reading of recovery is within ``MARGINAL`` of Nature-CNN on every CPU, not reproduced if on none, partly
+    otherwise."""
+    cost = cost if "cpu" in cost else cost.assign(cpu="this CPU")
+    parts, within = [], []
+    for cpu, c in cost.groupby("cpu", sort=True):
+        b = c[c.batch == c.batch.min()].set_index("model")
+        worst = b.loc[[m for m in b.index if "recovery" in m], "ratio_to_nature"].max()
+        within.append(worst <= MARGINAL)
+        parts.append(f"{cpu}: BAM-CNN {b.loc['BAM-CNN', 'ratio_to_nature']:.2f}x, + recovery up to {worst:.2f}x")
+    status = "reproduced" if all(within) else "not reproduced" if not any(within) else "partly"
+    return {"claim": "Discussion: BAM and recovery add only marginal inference time", "page": "beyond_inference",
+            "status": status,
+            "evidence": f"batch 1, Nature-CNN = 1: {'; '.join(parts)} (our bar for marginal: {MARGINAL}x; "
+                        f"within it on {sum(within)} of {len(within)} CPUs); parameters +1,993"}
+
+
 def claims(results_dir) -> pd.DataFrame:
     """The paper's claims, each marked reproduced / partly / not reproduced / not yet trained from the
     tables the pages wrote to ``results_dir`` (95% intervals over games, one training seed)."""
@@ -497,14 +516,11 @@ def claims(results_dir) -> pd.DataFrame:
                      "page": f"qualitative_{game}", "status": "reproduced" if x.kept_median < KEPT_BAR else "not reproduced",
                      "evidence": f"median share of the relative perturbation kept {x.kept_median:.3f} at eps {x.eps:g} "
                                  f"(`{x.variant}`, {int(x.n_states)} states; our bar {KEPT_BAR:g})"})
-    cost = read("beyond_inference_cost.csv")
+    cost = read("beyond_inference_by_cpu.csv")
+    if cost is None:  # a results folder from before the per-CPU table: its one CPU
+        cost = read("beyond_inference_cost.csv")
     if cost is not None and len(cost):
-        b = cost[cost.batch == cost.batch.min()].set_index("model")
-        worst = b.loc[[m for m in b.index if "recovery" in m], "ratio_to_nature"].max()
-        rows.append({"claim": "Discussion: BAM and recovery add only marginal inference time", "page": "beyond_inference",
-                     "status": "reproduced" if worst <= MARGINAL else "not reproduced",
-                     "evidence": f"batch {b.batch.iloc[0]}: BAM-CNN {b.loc['BAM-CNN', 'ratio_to_nature']:.2f}x, BAM-CNN + recovery up "
-                                 f"to {worst:.2f}x Nature-CNN (our bar for marginal: {MARGINAL}x); parameters +1,993"})
+        rows.append(inference_claim(cost))
     for game in GAMES:
         a = read(f"attention_{game}.csv")
         if a is None or a.empty:

@@ -62,6 +62,36 @@ def test_inference_cost_times_every_model_at_every_batch():
     assert set(df.model) == {"Nature-CNN", "BAM-CNN", "BAM-CNN + recovery (mask)"}
 
 
+def _cost(bam: float, recovered: float) -> pd.DataFrame:
+    return pd.DataFrame({"batch": [1, 1, 1, 64], "model": ["Nature-CNN", "BAM-CNN", "BAM-CNN + recovery (mask)", "Nature-CNN"],
+                         "ratio_to_nature": [1.0, bam, recovered, 1.0]})
+
+
+def test_the_per_cpu_inference_table_replaces_this_cpus_rows_and_keeps_the_others():
+    first = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 2, "2026-12-15")
+    both = beyond.inference_by_cpu(_cost(1.0, 1.1), first, "Intel Xeon", True, 1, "2026-12-16")
+    again = beyond.inference_by_cpu(_cost(1.05, 1.2), both, "Intel Xeon", True, 1, "2026-12-17")
+    assert len(both) == 8 and len(again) == 8
+    intel = again[again.cpu == "Intel Xeon"]
+    assert set(intel.date) == {"2026-12-17"} and intel.ratio_to_nature.max() == 1.2
+    amd = again[again.cpu == "AMD EPYC"]
+    assert amd.ratio_to_nature.tolist() == first.ratio_to_nature.tolist() and set(amd.date) == {"2026-12-15"}
+    with pytest.raises(ValueError, match="beyond_inference_by_cpu.csv"):
+        beyond.inference_by_cpu(_cost(1.0, 1.1), pd.DataFrame({"batch": [1]}), "x", False, 1, "d")
+
+
+def test_marginal_inference_is_judged_on_every_cpu():
+    from barrel_lib.verdicts import inference_claim
+    fast = beyond.inference_by_cpu(_cost(1.05, 1.2), None, "Intel Xeon", True, 1, "d")
+    slow = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 2, "d")
+    assert inference_claim(fast)["status"] == "reproduced"
+    assert inference_claim(slow)["status"] == "not reproduced"
+    mixed = inference_claim(pd.concat([fast, slow]))
+    assert mixed["status"] == "partly" and "within it on 1 of 2 CPUs" in mixed["evidence"]
+    assert "AMD EPYC: BAM-CNN 1.40x, + recovery up to 1.80x" in mixed["evidence"]
+    assert inference_claim(_cost(1.4, 1.8))["status"] == "not reproduced"  # a table from before the per-CPU one
+
+
 def test_page_table_shows_counts_as_whole_numbers_and_lists_what_is_missing():
     df = pd.DataFrame([{"regime": "bam_adv", "steps": 40.0, "rate": 12.345, "status": "ours"},
                        {"regime": "bam", "steps": float("nan"), "status": "not trained yet", "command": "python -m x"}])
