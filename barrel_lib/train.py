@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from barrel_lib.alloc import keep_freed_memory
 from barrel_lib.envs import GAMES
 from barrel_lib.models import ARCHITECTURES
 from barrel_lib.precision import CHOICES
@@ -52,6 +53,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     """Parse arguments; train one cell, park it, run the queue or print it."""
     a = parser().parse_args(argv)
+    if not a.status and not keep_freed_memory():  # the update reuses mapped pages (barrel_lib.alloc)
+        print("train: glibc's mallopt not available here; memory is allocated as the C library does by default")
     overrides = {f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)
                  if f.name not in CELL and getattr(a, f.name) is not None}
     if a.status:

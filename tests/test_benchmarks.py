@@ -126,3 +126,23 @@ def test_adv_buffer_rounding_compares_attacked_states_as_acted_on_and_as_stored(
     effect = rounding_effect(policy, torch.rand(8, 4, 84, 84), steps=2, generator=torch.Generator().manual_seed(0))
     assert 0.3 < effect["pixel_loss"] < 0.7  # a floor of uniform fractions loses about 0.5
     assert effect["argmax_same"] >= 0.5 and effect["kl"] < 1e-3 and effect["ratio_outside_clip"] == 0.0
+
+
+def test_keeping_freed_memory_stops_the_update_faulting_its_pages_in():
+    """``alloc.keep_freed_memory`` (glibc's mallopt) takes, and a PPO minibatch step then faults far fewer
+    pages in than under glibc's defaults (measured: ~10,000 per step, 40 MB, against a few hundred at most)."""
+    import os
+    import subprocess
+    import sys
+
+    from barrel_lib.alloc import keep_freed_memory
+
+    def faults(extra: dict) -> dict:
+        code = "import json; from benchmarks.malloc_tuning import child; print(json.dumps(child('nature', 4, 1)))"
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("MALLOC_", "BARREL_KEEP"))} | extra
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    default, kept = faults({}), faults({"BARREL_KEEP_FREED_MEMORY": "1"})
+    assert keep_freed_memory() is True  # this project runs on glibc (Debian); a refusal would be a real change
+    assert kept["seconds"] > 0 and kept["faults"] * 5 < default["faults"], (default, kept)
