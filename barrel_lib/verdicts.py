@@ -398,8 +398,8 @@ def table1_readings(status: str, ev: str, scores: pd.DataFrame | None, game: str
 
 
 def inference_claim(cost: pd.DataFrame) -> dict[str, str]:
-    """"BAM and recovery add only marginal inference time", at batch 1 (one agent acting), on every CPU in
-    ``cost`` (``beyond.inference_by_cpu``'s table, or one ``inference_cost`` table): reproduced if the slowest
+    """"BAM and recovery add only marginal inference time", at the smallest batch (1: one agent acting), on
+    every CPU in ``cost`` (``beyond.inference_by_cpu``'s table, or one ``inference_cost`` table): reproduced if the slowest
     reading of recovery is within ``MARGINAL`` of Nature-CNN on every CPU, not reproduced if on none, partly
     otherwise."""
     cost = cost if "cpu" in cost else cost.assign(cpu="this CPU")
@@ -412,7 +412,7 @@ def inference_claim(cost: pd.DataFrame) -> dict[str, str]:
     status = "reproduced" if all(within) else "not reproduced" if not any(within) else "partly"
     return {"claim": "Discussion: BAM and recovery add only marginal inference time", "page": "beyond_inference",
             "status": status,
-            "evidence": f"batch 1, Nature-CNN = 1: {'; '.join(parts)} (our bar for marginal: {MARGINAL}x; "
+            "evidence": f"batch {int(cost.batch.min())}, Nature-CNN = 1: {'; '.join(parts)} (our bar for marginal: {MARGINAL}x; "
                         f"within it on {sum(within)} of {len(within)} CPUs); parameters +1,993"}
 
 
