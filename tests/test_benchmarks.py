@@ -146,3 +146,36 @@ def test_keeping_freed_memory_stops_the_update_faulting_its_pages_in():
     default, kept = faults({}), faults({"BARREL_KEEP_FREED_MEMORY": "1"})
     assert keep_freed_memory() is True  # this project runs on glibc (Debian); a refusal would be a real change
     assert kept["seconds"] > 0 and kept["faults"] * 5 < default["faults"], (default, kept)
+
+
+def test_draw_variation_pairs_recomputed_attacked_cells_and_flags_other_states(tmp_path):
+    from benchmarks.draw_variation import compare_cells, summary
+
+    def cell(folder, name, setting, date, clean, attacked, recovered, game=(0, 0, 1, 1)):
+        path = tmp_path / folder / "defense" / "MsPacman" / f"{name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        top2 = [[c, (c + 1) % 5] for c in clean]
+        path.write_text(json.dumps({"key": {"setting": setting}, "provenance": {"date": date}, "clean": list(clean),
+                                    "attacked": list(attacked), "recovered": list(recovered),
+                                    "clean_top2": top2, "game": list(game)}))
+
+    # recomputed, same states: 2 of 4 attacks succeed in the old draw, 4 of 4 in the new; recovery 1 then 0
+    cell("old", "a-pgd0.01-mask", "pgd0.01-mask", "d1", [0, 1, 2, 3], [0, 1, 3, 0], [0, 2, 3, 0])
+    cell("new", "a-pgd0.01-mask", "pgd0.01-mask", "d2", [0, 1, 2, 3], [1, 2, 3, 0], [1, 2, 3, 0])
+    # recomputed on other states
+    cell("old", "b-pgd0.05-mask", "pgd0.05-mask", "d1", [0, 1, 2, 3], [1, 1, 2, 3], [1, 1, 2, 3])
+    cell("new", "b-pgd0.05-mask", "pgd0.05-mask", "d2", [4, 1, 2, 3], [1, 1, 2, 3], [1, 1, 2, 3])
+    # not recomputed (same date), and a clean cell: both left out
+    cell("old", "c-pgd0.1-mask", "pgd0.1-mask", "d1", [0, 1], [1, 0], [1, 0], game=(0, 1))
+    cell("new", "c-pgd0.1-mask", "pgd0.1-mask", "d1", [0, 1], [1, 0], [1, 0], game=(0, 1))
+    cell("old", "a-clean-mask", "clean-mask", "d1", [0, 1], [0, 1], [0, 1], game=(0, 1))
+    cell("new", "a-clean-mask", "clean-mask", "d2", [0, 1], [0, 1], [1, 1], game=(0, 1))
+    df = compare_cells(tmp_path / "old", tmp_path / "new").set_index("cell")
+    assert list(df.index) == ["MsPacman/a-pgd0.01-mask", "MsPacman/b-pgd0.05-mask"]
+    a = df.loc["MsPacman/a-pgd0.01-mask"]
+    assert a.same_states and (a.successful_old, a.successful_new) == (50.0, 100.0)
+    assert (a.reversed_top1_old, a.reversed_top1_new) == (25.0, 0.0)
+    assert a.z_successful > 0 > a.z_reversed_top1
+    assert not df.loc["MsPacman/b-pgd0.05-mask"].same_states
+    text = summary(df.reset_index())
+    assert "the states replay in 1" in text and "MsPacman/b-pgd0.05-mask" in text and "largest difference 50.00" in text
