@@ -18,6 +18,7 @@ from barrel_lib.queue import run_queue, status
 from barrel_lib.training import TrainConfig, park, train
 
 CELL = ("game", "arch", "adversarial")
+MODEL_OPTIONS = ("bam_form",)  # pick one cell's model: no setting for every cell of the queue (each cell has its own)
 
 
 def parse_bool(text: str) -> bool:
@@ -57,6 +58,10 @@ def main(argv: list[str] | None = None) -> None:
         print("train: glibc's mallopt not available here; memory is allocated as the C library does by default")
     overrides = {f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)
                  if f.name not in CELL and getattr(a, f.name) is not None}
+    queue_overrides = {k: v for k, v in overrides.items() if k not in MODEL_OPTIONS}
+    if (a.status or a.all) and queue_overrides != overrides:
+        raise SystemExit("train: --bam-form picks one cell's model: give it with --game and --arch (the queue's "
+                         "cells carry their own, e.g. MsPacman bam_adv-bamproduct)")
     if a.status:
         print(status(**overrides))
         return
@@ -75,7 +80,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.park:  # the models table says what git now holds of the cell
         from barrel_lib.queue import write_models_readme
 
-        print(f"wrote {write_models_readme(**overrides)}")
+        print(f"wrote {write_models_readme(**queue_overrides)}")
 
 
 if __name__ == "__main__":

@@ -192,3 +192,18 @@ def test_on_a_cpu_without_bf16_the_queue_trains_a_bf16_partial_run_last_and_says
     assert "trained last on this CPU" in table[1] and "trained last" not in table[2]
     monkeypatch.setattr(q, "cpu_has_bf16", lambda flags=None: True)
     assert "trained last" not in q.status(**kw)
+
+
+def test_parking_a_cell_with_a_model_option_rewrites_the_models_readme_of_the_whole_queue(tmp_path, monkeypatch):
+    """--bam-form names the parked cell's model; the models table of every cell is still written (it raised
+    "bam_form applies to --arch bam only" for the Nature-CNN cells), and the queue refuses it with a message."""
+    kw = folders(tmp_path)
+    monkeypatch.setattr(cli, "park", lambda run_dir, parked, compact=True: parked)  # the copy itself: tested above
+    argv = ["--game", "MsPacman", "--arch", "bam", "--adv", "--bam-form", "product", "--park"]
+    for k in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
+        argv += [f"--{k.replace('_', '-')}", str(kw[k])]
+    cli.main(argv)
+    text = (tmp_path / "models" / "README.md").read_text()
+    assert "| MsPacman | bam_adv-bamproduct |" in text and "| SpaceInvaders | nature_adv |" in text
+    with pytest.raises(SystemExit, match="--bam-form picks one cell's model"):
+        cli.main(["--status", "--bam-form", "product"] + argv[argv.index("--runs-dir"):])
