@@ -254,10 +254,17 @@ def defense_states(game: str, episodes: int = 10, max_states: int | None = None,
     act = policy_actions(policy, actions == "argmax", Setting(), torch.Generator().manual_seed(EVAL_SEED))
     play_games(act, Games(game, episodes, EVAL_SEED, n_envs=EVAL_ENVS), record=record)
     states, games = np.concatenate(seen), np.concatenate(ids)
-    if max_states is not None and len(states) > max_states:
-        pick = np.unique(np.linspace(0, len(states) - 1, max_states).round().astype(int))
+    pick = thinned(len(states), max_states)
+    if len(pick) < len(states):
         states, games = states[pick], games[pick]
     return torch.as_tensor(states), games
+
+
+def thinned(n: int, max_states: int | None) -> np.ndarray:
+    """Indices of ``max_states`` of ``n`` states in play order, evenly spaced (all of them if fewer or None)."""
+    if max_states is None or n <= max_states:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max_states).round().astype(int))
 
 
 def state_source(game: str, regime: str, budget: Budget):
