@@ -44,11 +44,19 @@ def cells(**overrides: Any) -> list[TrainConfig]:
     return [TrainConfig(**{**entry, **overrides}) for entry in QUEUE]
 
 
+PAPER_FIELDS = ("game", "arch", "adversarial")  # what names a cell of the paper's grid in ``QUEUE``
+
+
+def beyond_the_paper(cfg: TrainConfig) -> bool:
+    """A cell of one of ``QUEUE``'s experiment lines (a line setting a field beyond ``PAPER_FIELDS``)."""
+    return any(set(entry) - set(PAPER_FIELDS) and all(getattr(cfg, k) == v for k, v in entry.items()) for entry in QUEUE)
+
+
 def waits_for_bf16(cfg: TrainConfig, bf16_here: bool | None = None) -> bool:
     """A partial run computing in bfloat16, under ``auto``, on a CPU without bf16 instructions (``bf16_here``:
     this one's flags unless given). Here it could only go on in float32, and would stay float32 after (a
     resumed run keeps its precision); on a bf16 CPU its rest runs 2.7x faster (adversarial regime; most hours saved,
-    README "Which cell a machine trains"), so the queue trains it last here."""
+    README "Which cell a machine trains"), so here the queue trains the other cells of the paper's grid first."""
     if cfg.precision != "auto" or cfg.device == "cuda" or (cpu_has_bf16() if bf16_here is None else bf16_here):
         return False
     point = None if cfg.is_done() else cfg.resume_point()
@@ -56,9 +64,10 @@ def waits_for_bf16(cfg: TrainConfig, bf16_here: bool | None = None) -> bool:
 
 
 def machine_order(cfgs: list[TrainConfig], bf16_here: bool | None = None) -> list[TrainConfig]:
-    """The order this machine trains the cells in: the queue's, with ``waits_for_bf16`` cells moved last
-    (they are still trained here, in float32, once nothing else is left)."""
-    return sorted(cfgs, key=lambda cfg: waits_for_bf16(cfg, bf16_here))  # stable: the queue's order otherwise
+    """The order this machine trains the cells in: the queue's, with ``waits_for_bf16`` cells moved behind the
+    other cells of the paper's grid (they are still trained here, in float32, once those are done), and the
+    experiments beyond the paper behind every cell of it: the paper's twelve agents come first."""
+    return sorted(cfgs, key=lambda cfg: (beyond_the_paper(cfg), waits_for_bf16(cfg, bf16_here)))  # stable otherwise
 
 
 def cell_state(cfg: TrainConfig) -> dict[str, Any]:
@@ -67,7 +76,8 @@ def cell_state(cfg: TrainConfig) -> dict[str, Any]:
         meta = read_sidecar(cfg.checkpoint)
         training = meta.get("training", {})
         return {"state": "done", "steps": meta["timesteps"], "steps_per_s": training.get("last_steps_per_s"),
-                "cpu": training.get("last_cpu"), "precision": meta.get("precision", "float32"),
+                "cpu": training.get("last_cpu"),
+                "precision": precision_label(training.get("segments"), meta.get("precision", "float32")),
                 "evaluation": meta["evaluation"]["mean"]}
     # a checkpoint at the cell's path that is not done was trained otherwise (the Breakout agent trained
     # before the FIRE adapter): it stays shipped, and the book uses it, until the cell's own run replaces it
@@ -83,7 +93,20 @@ def last_run(point: dict[str, Any]) -> dict[str, Any]:
     """A resume point's precision, and the throughput and CPU of the last process that trained it."""
     last = (point.get("segments") or [None])[-1]
     rate = round((last["end_step"] - last["start_step"]) / last["seconds"], 1) if last and last["seconds"] else None
-    return {"steps_per_s": rate, "cpu": last["cpu"] if last else None, "precision": point.get("precision", "float32")}
+    return {"steps_per_s": rate, "cpu": last["cpu"] if last else None,
+            "precision": precision_label(point.get("segments"), point.get("precision", "float32"))}
+
+
+def precision_label(segments: list[dict[str, Any]] | None, precision: str) -> str:
+    """A run's precision, or, where it switched (a bf16 run resumed on a CPU without bf16), each precision from
+    the step it began at: ``bfloat16, float32 from 220,000``."""
+    changes = []
+    for seg in segments or []:
+        if not changes or seg["precision"] != changes[-1][0]:
+            changes.append((seg["precision"], seg["start_step"]))
+    if len(changes) < 2:
+        return precision
+    return ", ".join([changes[0][0]] + [f"{p} from {step:,}" for p, step in changes[1:]])
 
 
 def status(**overrides: Any) -> str:

@@ -207,3 +207,29 @@ def test_parking_a_cell_with_a_model_option_rewrites_the_models_readme_of_the_wh
     assert "| MsPacman | bam_adv-bamproduct |" in text and "| SpaceInvaders | nature_adv |" in text
     with pytest.raises(SystemExit, match="--bam-form picks one cell's model"):
         cli.main(["--status", "--bam-form", "product"] + argv[argv.index("--runs-dir"):])
+
+
+def test_experiments_beyond_the_paper_come_after_every_cell_of_its_grid_bf16_waiting_ones_too(tmp_path, monkeypatch):
+    """On a CPU without bf16 a bf16 partial run of the paper's grid waits behind the grid's other cells, not behind
+    an experiment: the paper's twelve agents come first on every machine."""
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=True),
+                                     dict(game="MsPacman", arch="bam", adversarial=True, bam_form="product"),
+                                     dict(game="SpaceInvaders", arch="bam", adversarial=False)])
+    kw = dict(timesteps=2048, **folders(tmp_path))
+    bf16_run = q.cells(**kw)[0]
+    bf16_run.run_dir.mkdir(parents=True)
+    (bf16_run.run_dir / "latest.json").write_text('{"num_timesteps": 1024, "precision": "bfloat16", "segments": []}')
+    (bf16_run.run_dir / "latest.zip").write_bytes(b"")
+    names = lambda cfgs: [c.name.split("-")[0] + ("-product" if c.bam_form == "product" else "") for c in cfgs]
+    assert [q.beyond_the_paper(c) for c in q.cells(**kw)] == [False, True, False]
+    assert names(q.machine_order(q.cells(**kw), bf16_here=False)) == ["bam", "nature_adv", "bam_adv-product"]
+    assert names(q.machine_order(q.cells(**kw), bf16_here=True)) == ["nature_adv", "bam", "bam_adv-product"]
+
+
+def test_a_run_that_switched_precision_says_from_which_step():
+    seg = lambda a, b, p: {"start_step": a, "end_step": b, "precision": p}
+    switched = [seg(0, 100_000, "bfloat16"), seg(100_000, 220_000, "bfloat16"), seg(220_000, 2_000_000, "float32")]
+    assert q.precision_label(switched, "float32") == "bfloat16, float32 from 220,000"
+    assert q.precision_label(switched[:2], "bfloat16") == "bfloat16" and q.precision_label(None, "float32") == "float32"
+    point = {"num_timesteps": 2_000_000, "precision": "float32", "segments": [{**s, "seconds": 10.0, "cpu": "x"} for s in switched]}
+    assert q.last_run(point)["precision"] == "bfloat16, float32 from 220,000"
