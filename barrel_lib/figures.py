@@ -206,13 +206,27 @@ def protocol_note(game: str, regime: str) -> str:
     return " (trained without the FIRE adapter)"
 
 
-def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataFrame]]:
+def switch_note(precision: str) -> str:
+    """What a legend adds for a run that switched precision part way (``queue.precision_label``)."""
+    return f" ({precision})" if "," in precision else ""
+
+
+def shipped_precision(game: str, regime: str) -> str:
+    """A shipped agent's precision, with the step of any switch (``queue.precision_label``)."""
+    from barrel_lib.checkpoints import read_sidecar
+    from barrel_lib.queue import precision_label
+
+    meta = read_sidecar(checkpoint_path(game, regime))
+    return precision_label(meta.get("training", {}).get("segments"), meta.get("precision", "float32"))
+
+
+def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataFrame, str]]:
     """The learning curves of this game's queue cells that are parked in git (``data/partial``, what a fresh
-    clone has): (cell name, steps, curve up to the park's step count), in the queue's order; ``overrides``
-    as for ``queue.cells`` (other folders)."""
+    clone has): (cell name, steps, curve up to the park's step count, precision with the step of any switch),
+    in the queue's order; ``overrides`` as for ``queue.cells`` (other folders)."""
     import json
 
-    from barrel_lib.queue import cells
+    from barrel_lib.queue import cells, last_run
     from barrel_lib.training import curve_of
 
     out = []
@@ -220,9 +234,9 @@ def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataF
         marker, log = cfg.parked / "latest.json", cfg.parked / "episodes.csv"
         if cfg.game != game or cfg.is_done() or not (marker.exists() and log.exists()):
             continue
-        steps = json.loads(marker.read_text())["num_timesteps"]
-        games = pd.read_csv(log)
-        out.append((cfg.name, steps, curve_of(games[games.timesteps <= steps])))
+        point = json.loads(marker.read_text())
+        steps, games = point["num_timesteps"], pd.read_csv(log)
+        out.append((cfg.name, steps, curve_of(games[games.timesteps <= steps]), last_run(point)["precision"]))
     return out
 
 
@@ -237,10 +251,11 @@ def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
         for regime in REGIMES:
             c = our_curve(game, regime)
             if c is not None:
-                ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=paper.REGIME_LABELS[regime] + protocol_note(game, regime))
-        for name, steps, c in partial_curves(game):
-            label = paper.REGIME_LABELS.get(name, name)
-            ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), ls="--", label=f"{label} (partial, {steps:,} steps)")
+                label = paper.REGIME_LABELS[regime] + protocol_note(game, regime) + switch_note(shipped_precision(game, regime))
+                ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=label)
+        for name, steps, c, precision in partial_curves(game):
+            label = f"{paper.REGIME_LABELS.get(name, name)} (partial, {steps:,} steps){switch_note(precision)}"
+            ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), ls="--", label=label)
         ax.set_title(game)
         ax.set_xlabel("agent steps")
         ax.set_ylabel("raw game score")

@@ -166,8 +166,15 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
     pd.DataFrame({"timesteps": [1000, 2000, 3000, 4000], "score": [1.0, 2.0, 3.0, 9.0], "length": 1, "wall_time": 0.0}).to_csv(
         cfg.parked / "episodes.csv", index=False)
     assert partial_curves("MsPacman", **kw) == []
-    [(name, steps, curve)] = partial_curves("Breakout", **kw)
-    assert (name, steps) == ("bam", 3000) and curve.timesteps.max() == 3000 and curve.games.sum() == 3
+    [(name, steps, curve, precision)] = partial_curves("Breakout", **kw)
+    assert (name, steps, precision) == ("bam", 3000, "float32") and curve.timesteps.max() == 3000 and curve.games.sum() == 3
+    seg = lambda a, b, p: {"start_step": a, "end_step": b, "seconds": 1.0, "precision": p, "cpu": "x"}
+    (cfg.parked / "latest.json").write_text(json.dumps({"num_timesteps": 3000, "precision": "float32",
+                                                         "segments": [seg(0, 2000, "bfloat16"), seg(2000, 3000, "float32")]}))
+    [(_, _, _, precision)] = partial_curves("Breakout", **kw)
+    assert precision == "bfloat16, float32 from 2,000"
+    from barrel_lib.figures import switch_note
+    assert switch_note(precision) == " (bfloat16, float32 from 2,000)" and switch_note("bfloat16") == ""
 
 
 def test_on_a_cpu_without_bf16_the_queue_trains_a_bf16_partial_run_last_and_says_so(tmp_path, monkeypatch):
