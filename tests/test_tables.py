@@ -178,36 +178,38 @@ def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored
     assert table1_status(row(ratio=1.5, ratio_ci_low=0.9, ratio_ci_high=2.0, recovery_mean=9.0))[0] == "not reproduced"
 
 
-def _state_cell_agents() -> list[tuple[str, str]]:
-    """(game, regime) of every committed state cell, from the file names (``<regime>-<setting>...json``)."""
-    return sorted({(p.parent.name, p.name.split("-")[0]) for p in (RESULTS_DIR / "cells" / "defense").glob("*/*.json")})
+def _state_cell_games() -> list[str]:
+    return sorted(p.name for p in (RESULTS_DIR / "cells" / "defense").glob("*") if p.is_dir())
 
 
-@pytest.mark.parametrize("game,regime", _state_cell_agents())
-def test_committed_state_cells_hold_the_states_that_todays_code_plays(game, regime):
+@pytest.mark.parametrize("game", _state_cell_games())
+def test_committed_state_cells_hold_the_states_that_todays_code_plays(game):
     """A state cell's cache key names the agent, the setting and the state budget, not the code that played
     the games: cells computed from another play (MsPacman's Table 3 once was) would be served as if current.
-    Replays the agent's clean games once and checks every committed cell of it, at each state count, holds
-    the same states (the game each belongs to) and the same clean actions on them."""
+    Replays each agent's clean games once and checks every committed cell of it (by its key's regime: a cell
+    name's prefix may be another agent's, ``bam_adv-bamproduct``), at each state count, holds the same states
+    (the game each belongs to) and the same clean actions on them."""
     import json
 
     from barrel_lib.checkpoints import load_model
     from barrel_lib.decide import decide
     from barrel_lib.tables import agent_key, defense_states, thinned
 
-    paths = sorted((RESULTS_DIR / "cells" / "defense" / game).glob(f"{regime}-*.json"))
-    cells = [{**json.loads(p.read_text()), "file": p.name} for p in paths]
-    (episodes,) = {c["key"]["episodes"] for c in cells}
-    states, games = defense_states(game, episodes, None, regime)
-    policy, _ = load_model(game, regime)
-    agent = agent_key(game, regime)
-    stale = []
-    for m in sorted({c["key"]["max_states"] for c in cells}):
-        pick = thinned(len(states), m)
-        clean = decide(policy, states[pick], Setting()).clean.argmax(1).numpy().tolist()
-        for c in (c for c in cells if c["key"]["max_states"] == m):
-            if {k: c["key"].get(k) for k in agent} != agent or c["game"] != games[pick].tolist() or c["clean"] != clean:
-                stale.append(f"{c['file']} (computed {c['provenance']['date'][:10]} on {c['provenance']['cpu']})")
-    assert not stale, (f"{len(stale)} of {len(cells)} committed {game} {regime} state cells do not hold the states today's "
-                       f"code plays: {', '.join(stale[:5])}. Delete them and rebuild their pages "
-                       f"(python -m barrel_lib.book --game {game} --no-html) to recompute them.")
+    cells = [{**json.loads(p.read_text()), "file": p.name} for p in sorted((RESULTS_DIR / "cells" / "defense" / game).glob("*.json"))]
+    stale, regimes = [], sorted({c["key"]["regime"] for c in cells})
+    for regime in regimes:
+        mine = [c for c in cells if c["key"]["regime"] == regime]
+        (episodes,) = {c["key"]["episodes"] for c in mine}
+        states, games = defense_states(game, episodes, None, regime)
+        policy, _ = load_model(game, regime)
+        agent = agent_key(game, regime)
+        for m in sorted({c["key"]["max_states"] for c in mine}):
+            pick = thinned(len(states), m)
+            clean = decide(policy, states[pick], Setting()).clean.argmax(1).numpy().tolist()
+            for c in (c for c in mine if c["key"]["max_states"] == m):
+                if {k: c["key"].get(k) for k in agent} != agent or c["game"] != games[pick].tolist() or c["clean"] != clean:
+                    stale.append(f"{c['file']} (computed {c['provenance']['date'][:10]} on {c['provenance']['cpu']})")
+    assert regimes and not stale, (
+        f"{len(stale)} of {len(cells)} committed {game} state cells ({', '.join(regimes)}) do not hold the states "
+        f"today's code plays: {', '.join(stale[:5])}. Delete them and rebuild their pages "
+        f"(python -m barrel_lib.book --game {game} --no-html) to recompute them.")
