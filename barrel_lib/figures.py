@@ -242,8 +242,9 @@ def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataF
 
 def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
     """Our learning curves (raw training-game scores) per game beside the zoo's evaluations; a cell parked
-    part way dashed, up to its park."""
-    fig, axes = plt.subplots(1, len(games), figsize=(5 * len(games), 3.6), squeeze=False)
+    part way dashed, up to its park. Each legend sits below its plot, where it covers no curve (inside, it hid the
+    end of the zoo's Breakout curve)."""
+    fig, axes = plt.subplots(1, len(games), figsize=(5 * len(games), 4.6), squeeze=False)
     for ax, game in zip(axes[0], games):
         z = zoo_curve(game)
         z = z[z.timesteps <= budget * 1.05]
@@ -259,7 +260,7 @@ def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
         ax.set_title(game)
         ax.set_xlabel("agent steps")
         ax.set_ylabel("raw game score")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
     fig.tight_layout()
     return fig
 

@@ -177,6 +177,19 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
     assert switch_note(precision) == " (bfloat16, float32 from 2,000)" and switch_note("bfloat16") == ""
 
 
+def test_the_curves_figures_legends_cover_no_curve():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from barrel_lib.figures import curves_figure
+
+    fig = curves_figure()
+    fig.canvas.draw()
+    for ax in fig.axes:
+        plot, legend = ax.get_window_extent(), ax.get_legend().get_window_extent()
+        assert legend.y1 < plot.y0, f"{ax.get_title()}: the legend overlaps the plot ({legend} against {plot})"
+
+
 def test_on_a_cpu_without_bf16_the_queue_trains_a_bf16_partial_run_last_and_says_so(tmp_path, monkeypatch):
     monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=True),
                                      dict(game="SpaceInvaders", arch="bam", adversarial=False)])
