@@ -220,6 +220,16 @@ def shipped_precision(game: str, regime: str) -> str:
     return precision_label(meta.get("training", {}).get("segments"), meta.get("precision", "float32"))
 
 
+CELL_OPTION_WORDS = {"bamproduct": "BAM gate: product"}  # ``TrainConfig.name`` parts a reader may not decode
+
+
+def cell_label(name: str) -> str:
+    """A queue cell's name (``TrainConfig.name``: regime, then what differs from the paper's protocol) as a
+    legend says it: ``bam_adv-bamproduct`` -> ``BAM-CNN-Adv., BAM gate: product``."""
+    regime, *options = name.split("-")
+    return paper.REGIME_LABELS.get(regime, regime) + "".join(f", {CELL_OPTION_WORDS.get(o, o)}" for o in options)
+
+
 def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataFrame, str]]:
     """The learning curves of this game's queue cells that are parked in git (``data/partial``, what a fresh
     clone has): (cell name, steps, curve up to the park's step count, precision with the step of any switch),
@@ -255,7 +265,7 @@ def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
                 label = paper.REGIME_LABELS[regime] + protocol_note(game, regime) + switch_note(shipped_precision(game, regime))
                 ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=label)
         for name, steps, c, precision in partial_curves(game):
-            label = f"{paper.REGIME_LABELS.get(name, name)} (partial, {steps:,} steps){switch_note(precision)}"
+            label = f"{cell_label(name)} (partial, {steps:,} steps){switch_note(precision)}"
             ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), ls="--", label=label)
         ax.set_title(game)
         ax.set_xlabel("agent steps")

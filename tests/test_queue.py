@@ -173,7 +173,9 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
                                                          "segments": [seg(0, 2000, "bfloat16"), seg(2000, 3000, "float32")]}))
     [(_, _, _, precision)] = partial_curves("Breakout", **kw)
     assert precision == "bfloat16, float32 from 2,000"
-    from barrel_lib.figures import switch_note
+    from barrel_lib.figures import cell_label, switch_note
+    assert cell_label("bam") == "BAM-CNN" and cell_label("bam_adv-bamproduct") == "BAM-CNN-Adv., BAM gate: product"
+    assert cell_label("nature_adv-seed3-nofire") == "Nature-CNN-Adv., seed3, nofire"
     assert switch_note(precision) == " (bfloat16, float32 from 2,000)" and switch_note("bfloat16") == ""
 
 
