@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from barrel_lib.checkpoints import REPO_ROOT
+from barrel_lib.checkpoints import REPO_ROOT, regime_arch
 from barrel_lib.envs import GAMES
 
 ZOO_DIR = REPO_ROOT / "data" / "reference" / "rl-zoo-ppo"
@@ -127,6 +127,9 @@ def gap_findings(gap: pd.DataFrame, early_lr: float = 0.75, parity_at: float = 0
         ratio = early.ours_over_zoo.mean()
         why = ("already behind before the schedules differ much: something besides the schedule"
                if ratio < parity_at else "level with the zoo early: the gap opens as our schedule anneals")
+        if regime_arch(regime)[1]:
+            why += (" (in an adversarial regime that includes the attack: every 10th observation batch of its training "
+                    "games is a PGD example, so they score below its clean play; compare its clean evaluation above)")
         lines.append(f"- {game} `{regime}`: {ratio:.2f} of the zoo up to {int(early.steps.max()):,} steps (our learning rate "
                      f"at >= {early_lr:.0%}), {last.ours_over_zoo:.2f} at {int(last.steps):,} (ours at "
                      f"{last.our_lr_left:.0%}, the zoo's at {last.zoo_lr_left:.0%}): {why}.")

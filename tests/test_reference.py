@@ -72,7 +72,10 @@ def test_the_gap_findings_tell_an_early_gap_from_one_that_opens_with_the_schedul
     rows = lambda ratios: pd.DataFrame({"steps": [250_000, 500_000, 2_000_000], "ours_over_zoo": ratios,
                                         "our_lr_left": [0.875, 0.75, 0.0], "zoo_lr_left": [0.975, 0.95, 0.8]})
     gap = pd.concat([rows([0.7, 0.8, 0.5]).assign(game="Breakout", regime="nature"),
-                     rows([1.1, 1.0, 0.7]).assign(game="MsPacman", regime="nature")])
-    early, late = gap_findings(gap)
+                     rows([1.1, 1.0, 0.7]).assign(game="MsPacman", regime="nature"),
+                     rows([0.6, 0.7, 0.3]).assign(game="Breakout", regime="nature_adv")])
+    early, late, attacked = gap_findings(gap)
     assert "0.75 of the zoo up to 500,000" in early and "something besides the schedule" in early
     assert "1.05 of the zoo" in late and "opens as our schedule anneals" in late and "0.70 at 2,000,000" in late
+    assert "PGD example" not in early + late  # the plain regimes' training games are clean
+    assert "`nature_adv`: 0.65 of the zoo" in attacked and "every 10th observation batch" in attacked
