@@ -4,6 +4,7 @@ recovery), attention polarization, learning curves against the RL Zoo."""
 from __future__ import annotations
 
 import io
+from pathlib import Path
 import subprocess
 import zipfile
 from typing import Any
@@ -194,13 +195,13 @@ def our_curve(game: str, regime: str) -> pd.DataFrame | None:
     return pd.read_csv(path) if path.exists() else None
 
 
-def protocol_note(game: str, regime: str) -> str:
+def protocol_note(game: str, regime: str, path: Path | None = None) -> str:
     """What a shipped agent's legend adds when it was trained in another env protocol than its cell (the
-    handed-over Breakout agent, trained before the FIRE adapter)."""
+    handed-over Breakout agent, trained before the FIRE adapter); ``path``: its checkpoint, if not the shipped one."""
     from barrel_lib.checkpoints import read_sidecar
     from barrel_lib.envs import fire_after_life_loss
 
-    path = checkpoint_path(game, regime)
+    path = checkpoint_path(game, regime) if path is None else path
     if not path.exists() or read_sidecar(path).get("fire_after_life_loss", False) == fire_after_life_loss(game):
         return ""
     return " (trained without the FIRE adapter)"
@@ -211,12 +212,13 @@ def switch_note(precision: str) -> str:
     return f" ({precision})" if "," in precision else ""
 
 
-def shipped_precision(game: str, regime: str) -> str:
-    """A shipped agent's precision, with the step of any switch (``queue.precision_label``)."""
+def shipped_precision(game: str, regime: str, path: Path | None = None) -> str:
+    """A shipped agent's precision, with the step of any switch (``queue.precision_label``); ``path`` as for
+    ``protocol_note``."""
     from barrel_lib.checkpoints import read_sidecar
     from barrel_lib.queue import precision_label
 
-    meta = read_sidecar(checkpoint_path(game, regime))
+    meta = read_sidecar(checkpoint_path(game, regime) if path is None else path)
     return precision_label(meta.get("training", {}).get("segments"), meta.get("precision", "float32"))
 
 
@@ -250,21 +252,35 @@ def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataF
     return out
 
 
-def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
-    """Our learning curves (raw training-game scores) per game beside the zoo's evaluations; a cell parked
-    part way dashed, up to its park. Each legend sits below its plot, where it covers no curve (inside, it hid the
-    end of the zoo's Breakout curve)."""
+def shipped_curves(game: str, **overrides: Any) -> list[tuple[str, pd.DataFrame, str]]:
+    """The learning curves of this game's shipped cells, experiments beyond the paper's grid included, in
+    ``shipped_cells``'s order: (cell name, curve, legend label); ``overrides`` as for ``queue.cells``."""
+    from barrel_lib.queue import cells
+
+    by_name = {cfg.name: cfg for cfg in cells(**overrides) if cfg.game == game}
+    out = []
+    for g, name in shipped_cells(**overrides):
+        cfg = by_name.get(name) if g == game else None
+        if cfg is not None and cfg.curve.exists():
+            label = (cell_label(name) + protocol_note(game, name, cfg.checkpoint)
+                     + switch_note(shipped_precision(game, name, cfg.checkpoint)))
+            out.append((name, pd.read_csv(cfg.curve), label))
+    return out
+
+
+def curves_figure(games=tuple(GAMES), budget: float = 2.0e6, **overrides: Any):
+    """Our learning curves (raw training-game scores) per game beside the zoo's evaluations: every shipped cell
+    (``shipped_curves``), and a cell parked part way dashed, up to its park. ``overrides`` as for ``queue.cells``
+    (other folders). Each legend sits below its plot, where it covers no curve (inside, it hid the end of the
+    zoo's Breakout curve)."""
     fig, axes = plt.subplots(1, len(games), figsize=(5 * len(games), 4.6), squeeze=False)
     for ax, game in zip(axes[0], games):
         z = zoo_curve(game)
         z = z[z.timesteps <= budget * 1.05]
         ax.plot(z.timesteps, z.score.rolling(5, min_periods=1).mean(), color="black", lw=1.5, label="RL Zoo PPO (evaluation)")
-        for regime in REGIMES:
-            c = our_curve(game, regime)
-            if c is not None:
-                label = paper.REGIME_LABELS[regime] + protocol_note(game, regime) + switch_note(shipped_precision(game, regime))
-                ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=label)
-        for name, steps, c, precision in partial_curves(game):
+        for _, c, label in shipped_curves(game, **overrides):
+            ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), label=label)
+        for name, steps, c, precision in partial_curves(game, **overrides):
             label = f"{cell_label(name)} (partial, {steps:,} steps){switch_note(precision)}"
             ax.plot(c.timesteps, c.score.rolling(5, min_periods=1).mean(), ls="--", label=label)
         ax.set_title(game)
@@ -275,5 +291,12 @@ def curves_figure(games=tuple(GAMES), budget: float = 2.0e6):
     return fig
 
 
-def shipped_cells() -> list[tuple[str, str]]:
-    return [(g, r) for g in GAMES for r in REGIMES if checkpoint_path(g, r).exists()]
+def shipped_cells(**overrides: Any) -> list[tuple[str, str]]:
+    """(game, cell name) of every queue cell with a checkpoint in ``data/models`` (``overrides`` as for
+    ``queue.cells``), experiments beyond the paper's grid included: by game, the paper's four regimes in their
+    order, each followed by the experiments on it."""
+    from barrel_lib.queue import cells
+
+    shipped = [cfg for cfg in cells(**overrides) if cfg.checkpoint.exists()]
+    order = lambda cfg: (list(GAMES).index(cfg.game), list(REGIMES).index(cfg.regime), cfg.name != cfg.regime, cfg.name)
+    return [(cfg.game, cfg.name) for cfg in sorted(shipped, key=order)]

@@ -179,6 +179,32 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
     assert switch_note(precision) == " (bfloat16, float32 from 2,000)" and switch_note("bfloat16") == ""
 
 
+def test_a_shipped_experiment_keeps_its_curve_in_the_figure_after_its_park_is_gone(tmp_path):
+    """The export deletes a cell's park; a shipped cell beyond the paper's grid (the BAM-form agent) must then be
+    drawn from its shipped curve, as the paper's cells are, not vanish from the training-curves page."""
+    import json
+
+    import matplotlib
+    import pandas as pd
+
+    matplotlib.use("Agg")
+    from barrel_lib.figures import curves_figure, shipped_cells
+
+    kw = dict(models_dir=tmp_path / "models", training_dir=tmp_path / "training", parked_dir=tmp_path / "partial")
+    cfg = next(c for c in q.cells(**kw) if c.name == "bam_adv-bamproduct")
+    paper_cell = next(c for c in q.cells(**kw) if c.game == cfg.game and c.name == "bam_adv")
+    for c in (cfg, paper_cell):
+        c.checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        c.checkpoint.write_bytes(b"")
+        c.checkpoint.with_suffix(".json").write_text(json.dumps({"fire_after_life_loss": False, "precision": "float32"}))
+        c.curve.parent.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame({"timesteps": [1000, 2000], "score": [1.0, 2.0], "games": 1}).to_csv(c.curve, index=False)
+    assert shipped_cells(**kw) == [(cfg.game, "bam_adv"), (cfg.game, "bam_adv-bamproduct")]
+    fig = curves_figure((cfg.game,), **kw)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["RL Zoo PPO (evaluation)", "BAM-CNN-Adv.", "BAM-CNN-Adv., BAM gate: product"]
+
+
 def test_the_curves_figures_legends_cover_no_curve():
     import matplotlib
 
