@@ -10,6 +10,7 @@ whole pipeline in a few minutes, into a separate results folder).
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import re
 import subprocess
 import sys
@@ -18,7 +19,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
+from barrel_lib.beyond import BAM_FORM_MODELS
+from barrel_lib.checkpoints import REGIMES, REPO_ROOT, read_sidecar
 from barrel_lib.envs import GAMES
 from barrel_lib.queue import cell_state, cells, committed_state, interim_agents
 from barrel_lib.results import RESULTS_DIR, write_atomic
@@ -41,6 +43,31 @@ PAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "beyond_bam_form": ("bam_form", {}),
     "beyond_inference": ("inference_cost", {}),
 }
+_FOUR = tuple(REGIMES)  # the paper's grid
+# notebook -> the shipped cells (``Game/cell name`` patterns, fnmatch; ``{game}``: a per-game page's game) it is
+# computed from: a page must include every shipped cell its patterns match (``stale``), and a newly shipped
+# agent makes just the pages that match it stale (``python -m barrel_lib.book --stale``)
+USES: dict[str, tuple[str, ...]] = {
+    "architecture": (),
+    "inference_cost": (),
+    "training_curves": ("*/*",),  # every shipped cell, experiments beyond the grid too (figures.shipped_cells)
+    "reward_table": tuple(f"*/{r}" for r in _FOUR),
+    "summary_table": tuple(f"*/{r}" for r in _FOUR),
+    "defense_table": ("{game}/bam_adv",),
+    "qualitative": ("{game}/bam_adv",),
+    "attention": ("{game}/bam", "{game}/bam_adv"),
+    "attack_sweep": tuple(f"{{game}}/{r}" for r in _FOUR),
+    "attack_strength": ("*/nature", "*/bam_adv"),
+    "adaptive_attack": ("*/bam_adv",),
+    "recovery_ablation": ("*/bam", "*/bam_adv"),
+    "bam_form": tuple(f"MsPacman/{m}" for m in BAM_FORM_MODELS),  # the notebook's game
+}
+
+
+def page_uses(name: str) -> tuple[str, ...]:
+    """The ``Game/cell`` patterns of the shipped cells page ``name`` is computed from (``USES``)."""
+    notebook, params = PAGES[name]
+    return tuple(pattern.format(game=params.get("game", "*")) for pattern in USES[notebook])
 
 
 def execute(notebook: str, page: Path, parameters: dict[str, Any]) -> str | None:
@@ -95,16 +122,27 @@ def page_checkpoints(page: Path) -> dict[str, str]:
     return found
 
 
-def stale_pages(pages: Path) -> list[str]:
-    """Pages computed from a checkpoint that has changed since, or shipped agents they do not include yet."""
-    out = []
+def stale(pages: Path) -> dict[str, list[str]]:
+    """Each page (of ``PAGES``) that is out of date, with why: computed from a checkpoint that has changed since,
+    or without a shipped agent it uses (``page_uses``), such as one the queue has just exported."""
     shipped = {f"{c.game}/{c.name}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.checkpoint.exists()}
+    out: dict[str, list[str]] = {}
     for page in sorted(Path(pages).glob("*.ipynb")):
+        if page.stem not in PAGES:
+            continue
         used = page_checkpoints(page)
-        for key, sha in used.items():
-            if shipped.get(key) != sha:
-                out.append(f"{page.stem}: computed from {key} {sha[:12]}, shipped is {str(shipped.get(key))[:12]}")
+        why = [f"computed from {key} {sha[:12]}, shipped is {str(shipped.get(key))[:12]}"
+               for key, sha in used.items() if shipped.get(key) != sha]
+        why += [f"does not include shipped {key} yet" for key in shipped
+                if key not in used and any(fnmatch.fnmatchcase(key, p) for p in page_uses(page.stem))]
+        if why:
+            out[page.stem] = why
     return out
+
+
+def stale_pages(pages: Path) -> list[str]:
+    """``stale`` as lines: ``page: why``."""
+    return [f"{name}: {why}" for name, whys in stale(pages).items() for why in whys]
 
 
 def missing_agents(pages: Path) -> list[str]:
@@ -231,14 +269,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--only", nargs="*", choices=list(PAGES), help="execute only these pages")
     parser.add_argument("--game", choices=list(GAMES), help="execute only the pages that show this game (its own "
                         "pages and every page over all games): what a newly shipped agent of that game changes")
+    parser.add_argument("--stale", action="store_true", help="execute only the pages that are out of date: computed "
+                        "from a checkpoint that changed, or without a shipped agent they use (what a newly shipped "
+                        "agent changes, and nothing else)")
     parser.add_argument("--no-html", action="store_true", help="execute the pages but do not build the site")
     parser.add_argument("--cached-only", action="store_true",
                         help="render only the cells data/results holds (rows say which are missing); no PGD games")
     a = parser.parse_args(argv)
+    if sum(x is not None and x is not False for x in (a.only, a.game, a.stale or None)) > 1:
+        raise SystemExit("book: give one of --only, --game and --stale")
     if a.game is not None:
-        if a.only:
-            raise SystemExit("book: give --only or --game, not both")
         a.only = pages_for(a.game)
+    if a.stale:
+        out_of_date = stale(a.book_dir / "pages")
+        for name, whys in out_of_date.items():
+            print(f"book: {name} is stale: {'; '.join(whys)}", flush=True)
+        if not out_of_date:
+            print("book: no page is stale", flush=True)
+            return
+        a.only = list(out_of_date)
     if a.quick and a.results_dir is None:
         a.results_dir = Path(tempfile.mkdtemp(prefix="barrel-quick-"))  # data/results keeps the real ones
     failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only)

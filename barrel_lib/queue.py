@@ -151,7 +151,7 @@ def train_cell(cfg: TrainConfig, who: str = "queue") -> str:
     except (PrecisionUnavailable, RunLocked) as err:
         print(f"{who}: skipping {label}: {err}", flush=True)
         return f"skipped: {err}"
-    print(f"{who}: exported {label} to {cfg.checkpoint}", flush=True)
+    print(f"{who}: exported {label} to {cfg.checkpoint}; the pages that use it: python -m barrel_lib.book --stale", flush=True)
     return "exported"
 
 

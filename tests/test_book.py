@@ -4,6 +4,7 @@ import json
 import re
 import shutil
 import subprocess
+from fnmatch import fnmatchcase
 from html import unescape
 
 import pytest
@@ -110,7 +111,27 @@ def test_pages_name_the_checkpoints_they_were_computed_from(built):
 def test_committed_pages_were_computed_from_the_shipped_checkpoints():
     pages = REPO_ROOT / "book" / "pages"
     assert sorted(p.stem for p in pages.glob("*.ipynb")) == sorted(book.PAGES), "run `make book` and commit book/pages"
-    assert book.stale_pages(pages) == [], "a shipped checkpoint changed since the book was built: run `make book`"
+    assert book.stale_pages(pages) == [], "pages out of date: run `python -m barrel_lib.book --stale` and commit them"
+    for page in pages.glob("*.ipynb"):  # book.USES names every cell a page is computed from, and no other
+        undeclared = [k for k in book.page_checkpoints(page) if not any(fnmatchcase(k, p) for p in book.page_uses(page.stem))]
+        assert undeclared == [], f"{page.stem} is computed from {undeclared}, which book.USES does not list for it"
+
+
+def test_a_newly_shipped_agent_makes_just_the_pages_that_use_it_stale(tmp_path, capsys):
+    """The committed pages less one shipped agent in their "Computed from" lines: what the book looked like just
+    before the queue exported it. ``--stale`` then selects exactly the pages whose ``USES`` match that agent."""
+    cell = "MsPacman/nature"
+    shutil.copytree(REPO_ROOT / "book" / "pages", tmp_path / "pages")
+    for page in (tmp_path / "pages").glob("*.ipynb"):
+        page.write_text(re.sub(rf"`{re.escape(cell)}` sha256 `[0-9a-f]{{64}}`;? ?", "", page.read_text()))
+    expected = {"training_curves", "reward_table", "summary_table", "beyond_sweep_MsPacman", "beyond_strength"}
+    assert set(book.stale(tmp_path / "pages")) == expected
+    assert all(w == [f"does not include shipped {cell} yet"] for w in book.stale(tmp_path / "pages").values())
+    assert book.stale(REPO_ROOT / "book" / "pages") == {}
+    book.main(["--stale", "--book-dir", str(REPO_ROOT / "book"), "--no-html"])  # nothing stale: executes nothing
+    assert "no page is stale" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="one of --only, --game and --stale"):
+        book.main(["--stale", "--game", "MsPacman", "--no-html"])
 
 
 def test_results_carry_provenance(built):
@@ -207,7 +228,7 @@ def test_a_game_selects_its_own_pages_and_every_page_over_all_games():
     pages = book.pages_for("Breakout")
     assert {"defense_Breakout", "beyond_sweep_Breakout", "qualitative_Breakout", "attention_Breakout", "summary_table"} <= set(pages)
     assert not any(g in p for p in pages for g in GAMES if g != "Breakout")
-    with pytest.raises(SystemExit, match="--only or --game"):
+    with pytest.raises(SystemExit, match="one of --only, --game and --stale"):
         book.main(["--game", "Breakout", "--only", "reward_table", "--no-html"])
 
 
