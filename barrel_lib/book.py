@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cached-only", action="store_true",
                         help="render only the cells data/results holds (rows say which are missing); no PGD games")
     a = parser.parse_args(argv)
-    if sum(x is not None and x is not False for x in (a.only, a.game, a.stale or None)) > 1:
+    if sum(map(bool, (a.only, a.game, a.stale))) > 1:
         raise SystemExit("book: give one of --only, --game and --stale")
     if a.game is not None:
         a.only = pages_for(a.game)

@@ -4,9 +4,9 @@ recovery), attention polarization, learning curves against the RL Zoo."""
 from __future__ import annotations
 
 import io
-from pathlib import Path
 import subprocess
 import zipfile
+from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -25,7 +25,7 @@ from barrel_lib.metrics import polarization  # noqa: E402
 from barrel_lib.models import build_policy, count_parameters, parameter_counts  # noqa: E402
 from barrel_lib.recovery import recovered_activations  # noqa: E402
 from barrel_lib.reference import zoo_at, zoo_curve  # noqa: E402,F401
-from barrel_lib.training import TRAINING_DIR  # noqa: E402
+from barrel_lib.training import TRAINING_DIR, TrainConfig  # noqa: E402
 
 # Resume points of MsPacman bam_adv parked in git history (commit, steps): attention over training.
 BAM_ADV_SNAPSHOTS = (("75a456c", 520_000), ("a888a4d", 1_080_000), ("8ddb8e4", 1_740_000))
@@ -255,17 +255,9 @@ def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataF
 def shipped_curves(game: str, **overrides: Any) -> list[tuple[str, pd.DataFrame, str]]:
     """The learning curves of this game's shipped cells, experiments beyond the paper's grid included, in
     ``shipped_cells``'s order: (cell name, curve, legend label); ``overrides`` as for ``queue.cells``."""
-    from barrel_lib.queue import cells
-
-    by_name = {cfg.name: cfg for cfg in cells(**overrides) if cfg.game == game}
-    out = []
-    for g, name in shipped_cells(**overrides):
-        cfg = by_name.get(name) if g == game else None
-        if cfg is not None and cfg.curve.exists():
-            label = (cell_label(name) + protocol_note(game, name, cfg.checkpoint)
-                     + switch_note(shipped_precision(game, name, cfg.checkpoint)))
-            out.append((name, pd.read_csv(cfg.curve), label))
-    return out
+    return [(cfg.name, pd.read_csv(cfg.curve), cell_label(cfg.name) + protocol_note(game, cfg.name, cfg.checkpoint)
+             + switch_note(shipped_precision(game, cfg.name, cfg.checkpoint)))
+            for cfg in shipped_configs(**overrides) if cfg.game == game and cfg.curve.exists()]
 
 
 def curves_figure(games=tuple(GAMES), budget: float = 2.0e6, **overrides: Any):
@@ -291,12 +283,16 @@ def curves_figure(games=tuple(GAMES), budget: float = 2.0e6, **overrides: Any):
     return fig
 
 
-def shipped_cells(**overrides: Any) -> list[tuple[str, str]]:
-    """(game, cell name) of every queue cell with a checkpoint in ``data/models`` (``overrides`` as for
-    ``queue.cells``), experiments beyond the paper's grid included: by game, the paper's four regimes in their
-    order, each followed by the experiments on it."""
+def shipped_configs(**overrides: Any) -> list[TrainConfig]:
+    """The queue's cells (``TrainConfig``, ``overrides`` as for ``queue.cells``) with a checkpoint in their models
+    folder, experiments beyond the paper's grid included: by game, the paper's four regimes in their order, each
+    followed by the experiments on it."""
     from barrel_lib.queue import cells
 
-    shipped = [cfg for cfg in cells(**overrides) if cfg.checkpoint.exists()]
     order = lambda cfg: (list(GAMES).index(cfg.game), list(REGIMES).index(cfg.regime), cfg.name != cfg.regime, cfg.name)
-    return [(cfg.game, cfg.name) for cfg in sorted(shipped, key=order)]
+    return sorted((cfg for cfg in cells(**overrides) if cfg.checkpoint.exists()), key=order)
+
+
+def shipped_cells(**overrides: Any) -> list[tuple[str, str]]:
+    """(game, cell name) of each of ``shipped_configs``."""
+    return [(cfg.game, cfg.name) for cfg in shipped_configs(**overrides)]
