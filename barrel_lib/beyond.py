@@ -504,3 +504,42 @@ def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
         out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +
                    ", ".join(f"{r}: {s.loc[r, 'mean']:.1f} [{s.loc[r, 'ci_low']:.0f}, {s.loc[r, 'ci_high']:.0f}]" for r in s.index) + ".")
     return out or ["No BAM agent shipped for these games yet."]
+
+
+def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
+    """``b`` against ``a`` from their 95% intervals: 'higher' / 'lower' when they do not overlap, else
+    'not distinguishable'."""
+    return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
+
+
+def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] | None = None,
+                      metric: str = "reversed_top1") -> list[str]:
+    """The product form against the sum form: their export evaluations (``evaluations``: form -> a sidecar's
+    ``evaluation``), clean polarization, and per epsilon ``metric`` and the attack's success with intervals
+    over games, each with a verdict (non-overlapping intervals or not)."""
+    from barrel_lib.results import eps_label
+
+    ours = _ours(df)
+    if set(ours.get("form", [])) != {"sum", "product"}:
+        return []
+    out = []
+    if evaluations and {"sum", "product"} <= set(evaluations):
+        out.append("- Export evaluation (" + ", ".join(
+            f"{f} {v['mean']:.1f} +- {v['std']:.1f}" for f, v in ((f, evaluations[f]) for f in ("sum", "product")))
+            + f"; {evaluations['sum']['n_episodes']} games, {evaluations['sum']['actions']} actions).")
+    clean = ours[ours.eps.isna()].set_index("form")
+    if {"sum", "product"} <= set(clean.index):
+        out.append(f"- Clean-state polarization (mean |2M - 1|): sum {clean.loc['sum', 'polarization']:.3f}, "
+                   f"product {clean.loc['product', 'polarization']:.3f}.")
+    for e, g in ours[ours.eps.notna()].groupby("eps"):
+        g = g.set_index("form")
+        if not {"sum", "product"} <= set(g.index):
+            continue
+        parts = []
+        for name, m in (("Reversed-TOP-1" if metric == "reversed_top1" else metric, metric), ("successful attacks", "successful_attacks")):
+            s, p = g.loc["sum"], g.loc["product"]
+            verdict = compare_intervals((s[f"{m}_low"], s[f"{m}_high"]), (p[f"{m}_low"], p[f"{m}_high"]))
+            parts.append(f"{name} sum {_ci(s[m], s[f'{m}_low'], s[f'{m}_high'])}, product "
+                         f"{_ci(p[m], p[f'{m}_low'], p[f'{m}_high'])} (product {verdict})")
+        out.append(f"- eps {eps_label(e)}: " + "; ".join(parts) + ".")
+    return out

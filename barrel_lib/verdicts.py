@@ -267,7 +267,28 @@ def beyond_findings(results_dir) -> pd.DataFrame:
             rows.append({"question": f"Smallest budget, {game} {regime}: does PGD switch actions at eps {e * 255:.0f}/255?",
                          "page": f"beyond_sweep_{game}",
                          "finding": f"{x.successful_attacks:.1f}% [{x.success_low:.1f}, {x.success_high:.1f}] of actions switched"})
+    rows += bam_form_rows(read("beyond_bam_form_MsPacman.csv"))
     return pd.DataFrame(rows)
+
+
+def bam_form_rows(bf: pd.DataFrame | None) -> list[dict[str, str]]:
+    """The BAM-form experiment in one row: per epsilon, the product form's Reversed-TOP-1 against the sum form's
+    (non-overlapping 95% intervals or not)."""
+    from barrel_lib.beyond import compare_intervals
+
+    if bf is None or "form" not in bf:
+        return []
+    ours = bf[(bf.status == "ours") & bf.eps.notna()]
+    if set(ours.form) != {"sum", "product"}:
+        return []
+    parts = []
+    for e, g in ours.groupby("eps"):
+        s, p = (g[g.form == f].iloc[0] for f in ("sum", "product"))
+        verdict = compare_intervals((s.reversed_top1_low, s.reversed_top1_high), (p.reversed_top1_low, p.reversed_top1_high))
+        parts.append(f"eps {e:g}: {p.reversed_top1:.1f}% against {s.reversed_top1:.1f}% ({verdict})")
+    return [{"question": f"BAM's gate, {ours.game.iloc[0]} BAM-CNN-Adv.: does the product form (BAM's code) recover "
+                         "more than the sum (the BAM paper)?", "page": "beyond_bam_form",
+             "finding": "Reversed-TOP-1 of the product form " + "; ".join(parts)}]
 
 
 def readings_table1_findings(sc: pd.DataFrame | None) -> list[dict[str, str]]:

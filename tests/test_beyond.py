@@ -1,11 +1,11 @@
 """The chapters beyond the paper: tables from the same cells as the replication pages, on the shipped agent."""
 
 import json
+from dataclasses import replace
 
+import numpy as np
 import pandas as pd
 import pytest
-
-from dataclasses import replace
 
 from barrel_lib import beyond, tables
 from barrel_lib.checkpoints import REGIMES
@@ -269,3 +269,33 @@ def test_the_findings_give_table1s_ratio_under_every_reading(tmp_path):
     f = beyond_findings(tmp_path)
     (finding,) = f[f.question.str.startswith("Table 1 under every reading, MsPacman, eps 0.05, sampled actions")].finding
     assert finding == "mask: x1.48 [1.15, 1.87], literal: x0.90 [0.70, 1.10] (clearly above 1 under 1 of 2 readings)"
+
+
+def _form_row(form, eps, r, lo, hi, s=50.0):
+    return {"game": "MsPacman", "regime": {"sum": "bam_adv", "product": "bam_adv-bamproduct"}[form], "form": form,
+            "eps": eps, "status": "ours", "polarization": 0.3 if form == "sum" else 0.6, "reversed_top1": r,
+            "reversed_top1_low": lo, "reversed_top1_high": hi, "successful_attacks": s,
+            "successful_attacks_low": s - 5, "successful_attacks_high": s + 5}
+
+
+def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_path):
+    from barrel_lib.beyond import bam_form_findings, compare_intervals
+    from barrel_lib.verdicts import beyond_findings
+
+    assert compare_intervals((10, 20), (21, 30)) == "higher" and compare_intervals((10, 20), (1, 9.9)) == "lower"
+    assert compare_intervals((10, 20), (20, 30)) == "not distinguishable"
+    df = pd.DataFrame([_form_row("sum", np.nan, 80, 75, 85, 0), _form_row("product", np.nan, 70, 60, 78, 0),
+                       _form_row("sum", 0.01, 20, 17, 24), _form_row("product", 0.01, 40, 30, 50, 70),
+                       _form_row("sum", 0.1, 20, 17, 24), _form_row("product", 0.1, 22, 18, 26)])
+    ev = {"sum": {"mean": 780.0, "std": 177.1, "n_episodes": 10, "actions": "sampled"},
+          "product": {"mean": 900.0, "std": 100.0, "n_episodes": 10, "actions": "sampled"}}
+    lines = bam_form_findings(df, ev)
+    assert lines[0] == "- Export evaluation (sum 780.0 +- 177.1, product 900.0 +- 100.0; 10 games, sampled actions)."
+    assert "sum 0.300, product 0.600" in lines[1]
+    assert "Reversed-TOP-1 sum 20.0% [17.0, 24.0], product 40.0% [30.0, 50.0] (product higher)" in lines[2]
+    assert "successful attacks sum 50.0% [45.0, 55.0], product 70.0% [65.0, 75.0] (product higher)" in lines[2]
+    assert "(product not distinguishable)" in lines[3]
+    assert bam_form_findings(df[df.form == "sum"], ev) == []  # one form shipped: no comparison
+    df.to_csv(tmp_path / "beyond_bam_form_MsPacman.csv", index=False)
+    (finding,) = beyond_findings(tmp_path).finding
+    assert finding == "Reversed-TOP-1 of the product form eps 0.01: 40.0% against 20.0% (higher); eps 0.1: 22.0% against 20.0% (not distinguishable)"
