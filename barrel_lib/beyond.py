@@ -529,8 +529,11 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
             + f"; {evaluations['sum']['n_episodes']} games, {evaluations['sum']['actions']} actions).")
     clean = ours[ours.eps.isna()].set_index("form")
     if {"sum", "product"} <= set(clean.index):
-        out.append(f"- Clean-state polarization (mean |2M - 1|): sum {clean.loc['sum', 'polarization']:.3f}, "
-                   f"product {clean.loc['product', 'polarization']:.3f}.")
+        s, p = clean.loc["sum"], clean.loc["product"]
+        verdict = compare_intervals((s[f"{metric}_low"], s[f"{metric}_high"]), (p[f"{metric}_low"], p[f"{metric}_high"]))
+        out.append(f"- Clean states: polarization (mean |2M - 1|) sum {s.polarization:.3f}, product {p.polarization:.3f}; "
+                   f"recovery keeps the plain policy's action on sum {_ci(s[metric], s[f'{metric}_low'], s[f'{metric}_high'])}, "
+                   f"product {_ci(p[metric], p[f'{metric}_low'], p[f'{metric}_high'])} (product {verdict}).")
     for e, g in ours[ours.eps.notna()].groupby("eps"):
         g = g.set_index("form")
         if not {"sum", "product"} <= set(g.index):

@@ -291,7 +291,8 @@ def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_pa
           "product": {"mean": 900.0, "std": 100.0, "n_episodes": 10, "actions": "sampled"}}
     lines = bam_form_findings(df, ev)
     assert lines[0] == "- Export evaluation (sum 780.0 +- 177.1, product 900.0 +- 100.0; 10 games, sampled actions)."
-    assert "sum 0.300, product 0.600" in lines[1]
+    assert lines[1] == ("- Clean states: polarization (mean |2M - 1|) sum 0.300, product 0.600; recovery keeps the plain policy's "
+                        "action on sum 80.0% [75.0, 85.0], product 70.0% [60.0, 78.0] (product not distinguishable).")
     assert "Reversed-TOP-1 sum 20.0% [17.0, 24.0], product 40.0% [30.0, 50.0] (product higher)" in lines[2]
     assert "successful attacks sum 50.0% [45.0, 55.0], product 70.0% [65.0, 75.0] (product higher)" in lines[2]
     assert "(product not distinguishable)" in lines[3]
