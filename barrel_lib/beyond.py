@@ -512,6 +512,12 @@ def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
     return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
 
 
+def _sum_versus_product(s: pd.Series, p: pd.Series, m: str) -> str:
+    """Metric ``m`` of the sum-form row ``s`` and the product-form row ``p`` with their intervals and a verdict."""
+    verdict = compare_intervals((s[f"{m}_low"], s[f"{m}_high"]), (p[f"{m}_low"], p[f"{m}_high"]))
+    return f"sum {_ci(s[m], s[f'{m}_low'], s[f'{m}_high'])}, product {_ci(p[m], p[f'{m}_low'], p[f'{m}_high'])} (product {verdict})"
+
+
 def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] | None = None,
                       metric: str = "reversed_top1") -> list[str]:
     """The product form against the sum form: their export evaluations (``evaluations``: form -> a sidecar's
@@ -530,19 +536,14 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
     clean = ours[ours.eps.isna()].set_index("form")
     if {"sum", "product"} <= set(clean.index):
         s, p = clean.loc["sum"], clean.loc["product"]
-        verdict = compare_intervals((s[f"{metric}_low"], s[f"{metric}_high"]), (p[f"{metric}_low"], p[f"{metric}_high"]))
         out.append(f"- Clean states: polarization (mean |2M - 1|) sum {s.polarization:.3f}, product {p.polarization:.3f}; "
-                   f"recovery keeps the plain policy's action on sum {_ci(s[metric], s[f'{metric}_low'], s[f'{metric}_high'])}, "
-                   f"product {_ci(p[metric], p[f'{metric}_low'], p[f'{metric}_high'])} (product {verdict}).")
+                   f"recovery keeps the plain policy's action on {_sum_versus_product(s, p, metric)}.")
     for e, g in ours[ours.eps.notna()].groupby("eps"):
         g = g.set_index("form")
         if not {"sum", "product"} <= set(g.index):
             continue
-        parts = []
-        for name, m in (("Reversed-TOP-1" if metric == "reversed_top1" else metric, metric), ("successful attacks", "successful_attacks")):
-            s, p = g.loc["sum"], g.loc["product"]
-            verdict = compare_intervals((s[f"{m}_low"], s[f"{m}_high"]), (p[f"{m}_low"], p[f"{m}_high"]))
-            parts.append(f"{name} sum {_ci(s[m], s[f'{m}_low'], s[f'{m}_high'])}, product "
-                         f"{_ci(p[m], p[f'{m}_low'], p[f'{m}_high'])} (product {verdict})")
-        out.append(f"- eps {eps_label(e)}: " + "; ".join(parts) + ".")
+        label = "Reversed-TOP-1" if metric == "reversed_top1" else metric
+        out.append(f"- eps {eps_label(e)}: " + "; ".join(
+            f"{name} {_sum_versus_product(g.loc['sum'], g.loc['product'], m)}"
+            for name, m in ((label, metric), ("successful attacks", "successful_attacks"))) + ".")
     return out
