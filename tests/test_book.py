@@ -79,7 +79,7 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
     assert all(r in ablation for r in ("mask-skip", "literal-skip", "none (plain policy)"))
     # BAM-CNN trained without attacks: its rows, or the command that trains it
     assert names(ablation, "MsPacman", "bam") == (not shipped("MsPacman", "bam"))
-    assert "--bam-form product" in text(pages / "beyond_bam_form.html")
+    assert "--bam-form product" in " ".join(text(pages / "beyond_bam_form.html").split())  # a code span's words are spans
     assert "ratio_to_nature" in text(pages / "beyond_inference.html")
     claims = (root / "pages" / "claims.md").read_text()
     assert "Beyond the paper" in claims and "Adaptive attack, MsPacman" in claims and "marginal inference time" in claims
