@@ -32,9 +32,11 @@ def regime_name(arch: str, adversarial: bool) -> str:
     return f"{arch}_adv" if adversarial else arch
 
 
-MODEL_OPTIONS = {r"seed(\d+)": "--seed {}", r"t(\d+)": "--timesteps {}", r"bam(product)": "--bam-form {}"}
+MODEL_OPTIONS = {r"seed(\d+)": "--seed {}", r"t(\d+)": "--timesteps {}", r"bam(product)": "--bam-form {}",
+                 r"at(\d+)": "--snapshots {}"}
 """Name suffixes of cells beyond the paper's grid (``bam_adv-bamproduct``, ``nature-seed1``), as the queue's
-``TrainConfig.name`` writes them, with the training flag each stands for."""
+``TrainConfig.name`` writes them, with the training flag each stands for; ``-at<step>``: the snapshot a run
+exported at that step (``TrainConfig.snapshot_checkpoint``)."""
 
 
 def _option_flag(option: str) -> str | None:
@@ -51,7 +53,7 @@ def check_regime(regime: str) -> str:
     base, *options = regime.split("-")
     if base not in REGIMES or any(_option_flag(o) is None for o in options):
         raise ValueError(f"unknown regime {regime!r}; valid regimes: {', '.join(REGIMES)}, optionally with the "
-                         "suffixes -seed<N>, -t<steps>, -bamproduct")
+                         "suffixes -seed<N>, -t<steps>, -bamproduct, -at<step> (a snapshot)")
     return regime
 
 

@@ -36,6 +36,17 @@ QUEUE: list[dict[str, Any]] = [
     dict(game="SpaceInvaders", arch="nature", adversarial=True),
     # beyond the paper: BAM as its public code computes the gate (issue 12), same budget
     dict(game="MsPacman", arch="bam", adversarial=True, bam_form="product"),
+    # paper strength (issue 35): the RL Zoo's 10M-step budget, its schedules annealed over 10M, and more seeds.
+    # The first run keeps its state at 2M, 4M, 6M and 8M steps as snapshot agents (the budget chapter).
+    dict(game="MsPacman", arch="bam", adversarial=True, timesteps=10_000_000,
+         snapshots=(2_000_000, 4_000_000, 6_000_000, 8_000_000)),
+    dict(game="MsPacman", arch="nature", adversarial=True, timesteps=10_000_000),
+    dict(game="MsPacman", arch="bam", adversarial=True, seed=1),
+    dict(game="MsPacman", arch="bam", adversarial=True, seed=2),
+    dict(game="SpaceInvaders", arch="bam", adversarial=True, timesteps=10_000_000),
+    dict(game="MsPacman", arch="nature", adversarial=False, timesteps=10_000_000),
+    dict(game="MsPacman", arch="bam", adversarial=False, timesteps=10_000_000),
+    dict(game="Breakout", arch="bam", adversarial=True, timesteps=10_000_000),
 ]
 
 
@@ -44,7 +55,8 @@ def cells(**overrides: Any) -> list[TrainConfig]:
     return [TrainConfig(**{**entry, **overrides}) for entry in QUEUE]
 
 
-PAPER_FIELDS = ("game", "arch", "adversarial")  # what names a cell of the paper's grid in ``QUEUE``
+# what names a cell of the paper's grid in ``QUEUE``, at any budget and seed, snapshots kept or not
+PAPER_FIELDS = ("game", "arch", "adversarial", "seed", "timesteps", "snapshots")
 
 
 def beyond_the_paper(cfg: TrainConfig) -> bool:
@@ -109,19 +121,35 @@ def precision_label(segments: list[dict[str, Any]] | None, precision: str) -> st
     return ", ".join([changes[0][0]] + [f"{p} from {step:,}" for p, step in changes[1:]])
 
 
+def hours_left(cfg: TrainConfig, s: dict[str, Any], shipped: list[TrainConfig]) -> str:
+    """The cell's estimated hours left at its last measured rate (a cell not started: at its regime's last rate
+    in the same game, ``~``); empty when done or never measured. The rate is the CPU's that measured it."""
+    if s["state"] == "done":
+        return ""
+    rate, approx = s.get("steps_per_s"), ""
+    if not rate:
+        twins = [t for t in shipped if t.game == cfg.game and t.regime == cfg.regime and t.is_done()]
+        rate = next((r for r in (read_sidecar(t.checkpoint).get("training", {}).get("last_steps_per_s") for t in twins) if r), None)
+        approx = "~"
+    if not rate:
+        return ""
+    return f"  {approx}{(cfg.timesteps - s['steps']) / rate / 3600:.1f} h left"
+
+
 def status(**overrides: Any) -> str:
-    """The queue as a table: one line per cell, in order."""
-    lines = [f"{'cell':<28} {'state':<12} {'steps':>21}  {'last run':<28} precision"]
-    for cfg in cells(**overrides):
+    """The queue as a table: one line per cell, in order, with each unfinished cell's estimated hours left."""
+    lines = [f"{'cell':<32} {'state':<12} {'steps':>22}  {'last run':<28} precision"]
+    queue = cells(**overrides)
+    for cfg in queue:
         s = cell_state(cfg)
         steps = f"{s['steps']:,} of {cfg.timesteps:,}" if s["state"] == "partial" else f"{s['steps']:,}"
         rate = f"{s['steps_per_s']} steps/s ({(s.get('cpu') or '?')[:12]})" if s.get("steps_per_s") else "-"
-        extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else ""
+        extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else hours_left(cfg, s, queue)
         if s.get("replaces"):
             extra += f"  (replaces the shipped agent: {'; '.join(s['replaces'])})"
         if waits_for_bf16(cfg):
             extra += "  (trained last on this CPU, which has no bf16: it goes on faster on one that has)"
-        lines.append(f"{cfg.game + ' ' + cfg.name:<28} {s['state']:<12} {steps:>21}  {rate:<28} "
+        lines.append(f"{cfg.game + ' ' + cfg.name:<32} {s['state']:<12} {steps:>22}  {rate:<28} "
                      f"{s.get('precision', '-')}{extra}")
     return "\n".join(lines)
 

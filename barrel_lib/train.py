@@ -29,6 +29,14 @@ def parse_bool(text: str) -> bool:
     return value
 
 
+def parse_steps(text: str) -> tuple[int, ...]:
+    """Comma-separated step counts, as ``--snapshots 2000000,4000000`` takes them (underscores allowed)."""
+    try:
+        return tuple(int(part.replace("_", "")) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated step counts such as 2000000,4000000, got {text!r}") from None
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser; the options after the cell are generated from ``TrainConfig``'s fields."""
     p = argparse.ArgumentParser(description="Train BARReL regimes with PPO: one cell, or the whole queue.")
@@ -44,7 +52,7 @@ def parser() -> argparse.ArgumentParser:
     for f in dataclasses.fields(TrainConfig):
         if f.name in CELL:
             continue
-        kind = {"bool": parse_bool}.get(f.metadata.get("parse")) or (Path if f.type in ("Path", Path) else type(f.default))
+        kind = {"bool": parse_bool, "steps": parse_steps}.get(f.metadata.get("parse")) or (Path if f.type in ("Path", Path) else type(f.default))
         extra = {"choices": list(CHOICES)} if f.name == "precision" else {}
         p.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=None,
                        help=f"{f.metadata.get('help', '')} (default {f.default})".strip(), **extra)

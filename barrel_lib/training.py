@@ -12,7 +12,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import pandas as pd
@@ -135,9 +135,11 @@ def make_ppo(env: VecEnv, arch: str, seed: int, device: str = "auto", tensorboar
 class TrainingLog(BaseCallback):
     """Progress bar (steps/s, recent raw score, ETA), per-game CSV log and periodic resumable checkpoints."""
 
-    def __init__(self, run_dir: Path, total: int, save_every: int, env: dict[str, Any] | None = None) -> None:
+    def __init__(self, run_dir: Path, total: int, save_every: int, env: dict[str, Any] | None = None,
+                 snapshots: dict[int, Callable[[PPO, int, "RunHistory"], Any]] | None = None) -> None:
         super().__init__()
         self.run_dir, self.total, self.save_every, self.env = run_dir, total, save_every, env or {}
+        self.snapshots = dict(snapshots or {})  # step -> what to do with the model once it reaches that step
         self.episodes_csv = run_dir / "episodes.csv"
         self.bar: tqdm | None = None
         self.recent: list[float] = []
@@ -159,6 +161,9 @@ class TrainingLog(BaseCallback):
             self.recent = (self.recent + [ep["r"] for ep in rows])[-20:]
             self.bar.set_postfix(score=f"{np.mean(self.recent):.0f}")
         self.bar.update(self.num_timesteps - self.bar.n)
+        for step in [step for step in self.snapshots if self.num_timesteps >= step]:
+            self.history.update(self.num_timesteps)
+            self.snapshots.pop(step)(self.model, self.num_timesteps, self.history)  # before a save: a saved step has it
         if self.num_timesteps - self.last_save >= self.save_every:
             save_resume_point(self.model, self.run_dir, self.history, self.env)
             self.last_save = self.num_timesteps
@@ -401,6 +406,9 @@ class TrainConfig:
     device: str = field(default="auto", metadata={"help": "auto (CUDA if present), cpu or cuda"})
     precision: str = field(default="auto", metadata={"help": "auto (per machine), float32 or bfloat16"})
     save_every: int = field(default=50_000, metadata={"help": "steps between resume points"})
+    snapshots: tuple[int, ...] = field(default=(), metadata={
+        "help": "steps at which the run's policy is also exported as a snapshot agent (comma-separated)",
+        "parse": "steps"})
     eval_episodes: int = 10
     runs_dir: Path = RUNS_DIR
     models_dir: Path = MODELS_DIR
@@ -425,6 +433,10 @@ class TrainConfig:
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         check_epsilon(self.adv_epsilon)
+        snaps = tuple(sorted({int(step) for step in self.snapshots}))
+        if any(not 0 < step < self.timesteps for step in snaps):
+            raise ValueError(f"snapshots must lie between 0 and the budget ({self.timesteps:,}) steps, got {list(snaps)}")
+        object.__setattr__(self, "snapshots", snaps)
         for name in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
             object.__setattr__(self, name, Path(getattr(self, name)))
 
@@ -464,6 +476,10 @@ class TrainConfig:
     def checkpoint(self) -> Path:
         return self.models_dir / self.game / f"{self.name}.safetensors"
 
+    def snapshot_checkpoint(self, step: int) -> Path:
+        """Where the run's policy at ``step`` is exported: ``<name>-at<step>.safetensors`` beside the cell's."""
+        return self.models_dir / self.game / f"{self.name}-at{step}.safetensors"
+
     @property
     def curve(self) -> Path:
         return self.training_dir / self.game / f"{self.name}.csv"
@@ -487,6 +503,8 @@ class TrainConfig:
             value = getattr(self, name)
             if value != getattr(defaults, name):
                 cmd += f" --{name.replace('_', '-')} {('yes' if value else 'no') if isinstance(value, bool) else value}"
+        if self.snapshots:  # not part of what it trains, but of what the command leaves behind
+            cmd += " --snapshots " + ",".join(str(step) for step in self.snapshots)
         return cmd
 
     def is_done(self) -> bool:
@@ -617,7 +635,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), precision, cfg.bam_form)
         remaining = cfg.timesteps - model.num_timesteps
         if remaining > 0:
-            callback = TrainingLog(run_dir, cfg.timesteps, cfg.save_every, cfg.env)
+            snapshots = {step: (lambda m, at, hist, step=step: export_snapshot(cfg, m, step, hist)) for step in cfg.snapshots
+                         if not cfg.snapshot_checkpoint(step).exists()}
+            callback = TrainingLog(run_dir, cfg.timesteps, cfg.save_every, cfg.env, snapshots)
             model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="ppo")
             save_resume_point(model, run_dir, callback.history, cfg.env)
         env.close()
@@ -629,9 +649,35 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
     The checkpoint stores the weights in float16 (``checkpoints.SHIP_WEIGHTS``: half the bytes in git); the
     evaluation runs on those rounded weights, the policy the checkpoint loads as."""
     policy = round_weights(float32_policy(model, cfg.arch, cfg.bam_form))
+    save_checkpoint(policy, cfg.checkpoint, export_meta(cfg, model, policy, RunHistory(cfg.run_dir)), SHIP_WEIGHTS)
+    learning_curve(cfg.run_dir / "episodes.csv", cfg.curve)
+    discard_parked(cfg.parked, model.num_timesteps)
+    return cfg.checkpoint
+
+
+def export_snapshot(cfg: TrainConfig, model: PPO, step: int, history: RunHistory) -> Path:
+    """Export the policy of a run in progress as a snapshot agent, as ``export`` ships a finished one (float16
+    weights, both evaluations), at ``cfg.snapshot_checkpoint(step)``; the learning curve up to it goes beside.
+    The state of the run's random generators is kept, so the run goes on drawing what it would have drawn."""
+    path = cfg.snapshot_checkpoint(step)
+    with torch.random.fork_rng(devices=[]):
+        np_state = np.random.get_state()
+        policy = round_weights(float32_policy(model, cfg.arch, cfg.bam_form))
+        meta = {**export_meta(cfg, model, policy, history), "cell": path.stem, "snapshot_of": cfg.name,
+                "snapshot_step": int(step)}
+        np.random.set_state(np_state)
+    save_checkpoint(policy, path, meta, SHIP_WEIGHTS)
+    learning_curve(cfg.run_dir / "episodes.csv", cfg.training_dir / cfg.game / f"{path.stem}.csv")
+    print(f"snapshot of {cfg.game} {cfg.name} at step {model.num_timesteps:,}: {path} "
+          f"(eval {meta['evaluation']['mean']:.1f} sampled, {meta['evaluation_argmax']['mean']:.1f} argmax)", flush=True)
+    return path
+
+
+def export_meta(cfg: TrainConfig, model: PPO, policy, history: RunHistory) -> dict[str, Any]:
+    """A shipped agent's sidecar without the checkpoint's own fields: cell, protocol, provenance of the run and
+    the two evaluations of ``policy`` (10 whole games, seed ``cfg.seed + 1000``, sampled and argmax)."""
     games = Games(cfg.game, cfg.eval_episodes, seed=cfg.seed + 1000, fire=cfg.fire)
-    history = RunHistory(cfg.run_dir)
-    meta = {
+    return {
         "game": cfg.game, "architecture": cfg.arch, "regime": cfg.regime, "cell": cfg.name,
         "adversarial": cfg.adversarial, "env_id": gym_env_id(cfg.game), "backend": "envpool",
         "timesteps": int(model.num_timesteps), "seed": cfg.seed,
@@ -645,10 +691,6 @@ def export(cfg: TrainConfig, model: PPO) -> Path:
         "evaluation": evaluate(policy, games),
         "evaluation_argmax": evaluate(policy, games, deterministic=True),
     }
-    save_checkpoint(policy, cfg.checkpoint, meta, SHIP_WEIGHTS)
-    learning_curve(cfg.run_dir / "episodes.csv", cfg.curve)
-    discard_parked(cfg.parked, model.num_timesteps)
-    return cfg.checkpoint
 
 
 def sidecar_mismatches(cfg: TrainConfig, meta: dict[str, Any]) -> list[str]:

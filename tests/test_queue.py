@@ -21,7 +21,13 @@ def test_the_queue_holds_the_twelve_cells_of_the_paper_once_each_in_the_issue_or
     assert len(set(names)) == len(names)
     paper = [(c.game, c.regime) for c in q.cells() if c.name == c.regime]
     assert len(set(paper)) == 12 and len(paper) == 12
-    assert names[-1] == ("MsPacman", "bam_adv-bamproduct")  # beyond the paper, after its twelve
+    assert names[12] == ("MsPacman", "bam_adv-bamproduct")  # beyond the paper, after its twelve
+    # then the paper-strength cells (issue 35), in its order
+    assert names[13:] == [("MsPacman", "bam_adv-t10000000"), ("MsPacman", "nature_adv-t10000000"),
+                          ("MsPacman", "bam_adv-seed1"), ("MsPacman", "bam_adv-seed2"),
+                          ("SpaceInvaders", "bam_adv-t10000000"), ("MsPacman", "nature-t10000000"),
+                          ("MsPacman", "bam-t10000000"), ("Breakout", "bam_adv-t10000000")]
+    assert q.cells()[13].snapshots == (2_000_000, 4_000_000, 6_000_000, 8_000_000)
     assert names[:4] == [("MsPacman", "bam_adv"), ("MsPacman", "nature_adv"), ("MsPacman", "nature"), ("MsPacman", "bam")]
     # then Table 3's agent on the other two games, Breakout's other three (its nature trained again with the
     # FIRE adapter), and SpaceInvaders' three

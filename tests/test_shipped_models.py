@@ -10,6 +10,7 @@ from barrel_lib.training import sidecar_mismatches
 
 SHIPPED = sorted(MODELS_DIR.glob("*/*.safetensors"))
 CELLS = {c.checkpoint: c for c in cells()}
+SNAPSHOTS = {c.snapshot_checkpoint(step): c for c in cells() for step in c.snapshots}  # a run's state on the way
 
 
 def test_the_model_the_defense_tables_rest_on_is_shipped():
@@ -20,6 +21,12 @@ def test_the_model_the_defense_tables_rest_on_is_shipped():
 def test_shipped_model_was_trained_as_its_queue_cell(path):
     """Or it is shipped until its cell is trained again: then it differs in the env protocol alone (the
     Breakout agent trained before the FIRE adapter) and the queue does not count the cell as done."""
+    if path in SNAPSHOTS:  # exported on the way by its cell's run: it differs from the cell in its budget alone
+        _, meta = load_model(path.parent.name, path.stem)
+        cell = SNAPSHOTS[path]
+        assert meta["snapshot_of"] == cell.name and meta["timesteps"] >= meta["snapshot_step"] == int(path.stem.rsplit("-at")[1])
+        assert [d.split(":")[0] for d in sidecar_mismatches(cell, meta)] == ["timesteps"]
+        return
     assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.queue.QUEUE)"
     _, meta = load_model(path.parent.name, path.stem)
     differs = sidecar_mismatches(CELLS[path], meta)

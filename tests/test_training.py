@@ -303,3 +303,32 @@ def test_a_stopped_process_does_not_count_its_pause_as_training_time(tmp_path, m
     h.update(1024)
     seg = h.segments[-1]
     assert seg["paused_seconds"] == 300.0 and seg["seconds"] == 2.0  # 302 s of wall clock, 2 of training
+
+
+def test_a_run_exports_snapshot_agents_on_the_way_without_changing_what_it_trains(tmp_path):
+    """Snapshots (issue 35): the run's policy at each step exported as a shipped agent, once, and the run's
+    random draws left as they were, so the final weights are bitwise those of the same run without snapshots."""
+    plain = tiny(tmp_path / "plain", timesteps=2048)
+    snapped = tiny(tmp_path / "snapped", timesteps=2048, snapshots=[1024])
+    assert snapped.name == plain.name and snapped.command().endswith("--timesteps 2048 --snapshots 1024")
+    train(plain), train(snapped)
+    path = snapped.snapshot_checkpoint(1024)
+    policy, meta = load_checkpoint(path, "nature")
+    assert path.name == "nature-t2048-at1024.safetensors" and meta["snapshot_of"] == "nature-t2048"
+    assert meta["timesteps"] == meta["snapshot_step"] == 1024 and meta["weights_dtype"] == "float16"
+    assert meta["evaluation"]["actions"] == "sampled" and meta["evaluation_argmax"]["actions"] == "argmax"
+    assert (snapped.training_dir / "MsPacman" / "nature-t2048-at1024.csv").exists()
+    final = [load_checkpoint(c.checkpoint, "nature")[0].state_dict() for c in (plain, snapped)]
+    assert all(torch.equal(final[0][k], final[1][k]) for k in final[0])
+    assert not all(torch.equal(policy.state_dict()[k], final[1][k]) for k in final[1])  # the snapshot is earlier
+    again = tiny(tmp_path / "again", timesteps=2048, snapshots=[1024])  # a resumed run passing a step it exported
+    again.snapshot_checkpoint(1024).parent.mkdir(parents=True)
+    again.snapshot_checkpoint(1024).write_bytes(b"exported before the kill")
+    train(again)
+    assert again.snapshot_checkpoint(1024).read_bytes() == b"exported before the kill" and again.is_done()
+
+
+@pytest.mark.parametrize("bad", [[0], [1024], [5000]])
+def test_snapshots_outside_the_budget_are_refused(bad):
+    with pytest.raises(ValueError, match="snapshots must lie between 0 and the budget"):
+        TrainConfig("MsPacman", "nature", timesteps=1024, snapshots=bad)
