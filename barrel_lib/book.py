@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -215,10 +216,38 @@ CACHED_ONLY = ("reward_table", "defense_table", "summary_table", "attack_sweep",
                "recovery_ablation", "bam_form")  # notebooks with a cached_only parameter
 
 
+class CommittedBook(ValueError):
+    """A build that is not the book's own (quick, or into another results folder) was pointed at ``book/``."""
+
+
+def scratch_book(book_dir: Path = BOOK_DIR) -> Path:
+    """A temporary copy of the book's skeleton (``_config.yml``, ``_toc.yml``, the Markdown chapters; no pages, no
+    site), for a build whose pages must not replace the committed ones."""
+    root = Path(tempfile.mkdtemp(prefix="barrel-book-"))
+    for item in Path(book_dir).iterdir():
+        if item.is_file():
+            shutil.copy2(item, root / item.name)
+    return root
+
+
+def check_book_dir(book_dir: Path, quick: bool, results_dir: Path | None) -> None:
+    """The committed book (``book/``) is written only by a build over ``data/results``, full or cached: a quick
+    build, or one into another results folder, is refused there (its pages would replace the committed ones)."""
+    if Path(book_dir).resolve() != BOOK_DIR.resolve():
+        return
+    other = results_dir is not None and Path(results_dir).resolve() != RESULTS_DIR.resolve()
+    if quick or other:
+        why = "--quick pages come from tiny runs" if quick else f"its pages would come from {results_dir}, not data/results"
+        raise CommittedBook(f"book: not writing into the committed book {BOOK_DIR}: {why}. Leave --book-dir out (the "
+                            "build then writes a temporary copy of the book) or give a folder of your own")
+
+
 def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path = BOOK_DIR,
           only: list[str] | None = None, html: bool = True, cached_only: bool = False) -> list[str]:
-    """Execute the pages (all, or ``only``) and build the site; returns the failures."""
+    """Execute the pages (all, or ``only``) and build the site; returns the failures. A quick build, or one into
+    another results folder, never writes into the committed book (``check_book_dir``)."""
     book_dir = Path(book_dir)
+    check_book_dir(book_dir, quick, results_dir)
     pages = book_dir / "pages"
     failures = []
     for name, (notebook, params) in PAGES.items():
@@ -261,11 +290,13 @@ def pages_for(game: str) -> list[str]:
     return [name for name, (_, params) in PAGES.items() if params.get("game", game) == game]
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> Path:
+    """The command line; returns the book folder it wrote (a temporary one for ``--quick``)."""
     parser = argparse.ArgumentParser(description="Execute the notebooks and build the report book.")
     parser.add_argument("--quick", action="store_true", help="tiny parameters (smoke test of the whole pipeline)")
     parser.add_argument("--results-dir", type=Path, default=None, help=f"where results go (default {RESULTS_DIR})")
-    parser.add_argument("--book-dir", type=Path, default=BOOK_DIR)
+    parser.add_argument("--book-dir", type=Path, default=None, help=f"where the pages and site go (default {BOOK_DIR}; "
+                        "with --quick or another --results-dir, a temporary copy of it)")
     parser.add_argument("--only", nargs="*", choices=list(PAGES), help="execute only these pages")
     parser.add_argument("--game", choices=list(GAMES), help="execute only the pages that show this game (its own "
                         "pages and every page over all games): what a newly shipped agent of that game changes")
@@ -280,21 +311,33 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("book: give one of --only, --game and --stale")
     if a.game is not None:
         a.only = pages_for(a.game)
+    if a.quick and a.results_dir is None:
+        a.results_dir = Path(tempfile.mkdtemp(prefix="barrel-quick-"))  # data/results keeps the real ones
+    if a.book_dir is None:
+        try:
+            check_book_dir(BOOK_DIR, a.quick, a.results_dir)
+            a.book_dir = BOOK_DIR
+        except CommittedBook:
+            a.book_dir = scratch_book()
+            print(f"book: writing this build's pages to {a.book_dir} (the committed book keeps its own)", flush=True)
+    try:
+        check_book_dir(a.book_dir, a.quick, a.results_dir)
+    except CommittedBook as err:
+        raise SystemExit(str(err)) from None
     if a.stale:
         out_of_date = stale(a.book_dir / "pages")
         for name, whys in out_of_date.items():
             print(f"book: {name} is stale: {'; '.join(whys)}", flush=True)
         if not out_of_date:
             print("book: no page is stale", flush=True)
-            return
+            return a.book_dir
         a.only = list(out_of_date)
-    if a.quick and a.results_dir is None:
-        a.results_dir = Path(tempfile.mkdtemp(prefix="barrel-quick-"))  # data/results keeps the real ones
     failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only)
     if failures:
         raise SystemExit("book: these pages failed:\n" + "\n".join(failures))
     pages = a.book_dir / "pages"
     print(f"book: executed pages in {pages}" if a.no_html else f"book: built {a.book_dir / '_build' / 'html' / 'index.html'}")
+    return a.book_dir
 
 
 if __name__ == "__main__":

@@ -28,17 +28,54 @@ def text(path):
     return unescape(re.sub(r"<[^>]+>", " ", path.read_text()))
 
 
+def tree_state() -> tuple[str, dict[str, str]]:
+    """``git status --porcelain`` of the repository and the sha256 of each file it lists: equal before and after
+    a command that writes nothing tracked (or untracked) into the work tree."""
+    import hashlib
+
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=REPO_ROOT,
+                            capture_output=True, text=True, check=True).stdout
+    paths = [REPO_ROOT / line[3:].split(" -> ")[-1].strip('"') for line in status.splitlines()]
+    return status, {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in paths if p.is_file()}
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    root = tmp_path_factory.mktemp("book")
-    for f in ("_config.yml", "_toc.yml", "intro.md", "readings.md"):
-        shutil.copy(REPO_ROOT / "book" / f, root / f)
-    failures = book.build(quick=True, results_dir=root / "results", book_dir=root)
-    return root, failures
+    """The README's quick command (``python -m barrel_lib.book --quick``, results in a temporary folder), run
+    in-process; it writes its pages to a temporary copy of the book, and nothing into the work tree."""
+    results = tmp_path_factory.mktemp("results")
+    made = []
+    real = book.scratch_book
+    book.scratch_book = lambda *a: made.append(real(*a)) or made[-1]
+    before = tree_state()
+    try:
+        book.main(["--quick", "--results-dir", str(results)])
+        failures = []
+    except SystemExit as err:
+        failures = [str(err)]
+    finally:
+        book.scratch_book = real
+    after = tree_state()
+    (root,) = made
+    shutil.copytree(results, root / "results")
+    return root, failures, (before, after)
+
+
+def test_the_quick_build_writes_a_book_of_its_own_and_leaves_the_work_tree_as_it_was(built):
+    root, _, (before, after) = built
+    assert root.resolve() != (REPO_ROOT / "book").resolve() and (root / "pages" / "defense_MsPacman.ipynb").exists()
+    assert before == after, "the quick build changed the work tree"
+
+
+def test_a_quick_build_is_refused_in_the_committed_book(tmp_path):
+    with pytest.raises(book.CommittedBook, match="--quick pages come from tiny runs"):
+        book.build(quick=True, results_dir=tmp_path, book_dir=REPO_ROOT / "book", only=["architecture"], html=False)
+    with pytest.raises(SystemExit, match="not writing into the committed book"):
+        book.main(["--results-dir", str(tmp_path), "--book-dir", str(REPO_ROOT / "book"), "--only", "architecture"])
 
 
 def test_every_page_executes_and_the_site_builds(built):
-    root, failures = built
+    root, failures, _ = built
     assert failures == []
     html = root / "_build" / "html"
     for name in list(book.PAGES) + ["status"]:
@@ -47,7 +84,7 @@ def test_every_page_executes_and_the_site_builds(built):
 
 
 def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built):
-    root, _ = built
+    root, _, _ = built
     pages = root / "_build" / "html" / "pages"
     t3 = text(pages / "defense_MsPacman.html")
     assert "Reversed-TOP-1" in t3 and "34.63" in t3 and re.search(r"(holds|does not hold)\.", t3)
@@ -65,7 +102,7 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
 
 
 def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
-    root, _ = built
+    root, _, _ = built
     pages = root / "_build" / "html" / "pages"
     adaptive = text(pages / "beyond_adaptive.html")
     assert "adaptive (PGD through Algorithm 1)" in adaptive and "paper's attack (on the plain policy)" in adaptive
@@ -86,7 +123,7 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
 
 
 def test_the_claims_page_marks_every_claim_from_the_numbers(built):
-    root, _ = built
+    root, _, _ = built
     claims = (root / "pages" / "claims.md").read_text()
     rows = [l for l in claims.splitlines() if l.startswith("| Table") or l.startswith("| Attention")]
     assert len(rows) >= 12
@@ -102,7 +139,7 @@ def test_the_claims_page_marks_every_claim_from_the_numbers(built):
 
 
 def test_pages_name_the_checkpoints_they_were_computed_from(built):
-    root, _ = built
+    root, _, _ = built
     used = book.page_checkpoints(root / "pages" / "defense_MsPacman.ipynb")
     assert set(used) == {"MsPacman/bam_adv"} and book.stale_pages(root / "pages") == []
     assert book.missing_agents(root / "pages") == []
@@ -135,7 +172,7 @@ def test_a_newly_shipped_agent_makes_just_the_pages_that_use_it_stale(tmp_path, 
 
 
 def test_results_carry_provenance(built):
-    root, _ = built
+    root, _, _ = built
     meta = json.loads((root / "results" / "table3_defense_MsPacman.json").read_text())
     assert {"git_commit", "date", "package_versions", "checkpoints", "parameters", "cpu"} <= set(meta)
     assert meta["parameters"]["max_states"] == 16 and len(meta["checkpoints"]["MsPacman/bam_adv"]) == 64
@@ -158,7 +195,7 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 
 
 def test_the_built_index_and_defense_page_render_in_a_headless_browser(built, tmp_path):
-    root, _ = built
+    root, _, _ = built
     assert shutil.which(CHROMIUM), "no chromium: `make test` installs Debian's chromium before the tests"
     html = root / "_build" / "html"
     run = lambda *args: subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}", *args],
