@@ -16,9 +16,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from barrel_lib.envs import check_game
 from barrel_lib.models import build_policy
+from barrel_lib.paths import REPO_ROOT
 
 REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
-REPO_ROOT = Path(__file__).resolve().parent.parent
 MODELS_DIR = REPO_ROOT / "data" / "models"
 TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "ale-py", "envpool", "foolbox", "safetensors", "numpy")
 

@@ -1,0 +1,64 @@
+"""Notebook parameters are held to the notebook's parameters cell: known names, the defaults' types, the quick
+profile only where nothing was given (issue 37)."""
+
+import pytest
+
+from barrel_lib import book
+from barrel_lib.params import ParameterError, coerce, defaults, notebook_parameters
+from barrel_lib.tables import QUICK
+
+
+def test_the_defaults_are_read_from_the_parameters_cell_arithmetic_included():
+    d = defaults("attack_sweep")
+    assert d["game"] == "MsPacman" and d["eps"][:2] == [1 / 255, 3 / 255] and d["quick"] is False
+    assert d["results_dir"] is None
+
+
+@pytest.mark.parametrize("value", ["no", "False", 0, 1, None])
+def test_a_boolean_parameter_takes_only_a_boolean_and_says_how_to_pass_one(value):
+    with pytest.raises(ParameterError, match=r"must be True or False.*-p quick True or -p quick False"):
+        coerce("quick", value, False)
+
+
+def test_a_scalar_epsilon_is_a_list_of_one_and_an_empty_list_is_refused():
+    assert coerce("eps", 0.2, [0.01, 0.05]) == [0.2]
+    assert coerce("eps", [1, 0.5], [0.01]) == [1.0, 0.5]
+    with pytest.raises(ParameterError, match="eps is an empty list"):
+        coerce("eps", [], [0.01, 0.05])
+    with pytest.raises(ParameterError, match="takes numbers"):
+        coerce("eps", ["x"], [0.01])
+
+
+def test_numbers_and_names_keep_their_types():
+    assert coerce("eps", 1, 0.05) == 1.0 and isinstance(coerce("eps", 1, 0.05), float)
+    with pytest.raises(ParameterError, match="whole number"):
+        coerce("episodes", 2.5, 10)
+    with pytest.raises(ParameterError, match="whole number"):
+        coerce("episodes", True, 10)
+    with pytest.raises(ParameterError, match="must be str"):
+        coerce("game", 3, "MsPacman")
+
+
+def namespace(notebook, **given):
+    return {**defaults(notebook), **given, "In": [], "get_ipython": print, "_i1": ""}
+
+
+def test_a_misspelt_parameter_is_refused_with_the_notebooks_parameters():
+    with pytest.raises(ParameterError, match=r"defense_table has no parameter gmae; its parameters: game, eps"):
+        notebook_parameters("defense_table", namespace("defense_table", gmae="Breakout"))
+
+
+def test_the_quick_profile_fills_what_was_not_given_and_refuses_what_it_would_replace(tmp_path):
+    values = notebook_parameters("defense_table", namespace("defense_table", quick=True, results_dir=str(tmp_path)))
+    assert {k: values[k] for k in QUICK["defense_table"]} == QUICK["defense_table"] and values["results_dir"] == str(tmp_path)
+    with pytest.raises(ParameterError, match=r"you also gave episodes=5: leave those out"):
+        notebook_parameters("defense_table", namespace("defense_table", quick=True, episodes=5))
+    assert notebook_parameters("defense_table", namespace("defense_table", episodes=5))["episodes"] == 5
+
+
+@pytest.mark.parametrize("params,match", [({"gmae": "Breakout"}, "has no parameter gmae"),
+                                          ({"quick": "no"}, "must be True or False")])
+def test_a_notebook_stops_in_its_first_cell_on_a_bad_parameter(tmp_path, params, match):
+    page = tmp_path / "pages" / "architecture.ipynb"
+    err = book.execute("architecture", page, {**params, "results_dir": str(tmp_path / "r")})
+    assert err is not None and match in err and not page.exists()
