@@ -9,6 +9,7 @@ failed or killed run leaves the last good result in place.
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -39,20 +40,89 @@ def write_atomic(path: Path, text: str) -> Path:
     return path
 
 
+class CellError(ValueError):
+    """A cached cell that cannot be trusted: it does not parse, its digest does not match, or its content is out
+    of shape. The message names the file and the fix."""
+
+
+def cell_digest(record: dict[str, Any]) -> str:
+    """sha256 of a cell's content (everything but the digest itself), in a canonical JSON form."""
+    body = {k: v for k, v in record.items() if k != "digest"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _fix(path: Path) -> str:
+    return (f"delete it to have the next computing build recompute it (`rm {path}`; `make book`), or restore the "
+            f"committed one (`git checkout -- {path}`)")
+
+
+def read_cell(path: Path) -> dict[str, Any]:
+    """A cached cell, verified: it parses and its ``digest`` matches its content; else ``CellError``."""
+    path = Path(path)
+    try:
+        record = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CellError(f"cached cell {path} is not valid JSON ({err}): {_fix(path)}") from None
+    if not isinstance(record, dict) or "digest" not in record:
+        raise CellError(f"cached cell {path} has no digest (written by hand, or before cells were sealed): {_fix(path)}")
+    if record["digest"] != cell_digest(record):
+        raise CellError(f"cached cell {path} was changed after it was computed (its digest does not match its "
+                        f"content): {_fix(path)}")
+    return record
+
+
+def write_cell(path: Path, record: dict[str, Any]) -> Path:
+    """Write a cell with its digest, atomically."""
+    record = {**{k: v for k, v in record.items() if k != "digest"}}
+    record["digest"] = cell_digest(record)
+    return write_atomic(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+
+
 def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]],
-           checkpoints: dict[str, str] | None = None, allow_compute: bool = True) -> dict[str, Any] | None:
+           checkpoints: dict[str, str] | None = None, allow_compute: bool = True,
+           check: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any] | None:
     """The stored result at ``path`` if it was computed for ``key``, else ``compute()``, stored with provenance
-    (or None without computing, if ``allow_compute`` is False)."""
+    and a digest (or None without computing, if ``allow_compute`` is False). A stored cell that fails to parse,
+    whose digest does not match, or that ``check`` (the cell's shape and ranges) refuses, is recomputed by a
+    computing build and raises ``CellError`` otherwise."""
     path = Path(path)
     if path.exists():
-        old = json.loads(path.read_text())
-        if old.get("key") == key:
-            return old
+        try:
+            old = read_cell(path)
+            if old.get("key") == key:
+                if check is not None:
+                    try:
+                        check(old)
+                    except (ValueError, KeyError, TypeError) as err:
+                        raise CellError(f"cached cell {path} is out of shape ({err}): {_fix(path)}") from None
+                return old
+        except CellError as err:
+            if not allow_compute:
+                raise
+            print(f"{err}; recomputing it", flush=True)
     if not allow_compute:
         return None
     record = {"key": key, "provenance": provenance(key, checkpoints), **compute()}
-    write_atomic(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
-    return record
+    if check is not None:
+        check(record)
+    write_cell(path, record)
+    return {**record, "digest": cell_digest(record)}
+
+
+def seal_cells(root: Path) -> list[Path]:
+    """Give every cell under ``root`` without a digest its digest (cells written before digests existed), leaving
+    its content as it is; returns the cells it sealed. A cell that does not parse is left alone (and reported)."""
+    sealed = []
+    for path in sorted(Path(root).rglob("*.json")):
+        try:
+            record = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            print(f"seal: {path} is not valid JSON, left as it is")
+            continue
+        if isinstance(record, dict) and "key" in record and "digest" not in record:
+            write_cell(path, record)
+            sealed.append(path)
+    return sealed
 
 
 def write_table(df: pd.DataFrame, name: str, parameters: dict[str, Any], checkpoints: dict[str, str],
@@ -121,3 +191,11 @@ def eps_label(e: float) -> str:
 
 
 INTEGER_COLUMNS = {"steps", "restarts", "n_states", "n", "n_games", "bin", "truncated", "batch"}
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] != ["--seal"]:
+        raise SystemExit("usage: python -m barrel_lib.results --seal  (digest every cell under data/results/cells)")
+    print(f"sealed {len(seal_cells(RESULTS_DIR / 'cells'))} cells")

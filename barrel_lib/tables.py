@@ -17,9 +17,10 @@ Protocol choices the paper leaves open, as named defaults:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
@@ -108,6 +109,43 @@ def defense_wide(df: pd.DataFrame) -> pd.DataFrame:
     return wide
 
 
+@functools.cache
+def n_actions(game: str) -> int:
+    """How many actions a game's policy chooses from (ALE's minimal action set)."""
+    from barrel_lib.envs import action_meanings
+
+    return len(action_meanings(game))
+
+
+ACTION_FIELDS = ("clean", "attacked", "recovered")  # per-state decisions of a state cell, besides recovered_by/*
+
+
+def check_state_cell(game: str) -> Callable[[dict[str, Any]], None]:
+    """The shape and range checks of a state cell: one entry per state in every per-state list, every action
+    within the game's action count, the clean top two a pair of actions per state."""
+    def check(cell: dict[str, Any]) -> None:
+        n = len(cell["clean"])
+        per_state = {k: v for k, v in cell.items() if isinstance(v, list) and k not in ("key",)}
+        short = {k: len(v) for k, v in per_state.items() if len(v) != n}
+        if short:
+            raise ValueError(f"{n} clean decisions but {short}")
+        top, k = np.asarray(cell["clean_top2"]), n_actions(game)
+        actions = [np.asarray(cell[f]) for f in ACTION_FIELDS] + [np.asarray(v) for f, v in cell.items() if f.startswith("recovered_by/")]
+        if top.shape != (n, 2) or any(a.min(initial=0) < 0 or a.max(initial=0) >= k for a in actions + [top]):
+            raise ValueError(f"actions outside 0..{k - 1} ({game} has {k}) or clean_top2 not a pair per state")
+    return check
+
+
+def check_reward_cell(episodes: int) -> Callable[[dict[str, Any]], None]:
+    """A reward cell's checks: ``episodes`` scores and lengths, and the mean they give."""
+    def check(cell: dict[str, Any]) -> None:
+        if not len(cell["scores"]) == cell["n_episodes"] == episodes or len(cell.get("lengths", cell["scores"])) != episodes:
+            raise ValueError(f"{len(cell['scores'])} scores for {episodes} games")
+        if abs(float(np.mean(cell["scores"])) - cell["mean"]) > 1e-6 * max(1.0, abs(cell["mean"])):
+            raise ValueError(f"mean {cell['mean']} is not the mean of its scores")
+    return check
+
+
 def missing_row(game: str, regime: str) -> dict[str, Any]:
     return {"game": game, "regime": regime, "status": "not trained yet", "command": train_command(game, regime)}
 
@@ -129,7 +167,8 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
         games = Games(game, episodes, EVAL_SEED, n_envs=EVAL_ENVS, max_steps=max_steps)
         return evaluate(policy, games, setting, deterministic=actions == "argmax")
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only)
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only,
+                  check_reward_cell(episodes))
 
 
 def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> dict[str, Any] | None:
@@ -152,7 +191,7 @@ def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> 
                 "n_actions": n_actions, "scores": scores.tolist(), "n_episodes": len(scores),
                 "lengths": [g["l"] for g in played], "truncated": sum(g["truncated"] for g in played)}
 
-    return cached(path, key, compute, {}, not budget.cached_only)
+    return cached(path, key, compute, {}, not budget.cached_only, check_reward_cell(budget.episodes))
 
 
 NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}
@@ -335,6 +374,14 @@ def decisions_on(policy, states: torch.Tensor, setting: Setting, batch: int = BA
     return cell_decisions(decide_states(policy, states, setting, batch=batch))
 
 
+def state_cell_path(game: str, regime: str, setting: Setting, budget: Budget = Budget(), readings: tuple[str, ...] = ()) -> Path:
+    """Where ``state_cell`` keeps a cell (its key, inside, decides whether it is the cell asked for)."""
+    path = budget.results_dir / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
+    if budget.max_states != 2000:  # Table 3's cells keep their names; other state counts live beside them
+        path = path.with_name(f"{path.stem}-n{budget.max_states}.json")
+    return path
+
+
 def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget(), states=None,
                readings: tuple[str, ...] = ()) -> dict[str, Any] | None:
     """Per state of an agent's own clean play: everything ``decide_states`` reports in ``setting`` (cached),
@@ -350,9 +397,7 @@ def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget
         key["readings"] = list(readings)
         key["probabilities"] = True  # readings cells also hold the clean action's probabilities
         key["entropy"] = True  # and each distribution's entropy
-    path = budget.results_dir / "cells" / "defense" / game / f"{regime}-{setting.slug}{'-readings' if readings else ''}.json"
-    if max_states != 2000:  # Table 3's cells keep their names; other state counts live beside them
-        path = path.with_name(f"{path.stem}-n{max_states}.json")
+    path = state_cell_path(game, regime, setting, budget, readings)
 
     def compute() -> dict[str, Any]:
         obs, games = states() if states is not None else defense_states(game, episodes, max_states, regime)
@@ -360,7 +405,7 @@ def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget
         policy, _ = load_model(game, regime)
         return {**decide_states(policy, obs, setting, readings), "game": games.tolist()}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only)
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only, check_state_cell(game))
 
 
 def defense_cell(game: str, eps: float, budget: Budget = Budget(), variant: str = "mask", regime: str = "bam_adv",
@@ -388,6 +433,10 @@ def defense_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
     for e in eps:
         cell = defense_cell(game, e, budget, variant, regime, states)
         if cell is None:
+            if e not in paper.EPSILONS:  # no row of the paper's to show beside a missing cell: say what there is
+                there = [f"{x:g}" for x in paper.EPSILONS if state_cell_path(game, regime, Setting(x, variant, budget.pgd_steps), budget).exists()]
+                raise ValueError(f"cached_only: no cell of {game} {regime} at eps {e:g} in {budget.results_dir}; cached "
+                                 f"epsilons: {', '.join(there) or 'none'} (leave cached_only out to compute it)")
             rows += [{"game": game, "regime": regime, "metric": name, "eps": e, "ours": np.nan, "ci_low": np.nan,
                       "ci_high": np.nan, "paper": ref.loc[(game, name, e), "value"], **NOT_COMPUTED} for name in METRICS]
             continue

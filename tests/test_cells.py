@@ -1,0 +1,77 @@
+"""Cached cells are verified on every read (issue 37): each holds a digest of its content, a broken one names
+its file and the fix, a computing build recomputes it, and its shape is checked against its game."""
+
+import json
+
+import pytest
+
+from barrel_lib.results import CellError, cached, cell_digest, read_cell, seal_cells, write_cell
+from barrel_lib.tables import RESULTS_DIR, check_reward_cell, check_state_cell
+
+KEY = {"game": "MsPacman", "what": "test"}
+
+
+def state_cell(n=4):
+    return {"clean": [1] * n, "attacked": [2] * n, "recovered": [1] * n, "clean_top2": [[1, 3]] * n, "game": [0] * n}
+
+
+def make(tmp_path, content=None):
+    path = tmp_path / "cell.json"
+    cached(path, KEY, lambda: content or state_cell(), check=check_state_cell("MsPacman"))
+    return path
+
+
+def test_a_cell_holds_the_digest_of_its_content_and_reads_back(tmp_path):
+    path = make(tmp_path)
+    record = read_cell(path)
+    assert record["digest"] == cell_digest(record) and record["clean"] == [1] * 4
+    assert cached(path, KEY, lambda: pytest.fail("recomputed a good cell"), allow_compute=False)["key"] == KEY
+
+
+def test_a_truncated_cell_names_its_file_and_the_fix_and_a_computing_build_recomputes_it(tmp_path, capsys):
+    path = make(tmp_path)
+    path.write_text(path.read_text()[:50])
+    with pytest.raises(CellError, match=rf"cached cell {path} is not valid JSON.*rm {path}.*git checkout -- {path}"):
+        cached(path, KEY, state_cell, allow_compute=False)
+    assert cached(path, KEY, state_cell)["clean"] == [1] * 4 and "recomputing it" in capsys.readouterr().out
+    assert read_cell(path)["clean"] == [1] * 4
+
+
+def test_a_cell_whose_recovered_decisions_were_replaced_is_refused(tmp_path):
+    path = make(tmp_path)
+    record = json.loads(path.read_text())
+    record["recovered"] = record["clean"][:]  # as though recovery restored every clean action
+    record["recovered"][0] = 5
+    path.write_text(json.dumps(record))
+    with pytest.raises(CellError, match="was changed after it was computed"):
+        cached(path, KEY, state_cell, allow_compute=False)
+
+
+def test_a_resealed_cell_out_of_shape_is_refused_by_its_checks(tmp_path):
+    path = make(tmp_path)
+    record = read_cell(path)
+    write_cell(path, {**record, "recovered": record["recovered"][:-1]})  # one state short, digest made anew
+    with pytest.raises(CellError, match=r"out of shape \(4 clean decisions but \{'recovered': 3\}\)"):
+        cached(path, KEY, state_cell, allow_compute=False, check=check_state_cell("MsPacman"))
+    write_cell(path, {**record, "attacked": [9, 2, 2, 2]})  # MsPacman has actions 0..8
+    with pytest.raises(CellError, match="actions outside 0..8"):
+        cached(path, KEY, state_cell, allow_compute=False, check=check_state_cell("MsPacman"))
+    with pytest.raises(ValueError, match="3 scores for 10 games"):
+        check_reward_cell(10)({"scores": [1, 2, 3], "n_episodes": 3, "mean": 2.0})
+
+
+def test_a_cell_without_a_digest_is_refused_until_sealed(tmp_path):
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps({"key": KEY, **state_cell()}))
+    with pytest.raises(CellError, match="has no digest"):
+        read_cell(path)
+    assert seal_cells(tmp_path) == [path] and read_cell(path)["key"] == KEY
+
+
+def test_every_committed_cell_is_sealed_and_in_shape():
+    for path in sorted((RESULTS_DIR / "cells").rglob("*.json")):
+        record = read_cell(path)
+        if path.parts[-3] == "defense":
+            check_state_cell(path.parts[-2])(record)
+        else:
+            check_reward_cell(record["key"]["episodes"])(record)
