@@ -116,43 +116,95 @@ def round_weights(policy: ActorCriticPolicy, dtype: torch.dtype = SHIP_WEIGHTS) 
     return policy
 
 
+# what a sidecar says the weights are: the digest covers these with the weights' sha256, so an edited identity
+# (another architecture or BAM form, another game's action count) is caught as surely as edited weights
+IDENTITY_FIELDS = ("game", "architecture", "bam_form", "n_actions", "regime", "cell", "adversarial", "timesteps")
+
+
+def identity_digest(meta: dict[str, Any]) -> str:
+    """sha256 over the weights' sha256 and the sidecar's identity fields (``IDENTITY_FIELDS``)."""
+    body = {"sha256": meta.get("sha256"), **{k: meta.get(k) for k in IDENTITY_FIELDS}}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
 def save_checkpoint(policy: ActorCriticPolicy, path: Path, meta: dict[str, Any], dtype: torch.dtype | None = None) -> Path:
     """Write the policy's weights as safetensors (in ``dtype`` if given, else as they are) and a JSON sidecar
-    with provenance and checksum."""
+    with provenance, checksum and the digest of its identity. Both go to temporary files first and are renamed
+    into place, the sidecar last: a kill leaves either the old pair or new weights that their old sidecar calls
+    corrupted (and the queue exports again), never a sidecar that vouches for weights it was not written for."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    tmp, tmp_json = path.with_name(f".{path.name}.tmp"), path.with_name(f".{path.stem}.json.tmp")
     tensors = weights(policy)
     if dtype is not None:
         tensors = {k: v.to(dtype) if v.is_floating_point() else v for k, v in tensors.items()}
     save_file(tensors, str(tmp))
-    tmp.replace(path)
     sidecar = {
         **meta,
         "weights_dtype": str(next(v.dtype for v in tensors.values() if v.is_floating_point())).removeprefix("torch."),
         "n_actions": int(policy.action_space.n),
         "package_versions": package_versions(),
         "git_commit": git_commit(),
-        "sha256": sha256(path),
+        "sha256": sha256(tmp),
     }
-    path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2, sort_keys=True) + "\n")
+    sidecar["digest"] = identity_digest(sidecar)
+    tmp_json.write_text(json.dumps(sidecar, indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)
+    tmp_json.replace(path.with_suffix(".json"))
     return path
 
 
 def read_sidecar(path: Path) -> dict[str, Any]:
-    """The JSON sidecar of a checkpoint."""
-    return json.loads(Path(path).with_suffix(".json").read_text())
+    """The JSON sidecar of a checkpoint (not verified: ``verify_checkpoint`` does that)."""
+    sidecar = Path(path).with_suffix(".json")
+    try:
+        return json.loads(sidecar.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"checkpoint {path} has no sidecar {sidecar.name}: restore it with "
+                              f"`git checkout -- {sidecar}`, or export the agent again") from None
+    except json.JSONDecodeError as err:
+        raise CheckpointError(f"sidecar {sidecar} is not valid JSON ({err}): restore it with `git checkout -- {sidecar}`") from None
+
+
+def verify_checkpoint(path: Path, train_cmd: str = "") -> dict[str, Any]:
+    """A checkpoint's sidecar once the pair is verified: both files there, the weights' sha256 as the sidecar
+    says, and the sidecar's identity as its digest says; else ``CheckpointError`` naming the fix."""
+    path = Path(path)
+    hint = f"; train it with: {train_cmd}" if train_cmd else ""
+    fix = f"; restore it with `git checkout -- {path.parent}` or export it again{hint}"
+    if not path.exists() and not path.with_suffix(".json").exists():
+        raise CheckpointError(f"checkpoint {path} (or its .json sidecar) is missing{hint}")
+    if not path.exists():
+        raise CheckpointError(f"checkpoint {path} is missing beside its sidecar{fix}")
+    meta = read_sidecar(path)
+    if sha256(path) != meta.get("sha256"):
+        raise CheckpointError(f"checkpoint {path} is corrupted: its sha256 does not match the sidecar{fix}")
+    if meta.get("digest") != identity_digest(meta):
+        what = "has no digest (sealed before identities were)" if "digest" not in meta else \
+            "was edited: its identity (architecture, BAM form, game, actions, budget) does not match its digest"
+        raise CheckpointError(f"sidecar of {path} {what}{fix}")
+    return meta
+
+
+def seal_sidecars(root: Path) -> list[Path]:
+    """Give each sidecar under ``root`` whose weights match its sha256 the digest of its identity (checkpoints
+    exported before digests existed); returns the ones it sealed."""
+    sealed = []
+    for path in sorted(Path(root).glob("*/*.safetensors")):
+        meta = read_sidecar(path)
+        if "digest" not in meta and sha256(path) == meta.get("sha256"):
+            meta["digest"] = identity_digest(meta)
+            path.with_suffix(".json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+            sealed.append(path)
+    return sealed
 
 
 def load_checkpoint(path: Path, arch: str | None = None, train_cmd: str = "") -> tuple[ActorCriticPolicy, dict[str, Any]]:
-    """Load and verify a checkpoint file: checksum, architecture, weights; returns (policy in eval mode, sidecar)."""
+    """Load and verify a checkpoint file: checksum, identity digest, architecture, weights; returns (policy in eval
+    mode, sidecar)."""
     path = Path(path)
     hint = f"; train it with: {train_cmd}" if train_cmd else ""
-    if not path.exists() or not path.with_suffix(".json").exists():
-        raise CheckpointError(f"checkpoint {path} (or its .json sidecar) is missing{hint}")
-    meta = read_sidecar(path)
-    if sha256(path) != meta.get("sha256"):
-        raise CheckpointError(f"checkpoint {path} is corrupted: its sha256 does not match the sidecar{hint}")
+    meta = verify_checkpoint(path, train_cmd)
     if arch is not None and meta.get("architecture") != arch:
         raise CheckpointError(f"checkpoint {path} holds architecture {meta.get('architecture')!r}, not {arch!r}{hint}")
     policy = build_policy(meta["architecture"], meta["n_actions"], meta.get("bam_form", "sum"))
@@ -171,3 +223,11 @@ def load_model(game: str, regime: str, root: Path = MODELS_DIR) -> tuple[ActorCr
     arch, _ = regime_arch(regime)
     return load_checkpoint(checkpoint_path(game, regime, root), arch, train_command(game, regime))
 
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] != ["--seal"]:
+        raise SystemExit("usage: python -m barrel_lib.checkpoints --seal  (digest the identity of every sidecar in data/models)")
+    print(f"sealed {len(seal_sidecars(MODELS_DIR))} sidecars")

@@ -83,7 +83,10 @@ def machine_order(cfgs: list[TrainConfig], bf16_here: bool | None = None) -> lis
 
 
 def cell_state(cfg: TrainConfig) -> dict[str, Any]:
-    """done / partial / not started, with steps and the throughput of the run's last process."""
+    """done / corrupted / partial / not started, with steps and the throughput of the run's last process."""
+    damage = cfg.damage()
+    if damage:
+        return {"state": "corrupted", "steps": 0, "why": damage}
     if cfg.is_done():
         meta = read_sidecar(cfg.checkpoint)
         training = meta.get("training", {})
@@ -124,7 +127,7 @@ def precision_label(segments: list[dict[str, Any]] | None, precision: str) -> st
 def hours_left(cfg: TrainConfig, s: dict[str, Any], shipped: list[TrainConfig]) -> str:
     """The cell's estimated hours left at its last measured rate (a cell not started: at its regime's last rate
     in the same game, ``~``); empty when done or never measured. The rate is the CPU's that measured it."""
-    if s["state"] == "done":
+    if s["state"] in ("done", "corrupted"):
         return ""
     rate, approx = s.get("steps_per_s"), ""
     if not rate:
@@ -144,7 +147,8 @@ def status(**overrides: Any) -> str:
         s = cell_state(cfg)
         steps = f"{s['steps']:,} of {cfg.timesteps:,}" if s["state"] == "partial" else f"{s['steps']:,}"
         rate = f"{s['steps_per_s']} steps/s ({(s.get('cpu') or '?')[:12]})" if s.get("steps_per_s") else "-"
-        extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else hours_left(cfg, s, queue)
+        extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else \
+            f"  {s['why']}" if s["state"] == "corrupted" else hours_left(cfg, s, queue)
         if s.get("replaces"):
             extra += f"  (replaces the shipped agent: {'; '.join(s['replaces'])})"
         if waits_for_bf16(cfg):
@@ -173,6 +177,10 @@ def train_cell(cfg: TrainConfig, who: str = "queue") -> str:
     label = f"{cfg.game} {cfg.name}"
     if cfg.is_done():
         return "done already"
+    damage = cfg.damage()
+    if damage:  # restoring it from git is seconds; training it again is hours: the queue leaves that to a person
+        print(f"{who}: skipping {label}: {damage} (or delete both files to train it again)", flush=True)
+        return f"skipped: {damage}"
     print(f"{who}: training {label} ({cfg.command()})", flush=True)
     try:
         train(cfg, resume=True)

@@ -25,8 +25,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from tqdm.auto import tqdm
 
 from barrel_lib.attacks import check_epsilon, pgd_policy
-from barrel_lib.checkpoints import (MODELS_DIR, REPO_ROOT, SHIP_WEIGHTS, read_sidecar, regime_name, round_weights,
-                                   save_checkpoint, weights)
+from barrel_lib.checkpoints import (MODELS_DIR, REPO_ROOT, SHIP_WEIGHTS, CheckpointError, read_sidecar, regime_name,
+                                   round_weights, save_checkpoint, verify_checkpoint, weights)
 from barrel_lib.envs import Backend, check_game, fire_after_life_loss, gym_env_id, make_vec_env
 from barrel_lib.evaluation import Games, evaluate
 from barrel_lib.models import BAM_FORMS, build_policy, check_arch, policy_kwargs
@@ -508,10 +508,25 @@ class TrainConfig:
         return cmd
 
     def is_done(self) -> bool:
-        """The cell's checkpoint is exported at its full budget, trained in the cell's env protocol."""
+        """The cell's checkpoint is exported at its full budget, trained in the cell's env protocol, and verified
+        (weights as their sha256 says, identity as its digest says)."""
         if not self.checkpoint.exists() or not self.checkpoint.with_suffix(".json").exists():
             return False
-        return not sidecar_mismatches(self, read_sidecar(self.checkpoint))
+        try:
+            return not sidecar_mismatches(self, verify_checkpoint(self.checkpoint))
+        except CheckpointError:
+            return False
+
+    def damage(self) -> str | None:
+        """Why the cell's checkpoint cannot be trusted (corrupted weights, an edited or missing sidecar), or None
+        when it verifies or there is none."""
+        if not self.checkpoint.exists() and not self.checkpoint.with_suffix(".json").exists():
+            return None
+        try:
+            verify_checkpoint(self.checkpoint)
+        except CheckpointError as err:
+            return str(err)
+        return None
 
     def resume_point(self, parked_only: bool = False) -> dict[str, Any] | None:
         """``latest.json`` of the run folder, else of the parked copy (only the parked one, the one in git,

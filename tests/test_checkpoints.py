@@ -100,3 +100,49 @@ def test_unknown_regime_suffix_is_refused_with_the_valid_ones():
 
     with _pytest.raises(ValueError, match="-bamproduct"):
         check_regime("bam_adv-bamsum")
+
+
+def test_an_edited_identity_in_the_sidecar_is_refused_though_the_weights_are_intact(tmp_path, bam_policy):
+    """Adding ``"bam_form": "product"`` to a sum-form agent's sidecar would load its weights as the other
+    architecture without a word; the sidecar's digest covers its identity with the weights' sha256."""
+    path = save_checkpoint(bam_policy, tmp_path / "m.safetensors", META)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    path.with_suffix(".json").write_text(json.dumps({**meta, "bam_form": "product"}))
+    with pytest.raises(CheckpointError, match="was edited: its identity"):
+        load_checkpoint(path, "bam")
+    path.with_suffix(".json").write_text(json.dumps({k: v for k, v in meta.items() if k != "digest"}))
+    with pytest.raises(CheckpointError, match="has no digest"):
+        load_checkpoint(path, "bam")
+
+
+def test_weights_and_sidecar_are_renamed_into_place_sidecar_last(tmp_path, bam_policy, monkeypatch):
+    """A kill between the two renames leaves new weights beside the old sidecar, which then calls them corrupted
+    (never a sidecar vouching for weights it was not written for); nothing is written in place."""
+    import pathlib
+
+    path = save_checkpoint(bam_policy, tmp_path / "m.safetensors", META)
+    old_meta = read_sidecar(path)
+    renamed = []
+    real = pathlib.Path.replace
+
+    def replace(self, target):
+        renamed.append(pathlib.Path(target).name)
+        if len(renamed) == 2:
+            raise KeyboardInterrupt("killed between the renames")
+        return real(self, target)
+
+    monkeypatch.setattr(pathlib.Path, "replace", replace)
+    torch.nn.init.zeros_(bam_policy.action_net.weight)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(bam_policy, path, META | {"timesteps": 5})
+    monkeypatch.undo()
+    assert renamed == ["m.safetensors", "m.json"] and read_sidecar(path) == old_meta
+    with pytest.raises(CheckpointError, match="corrupted"):
+        load_checkpoint(path, "bam")
+
+
+def test_every_shipped_sidecar_is_sealed():
+    from barrel_lib.checkpoints import MODELS_DIR, verify_checkpoint
+
+    for path in sorted(MODELS_DIR.glob("*/*.safetensors")):
+        assert "digest" in verify_checkpoint(path)

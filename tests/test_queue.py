@@ -287,3 +287,22 @@ def test_a_run_that_switched_precision_says_from_which_step():
     assert q.precision_label(switched[:2], "bfloat16") == "bfloat16" and q.precision_label(None, "float32") == "float32"
     point = {"num_timesteps": 2_000_000, "precision": "float32", "segments": [{**s, "seconds": 10.0, "cpu": "x"} for s in switched]}
     assert q.last_run(point)["precision"] == "bfloat16, float32 from 220,000"
+
+
+def test_status_says_corrupted_with_the_fix_and_a_missing_sidecar_is_a_line_not_a_traceback(tmp_path, monkeypatch):
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False),
+                                     dict(game="Breakout", arch="nature", adversarial=False)])
+    kw = dict(timesteps=1024, **folders(tmp_path))
+    first, second = q.cells(**kw)
+    q.run_queue(**kw)
+    data = bytearray(first.checkpoint.read_bytes())
+    data[-1] ^= 0xFF
+    first.checkpoint.write_bytes(bytes(data))
+    second.checkpoint.with_suffix(".json").unlink()
+    out = q.status(**kw)
+    line = next(l for l in out.splitlines() if l.startswith("MsPacman"))
+    assert "corrupted" in line and "sha256 does not match" in line and "git checkout" in line
+    line = next(l for l in out.splitlines() if l.startswith("Breakout"))
+    assert "corrupted" in line and "has no sidecar" in line
+    assert not first.is_done() and not second.is_done()
+    assert [s.split(":")[0] for s in q.run_queue(**kw)] == ["skipped MsPacman nature-t1024", "skipped Breakout nature-t1024"]
