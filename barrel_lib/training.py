@@ -503,8 +503,6 @@ class TrainConfig:
             value = getattr(self, name)
             if value != getattr(defaults, name):
                 cmd += f" --{name.replace('_', '-')} {('yes' if value else 'no') if isinstance(value, bool) else value}"
-        if self.snapshots:  # not part of what it trains, but of what the command leaves behind
-            cmd += " --snapshots " + ",".join(str(step) for step in self.snapshots)
         return cmd
 
     def is_done(self) -> bool:

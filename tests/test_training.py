@@ -310,7 +310,7 @@ def test_a_run_exports_snapshot_agents_on_the_way_without_changing_what_it_train
     random draws left as they were, so the final weights are bitwise those of the same run without snapshots."""
     plain = tiny(tmp_path / "plain", timesteps=2048)
     snapped = tiny(tmp_path / "snapped", timesteps=2048, snapshots=[1024])
-    assert snapped.name == plain.name and snapped.command().endswith("--timesteps 2048 --snapshots 1024")
+    assert snapped.name == plain.name and snapped.command() == plain.command()  # snapshots change nothing it trains
     train(plain), train(snapped)
     path = snapped.snapshot_checkpoint(1024)
     policy, meta = load_checkpoint(path, "nature")
