@@ -128,7 +128,17 @@ def seal_cells(root: Path) -> list[Path]:
 def write_table(df: pd.DataFrame, name: str, parameters: dict[str, Any], checkpoints: dict[str, str],
                 results_dir: Path = RESULTS_DIR) -> Path:
     """A table as ``<name>.csv`` with ``<name>.json`` beside it holding its provenance."""
-    out = write_atomic(Path(results_dir) / f"{name}.csv", df.to_csv(index=False))
+    out, text = Path(results_dir) / f"{name}.csv", df.to_csv(index=False)
+    if out.exists() and out.with_suffix(".json").exists() and out.read_text() == text:
+        try:
+            old = json.loads(out.with_suffix(".json").read_text())
+        except json.JSONDecodeError:
+            old = {}
+        # the same numbers from the same inputs: the provenance of the table stays that of its first computation,
+        # so a build that only renders leaves the tracked files as they were
+        if old.get("parameters") == json.loads(json.dumps(parameters)) and old.get("checkpoints") == (checkpoints or {}):
+            return out
+    write_atomic(out, text)
     write_atomic(out.with_suffix(".json"), json.dumps(provenance(parameters, checkpoints), indent=1, sort_keys=True) + "\n")
     return out
 

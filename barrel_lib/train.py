@@ -80,6 +80,12 @@ def main(argv: list[str] | None = None) -> None:
         return
     if a.game is None or a.arch is None:
         raise SystemExit("train: give --game and --arch for one cell, or --all for the queue, or --status")
+    if not a.park and "models_dir" not in overrides:  # one cell by hand: its export stays out of the repository
+        runs = Path(overrides.get("runs_dir", TrainConfig.runs_dir))
+        overrides.setdefault("models_dir", runs / "exports" / "models")
+        overrides.setdefault("training_dir", runs / "exports" / "training")
+        print(f"train: exporting into {overrides['models_dir']} (give --models-dir data/models to ship it; the queue, "
+              "make train, ships into data/models)", flush=True)
     cfg = TrainConfig(a.game, a.arch, a.adversarial, **overrides)
     if a.full_park and not a.park:
         raise SystemExit("train: --full-park only goes with --park")

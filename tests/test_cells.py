@@ -75,3 +75,20 @@ def test_every_committed_cell_is_sealed_and_in_shape():
             check_state_cell(path.parts[-2])(record)
         else:
             check_reward_cell(record["key"]["episodes"])(record)
+
+
+def test_a_table_rendered_again_with_the_same_numbers_keeps_its_provenance(tmp_path):
+    import pandas as pd
+
+    from barrel_lib.results import write_table
+
+    df = pd.DataFrame({"a": [1.5, 2.0]})
+    out = write_table(df, "t", {"eps": [0.1]}, {"MsPacman/bam_adv": "ab"}, tmp_path)
+    meta = out.with_suffix(".json").read_bytes()
+    old = json.loads(meta)
+    old["date"] = "2000-01-01T00:00:00+00:00"  # as though computed long ago
+    out.with_suffix(".json").write_text(json.dumps(old))
+    write_table(df, "t", {"eps": [0.1]}, {"MsPacman/bam_adv": "ab"}, tmp_path)
+    assert json.loads(out.with_suffix(".json").read_text())["date"] == "2000-01-01T00:00:00+00:00"
+    write_table(df.assign(a=[1.5, 2.5]), "t", {"eps": [0.1]}, {"MsPacman/bam_adv": "ab"}, tmp_path)  # new numbers
+    assert json.loads(out.with_suffix(".json").read_text())["date"] != "2000-01-01T00:00:00+00:00"

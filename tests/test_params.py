@@ -1,6 +1,8 @@
 """Notebook parameters are held to the notebook's parameters cell: known names, the defaults' types, the quick
 profile only where nothing was given (issue 37)."""
 
+import json
+
 import pytest
 
 from barrel_lib import book
@@ -62,3 +64,26 @@ def test_a_notebook_stops_in_its_first_cell_on_a_bad_parameter(tmp_path, params,
     page = tmp_path / "pages" / "architecture.ipynb"
     err = book.execute("architecture", page, {**params, "results_dir": str(tmp_path / "r")})
     assert err is not None and match in err and not page.exists()
+
+
+def test_the_design_cards_command_with_stdin_a_pipe_leaves_the_source_notebook_unchanged(tmp_path):
+    """``papermill notebooks/defense_table.ipynb OUT.ipynb -p game MsPacman`` as a CI step runs it, stdin a pipe
+    (here carrying another notebook, as ``cat x |`` would): the output path keeps papermill off the source."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from barrel_lib.paths import REPO_ROOT
+
+    source = REPO_ROOT / "notebooks" / "defense_table.ipynb"
+    before = source.read_bytes()
+    papermill = Path(sys.executable).with_name("papermill")
+    out = subprocess.run([str(papermill), str(source), str(tmp_path / "OUT.ipynb"), "-p", "game", "MsPacman",
+                          "-p", "cached_only", "True", "-p", "results_dir", str(tmp_path / "r")],
+                         input=(REPO_ROOT / "notebooks" / "architecture.ipynb").read_bytes(), cwd=REPO_ROOT,
+                         capture_output=True, timeout=600)
+    assert out.returncode == 0, out.stderr.decode()[-2000:]
+    assert source.read_bytes() == before
+    executed = json.loads((tmp_path / "OUT.ipynb").read_text())
+    injected = next(c for c in executed["cells"] if "injected-parameters" in c["metadata"].get("tags", []))
+    assert 'game = "MsPacman"' in "".join(injected["source"]) and "Table 3" in (tmp_path / "OUT.ipynb").read_text()

@@ -332,3 +332,14 @@ def test_a_run_exports_snapshot_agents_on_the_way_without_changing_what_it_train
 def test_snapshots_outside_the_budget_are_refused(bad):
     with pytest.raises(ValueError, match="snapshots must lie between 0 and the budget"):
         TrainConfig("MsPacman", "nature", timesteps=1024, snapshots=bad)
+
+
+def test_one_cell_trained_by_hand_exports_into_its_runs_folder_not_the_repository(tmp_path, capsys):
+    from barrel_lib.checkpoints import MODELS_DIR
+
+    before = sorted(MODELS_DIR.rglob("*"))
+    cli.main(["--game", "MsPacman", "--arch", "nature", "--timesteps", "1024", "--eval-episodes", "1", "--save-every", "512",
+              "--precision", "float32", "--runs-dir", str(tmp_path / "runs"), "--parked-dir", str(tmp_path / "p")])
+    assert (tmp_path / "runs" / "exports" / "models" / "MsPacman" / "nature-t1024.safetensors").exists()
+    assert (tmp_path / "runs" / "exports" / "training" / "MsPacman" / "nature-t1024.csv").exists()
+    assert sorted(MODELS_DIR.rglob("*")) == before and "give --models-dir data/models to ship it" in capsys.readouterr().out
