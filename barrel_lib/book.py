@@ -158,14 +158,25 @@ def claims_page(path: Path, results_dir: Path) -> Path:
     """The claims, each marked from our numbers, and the shipped agents the built pages do not include."""
     from barrel_lib.verdicts import claims
 
+    from barrel_lib.verdicts import agents_line, tally
+
     df = claims(results_dir)
-    counts = df.status.value_counts().to_dict() if len(df) else {}
+    counts = tally(df)
+    shown = df.assign(page=df.page.map(lambda p: f"[{p}]({p}.ipynb)"),
+                      ours=[("" if o != o else f"{o:.3g} [{lo:.3g}, {hi:.3g}]" if lo == lo else f"{o:.3g}")
+                            for o, lo, hi in zip(df.ours, df.ci_low, df.ci_high)] if len(df) else [],
+                      paper=[("" if p != p else f"{p:g}") for p in df.paper] if len(df) else [])
     lines = ["# The paper's claims, checked", "",
-             "Each claim is marked from the numbers on its page (95% intervals over evaluation games, one training "
-             "seed): **reproduced**, **partly** (holds for the agents trained so far, or at some epsilons), **not "
-             "reproduced**, or **not yet trained**. Generated at build time from `data/results/`.", "",
-             "Tally: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + ".", "",
-             df.assign(page=df.page.map(lambda p: f"[{p}]({p}.ipynb)")).to_markdown(index=False) if len(df) else ""]
+             "Each claim is a quantity with a direction (a difference, a ratio, a rate against its no-recovery "
+             "baseline), computed with its own 95% interval (bootstrap over evaluation games). **Reproduced**: the "
+             "interval lies on the claimed side; **contradicted**: it lies on the other side (for a claim of no cost: "
+             "the cost's interval excludes 0); **inconclusive**: it spans both. Beside it, whether the paper's own number "
+             "lies in our interval. Bars that are ours, not the paper's, are declared on [the readings page](../readings.md). "
+             "Controls (argmax play, BAM-CNN's maps) are shown and not counted. Generated at build time from the results "
+             "folder.", "", agents_line(results_dir), "",
+             "Tally of the paper's claims, each counted once: " + (", ".join(f"**{k}** {v}" for k, v in counts.items()) or "none") + ".", "",
+             shown[["claim", "verdict", "ours", "paper", "paper_in_interval", "counted", "page", "evidence"]].to_markdown(index=False)
+             if len(df) else ""]
     from barrel_lib.verdicts import beyond_findings
 
     extra = beyond_findings(results_dir)
@@ -191,7 +202,9 @@ def status_page(path: Path) -> Path:
         ev = f"{s['evaluation']:.1f}" if s["state"] == "done" else ""
         lines.append(f"| {cfg.game} | {cfg.name} | {state} | {steps:,} | {rate} | {s.get('precision', '')} | {ev} |")
     lines += [""] + [f"- {line}" for line in interim_agents()]
-    lines += ["", "Train the rest with `make train` (resumable; one queue at a time)."]
+    left = [c for c in cells() if cell_state(c)["state"] != "done"]
+    lines += ["", f"{len(left)} of {len(cells())} cells are not done yet: `make train` trains them in this order "
+              "(resumable; one queue at a time)." if left else "Every cell of the queue is done."]
     return write_atomic(path, "\n".join(lines) + "\n")
 
 

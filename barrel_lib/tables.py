@@ -101,7 +101,7 @@ def agent_key(game: str, regime: str) -> dict[str, Any]:
 
 def defense_wide(df: pd.DataFrame) -> pd.DataFrame:
     """Table 3's layout: one row per metric, one column per epsilon, "ours [interval] (paper)"."""
-    cell = lambda r: f"{r.ours:.2f} [{r.ci_low:.1f}, {r.ci_high:.1f}] ({r.paper:.2f})"
+    cell = lambda r: f"{r.ours:.2f} [{r.ci_low:.1f}, {r.ci_high:.1f}] ({r.paper:g})"  # the paper's digits as printed
     wide = df.assign(text=df.apply(cell, axis=1)).pivot(index="metric", columns="eps", values="text")
     wide = wide.reindex([m for m in METRICS if m in wide.index])
     wide.index = [paper.METRIC_LABELS[m] for m in wide.index]

@@ -77,3 +77,15 @@ def stratified_ci(tasks: list[ArrayLike], aggregate, n_boot: int = N_BOOT, level
     draws = [rng.integers(0, len(t), (n_boot, len(t))) for t in tasks]
     reps = np.array([aggregate([t[d[b]] for t, d in zip(tasks, draws)]) for b in range(n_boot)])
     return _interval(reps, level)
+
+
+def diff_ci(a: ArrayLike, b: ArrayLike, n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
+    """Interval of mean(a) - mean(b), the games of each resampled independently (two agents' games are not
+    pairs: the same env seeds, but each agent's actions take its games elsewhere)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(a) == 0 or len(b) == 0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    ma = a[rng.integers(0, len(a), (n_boot, len(a)))].mean(axis=1)
+    mb = b[rng.integers(0, len(b), (n_boot, len(b)))].mean(axis=1)
+    return _interval(ma - mb, level)

@@ -8,6 +8,9 @@ one training seed.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -22,6 +25,118 @@ def _ours(df: pd.DataFrame) -> pd.DataFrame:
 
 def _fmt(x: float, d: int = 1) -> str:
     return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{d}f}"
+
+
+# ---------------------------------------------------------------- the rules every claim is judged by
+
+
+class Verdict(str, Enum):
+    """What the interval of a claim's quantity says of the claim."""
+
+    REPRODUCED = "reproduced"  # the interval lies on the claimed side of the bar
+    CONTRADICTED = "contradicted"  # it lies on the other side (a claim of no cost: the cost's interval excludes 0)
+    INCONCLUSIVE = "inconclusive"  # it spans the bar
+    NOT_TRAINED = "not yet trained"  # an agent the claim needs is not shipped
+    NOT_COMPUTED = "not computed yet"  # its cells are not in the results folder
+
+
+JUDGED = (Verdict.REPRODUCED, Verdict.CONTRADICTED, Verdict.INCONCLUSIVE)
+# Bars that are ours, not the paper's (each declared on the readings page, with the value that flips its verdict)
+NO_COST_MARGIN = 0.10  # "no drop of performance": a loss of at most 10% of the reference agent's clean mean
+MOST = 50.0  # "switch the selected action in most cases": more than half of the states
+KEEPS_DECISIONS = 90.0  # Figure 2's "retaining all necessary information": recovery keeps >= 90% of clean actions
+KEPT_BAR = 0.75  # Figure 2's "a significant part" of the perturbation removed: at most 3/4 of it kept (median)
+MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature-CNN forward pass
+POLARIZED = 0.8  # "highly polarized" maps: mean |2M - 1| above 0.8
+FEW_RESTORED = 5.0  # % of states: a Reversed-TOP-1 below it restores almost no decisions (a note, not a bar)
+
+
+def judge(low: float, high: float, bar: float = 0.0, side: str = "above") -> Verdict:
+    """The verdict on a claim that a quantity lies ``side`` ("above" or "below") ``bar``, from its 95% interval.
+    A degenerate interval at the bar (the quantity is the bar in every replicate: no gain measured exactly)
+    contradicts a claim of a gain."""
+    if low != low or high != high:
+        return Verdict.INCONCLUSIVE
+    if side == "below":
+        low, high, bar = -high, -low, -bar
+    if low > bar:
+        return Verdict.REPRODUCED
+    if high < bar or low == high == bar:
+        return Verdict.CONTRADICTED
+    return Verdict.INCONCLUSIVE
+
+
+def judge_no_cost(low: float, high: float, margin: float) -> Verdict:
+    """The verdict on a claim of no cost, from the interval of (with - without): contradicted where it excludes 0
+    on the side of a loss, reproduced where it excludes a loss of more than ``margin``, inconclusive between."""
+    if low != low or high != high:
+        return Verdict.INCONCLUSIVE
+    if high < 0:
+        return Verdict.CONTRADICTED
+    return Verdict.REPRODUCED if low >= -margin else Verdict.INCONCLUSIVE
+
+
+def all_of(verdicts: list[Verdict]) -> Verdict:
+    """A claim over several settings ("in any case", "every agent"): contradicted if any is, reproduced if all are."""
+    if not verdicts:
+        return Verdict.NOT_TRAINED
+    if Verdict.CONTRADICTED in verdicts:
+        return Verdict.CONTRADICTED
+    return Verdict.REPRODUCED if all(v == Verdict.REPRODUCED for v in verdicts) else Verdict.INCONCLUSIVE
+
+
+def any_of(verdicts: list[Verdict]) -> Verdict:
+    """A claim that something can happen ("can improve"): reproduced if any setting shows it, contradicted if all
+    contradict it."""
+    if not verdicts:
+        return Verdict.NOT_TRAINED
+    if Verdict.REPRODUCED in verdicts:
+        return Verdict.REPRODUCED
+    return Verdict.CONTRADICTED if all(v == Verdict.CONTRADICTED for v in verdicts) else Verdict.INCONCLUSIVE
+
+
+def games_needed(n: int, estimate: float, low: float, high: float, bar: float = 0.0) -> int | None:
+    """About how many games an inconclusive interval would need to leave the bar at the observed effect (the
+    interval's half-width shrinks as 1/sqrt(games)); None where the effect is 0 or not a number."""
+    effect, half = abs(estimate - bar), (high - low) / 2
+    if not n or effect != effect or half != half or effect == 0:
+        return None
+    return int(np.ceil(n * (half / effect) ** 2))
+
+
+def in_interval(value: float, low: float, high: float) -> str:
+    """Whether the paper's number lies in our interval: yes / no, or empty where either is missing."""
+    if value is None or value != value or low != low or high != high:
+        return ""
+    return "yes" if low <= value <= high else "no"
+
+
+@dataclass
+class Claim:
+    """One claim of the paper, judged: the quantity it asserts with its estimate and 95% interval, the verdict, the
+    paper's number of the same quantity (and whether it lies in our interval), and whether the tally counts it
+    (a control, such as argmax play, is shown and not counted)."""
+
+    claim: str
+    page: str
+    verdict: Verdict
+    evidence: str
+    quantity: str = ""
+    estimate: float = float("nan")
+    low: float = float("nan")
+    high: float = float("nan")
+    paper: float = float("nan")
+    counted: bool = True
+
+    def row(self) -> dict[str, Any]:
+        return {"claim": self.claim, "page": self.page, "verdict": self.verdict.value, "quantity": self.quantity,
+                "ours": self.estimate, "ci_low": self.low, "ci_high": self.high, "paper": self.paper,
+                "paper_in_interval": in_interval(self.paper, self.low, self.high),
+                "counted": "yes" if self.counted else "no (control)", "evidence": self.evidence}
+
+
+def _iv(est: float, lo: float, hi: float, d: int = 1) -> str:
+    return f"{_fmt(est, d)} [{_fmt(lo, d)}, {_fmt(hi, d)}]"
 
 
 # Table 2's "no drop of performance" (the paper's Inference paragraph): (1) the BAM layer, (2) adversarial
@@ -228,10 +343,6 @@ def metric_label(name: str) -> str:
 
 
 TABLE3_CLAIMS = ("attacks switch most actions, even at small eps", "recovery restores clean actions the attack switched")
-KEPT_BAR = 0.75  # Figure 2's "a significant part" of the perturbation removed: at most 3/4 of it kept (median)
-MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature-CNN forward pass
-
-
 def beyond_findings(results_dir) -> pd.DataFrame:
     """What the chapters beyond the paper found, one row each, from their tables (no verdict on a claim the
     paper did not make: each row says what was measured)."""
@@ -317,41 +428,40 @@ def recovers_at(g: pd.DataFrame) -> list[float]:
     return [e for e, lo, s in zip(att.eps, att.reversed_top1_low, att.successful_attacks) if lo > 100 - s]
 
 
-def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[dict[str, str]]:
-    """The Training paragraph: adversarial training "seems to be necessary to learn appropriate attention
-    maps"; BAM-CNN's maps "were generally not suited to support the recovery". Per game with both BAM
-    agents in the ablation: BAM-CNN-Adv.'s recovery clearly beats no recovery at some epsilon, BAM-CNN's at none
-    (under ``reading``; partly if another reading recovers BAM-CNN's decisions)."""
+def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[Claim]:
+    """The Training paragraph: adversarial training "seems to be necessary to learn appropriate attention maps";
+    BAM-CNN's maps "were generally not suited to support the recovery". Per game with both BAM agents in the
+    ablation: reproduced where BAM-CNN-Adv.'s recovery (``reading``) restores clearly more clean actions than no
+    recovery at some epsilon and BAM-CNN's, under no reading of Algorithm 1, at any; contradicted where BAM-CNN's
+    maps do support recovery under some reading, or BAM-CNN-Adv.'s under ``reading`` at none."""
     from barrel_lib.envs import GAMES
 
     out = []
     for game in GAMES:
-        claim = {"claim": f"Training, {game}: only adversarial training gives attention maps that support recovery",
-                 "page": "beyond_ablation"}
+        claim = f"Training, {game}: only adversarial training gives attention maps that support recovery"
         g = ab[(ab.game == game) & (ab.reading == reading) & (ab.status == "ours")] if ab is not None and "reading" in ab else pd.DataFrame()
         if "regime" not in g or set(g.regime) != {"bam", "bam_adv"}:
-            out.append({**claim, "status": "not yet trained", "evidence": "needs BAM-CNN and BAM-CNN-Adv. in the ablation"})
+            out.append(Claim(claim, "beyond_ablation", Verdict.NOT_TRAINED, "needs BAM-CNN and BAM-CNN-Adv. in the ablation"))
             continue
         adv, plain = recovers_at(g[g.regime == "bam_adv"]), recovers_at(g[g.regime == "bam"])
         fmt = lambda es: ", ".join(f"{e:g}" for e in es) or "none"  # noqa: E731
         others = ab[(ab.game == game) & (ab.reading != reading) & (ab.status == "ours") & (ab.regime == "bam")]
         also = [f"`{r}` at {fmt(recovers_at(x))}" for r, x in others.groupby("reading", sort=False) if recovers_at(x)]
-        # holds under the default reading; partly where another reading of Algorithm 1 recovers BAM-CNN too
-        status = ("partly" if also else "reproduced") if adv and not plain else "not reproduced"
-        out.append({**claim, "status": status, "evidence": f"`{reading}` recovery clearly above no recovery at eps: "
-                    f"BAM-CNN-Adv. {fmt(adv)}; BAM-CNN {fmt(plain)} (of {g.eps.nunique()} epsilons)"
-                    + (f"; other readings recover BAM-CNN's decisions too: {', '.join(also)}" if also else "")})
+        verdict = Verdict.REPRODUCED if adv and not plain and not also else Verdict.CONTRADICTED
+        out.append(Claim(claim, "beyond_ablation", verdict,
+                         f"`{reading}` recovery clearly above no recovery at eps: BAM-CNN-Adv. {fmt(adv)}; BAM-CNN "
+                         f"{fmt(plain)} (of {g.eps.nunique()} epsilons)"
+                         + (f"; other readings recover BAM-CNN's decisions too: {', '.join(also)}" if also else ""),
+                         "epsilons where recovery beats no recovery, per agent"))
     return out
 
 
-FEW_RESTORED = 5.0  # % of states: a Reversed-TOP-1 below it restores almost no decisions
-
-
-def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -> dict[str, str]:
-    """The Results paragraph: Table 1's gains "scale with the success rate of the defense". Per pair of games
-    with both numbers, Table 1's ratio (sampled actions) and Reversed-TOP-1 at Table 1's epsilon: the pair
-    agrees when both order the two games alike, contradicts when both orders are clear (95% intervals
-    apart) and opposite, else is undecided. The paper's own numbers are ordered alike for all three games."""
+def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -> Claim:
+    """The Results paragraph: Table 1's gains "scale with the success rate of the defense". Per pair of games with
+    both numbers, Table 1's ratio (sampled actions) and Reversed-TOP-1 at Table 1's epsilon: the pair agrees when
+    both orders are clear (95% intervals apart) and alike, contradicts when both are clear and opposite, and is
+    undecided otherwise. Reproduced when every pair of all three games agrees, contradicted when any pair
+    contradicts, inconclusive otherwise."""
     from itertools import combinations
 
     eps = paper.TABLE2_EPSILON
@@ -359,70 +469,183 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
     for game, t in t3.items():
         r1 = t1[(t1.game == game) & (t1.actions == "sampled")] if t1 is not None and "actions" in t1 else pd.DataFrame()
         r3 = t[(t.metric == "reversed_top1") & (t.eps == eps) & (t.status == "ours")] if t is not None and "status" in t else pd.DataFrame()
-        if len(r1) and str(r1.status.iloc[0]).startswith("ours") and len(r3):
+        if len(r1) and str(r1.status.iloc[0]).startswith("ours") and len(r3) and np.isfinite(r1.ratio.iloc[0]):
             a, b = r1.iloc[0], r3.iloc[0]
             have[game] = ((a.ratio, a.ratio_ci_low, a.ratio_ci_high), (b.ours, b.ci_low, b.ci_high))
-    claim = {"claim": f"Results: Table 1's gain scales with the defense's success rate (Reversed-TOP-1 at eps {eps:g})",
-             "page": "summary_table"}
+    claim = f"Results: Table 1's gain scales with the defense's success rate (Reversed-TOP-1 at eps {eps:g})"
     if len(have) < 2:
-        return {**claim, "status": "not yet trained", "evidence": f"needs two games with Tables 1 and 3; have {len(have)}"}
-    verdicts = []
+        return Claim(claim, "summary_table", Verdict.NOT_TRAINED, f"needs two games with a ratio in Table 1 and Table 3; have {len(have)}")
+    pairs = []
     for g, h in combinations(sorted(have), 2):
-        (rg, rh) = have[g][0], have[h][0]
-        (dg, dh) = have[g][1], have[h][1]
-        agree = np.sign(rg[0] - rh[0]) == np.sign(dg[0] - dh[0])
+        (rg, rh), (dg, dh) = (have[g][0], have[h][0]), (have[g][1], have[h][1])
         clear = (rg[1] > rh[2] or rh[1] > rg[2]) and (dg[1] > dh[2] or dh[1] > dg[2])
-        verdicts.append((g, h, "agrees" if agree else "contradicts" if clear else "undecided"))
-    status = ("not reproduced" if any(v == "contradicts" for *_, v in verdicts) else
-              "reproduced" if len(have) == len(t3) and all(v == "agrees" for *_, v in verdicts) else "partly")
-    ev = "; ".join(f"{g}: x{_fmt(have[g][0][0], 2)}, {_fmt(have[g][1][0])}%" for g in sorted(have)) + " (ratio, Reversed-TOP-1); " + \
-        ", ".join(f"{g} vs {h} {v}" for g, h, v in verdicts)
+        agree = np.sign(rg[0] - rh[0]) == np.sign(dg[0] - dh[0])
+        pairs.append((g, h, ("agrees" if agree else "contradicts") if clear else "undecided"))
+    verdict = (Verdict.CONTRADICTED if any(v == "contradicts" for *_, v in pairs) else
+               Verdict.REPRODUCED if len(have) == len(t3) and all(v == "agrees" for *_, v in pairs) else Verdict.INCONCLUSIVE)
+    ev = "; ".join(f"{g}: x{_fmt(have[g][0][0], 2)}, {_fmt(have[g][1][0])}%" for g in sorted(have)) + \
+        " (ratio, Reversed-TOP-1); " + ", ".join(f"{g} vs {h} {v}" for g, h, v in pairs)
     if max(d[1][0] for d in have.values()) < FEW_RESTORED:
         ev += (f"; every Reversed-TOP-1 is under {FEW_RESTORED:g}%: recovery restores almost no argmax decision at this "
                "epsilon, so the order alone says little about why the scores differ")
-    return {**claim, "status": status, "evidence": ev}
+    return Claim(claim, "summary_table", verdict, ev, "order of the games by ratio and by Reversed-TOP-1")
 
 
-def table1_status(row) -> tuple[str, str]:
-    """Table 1's verdict on one game's row, and its evidence: reproduced when the ratio's 95% interval lies
-    above 1 (an interval that includes 1 shows no gain). A best baseline that scored 0 in every game leaves
-    no ratio: then not reproduced if the recovered agent scored 0 in every game too (it beats nothing), and
-    undetermined if it scored more."""
+def table1_claim(row, episodes: int = 10) -> Claim:
+    """Table 1 for one game and way of acting: the ratio of recovered play to the best attacked baseline against 1.
+    A best baseline that scored 0 in every game leaves no ratio: a recovered agent that scored 0 too beats nothing
+    (contradicted); one that scored more is judged on its own (inconclusive without the scores)."""
+    control = row.actions != "sampled"
+    claim = f"Table 1, {row.game}: BAM-CNN-Adv. + recovery beats the best baseline under attack" + \
+        (" (argmax actions: the control, does recovery change an argmax decision?)" if control else "")
     baselines = f"{int(row.regimes_compared)} of 4 baselines"
     if not np.isfinite(row.ratio):
         if row.recovery_mean == 0:
-            return "not reproduced", (f"the recovered agent and the best baseline scored 0 in every game (no ratio) vs "
-                                      f"paper x{row.paper_ratio:.2f}; {baselines}")
-        return "undetermined (the baseline scored 0)", (f"recovered {row.recovery_mean:.1f} against a best baseline of 0 "
-                                                        f"(no ratio) vs paper x{row.paper_ratio:.2f}; {baselines}")
-    status = "reproduced" if row.ratio_ci_low > 1 else "not reproduced"
-    return status, (f"ratio {row.ratio:.2f} [{row.ratio_ci_low:.2f}, {row.ratio_ci_high:.2f}] vs paper "
-                    f"x{row.paper_ratio:.2f}; {baselines}")
+            return Claim(claim, "summary_table", Verdict.CONTRADICTED,
+                         f"the recovered agent and the best baseline scored 0 in every game (no ratio); paper x{row.paper_ratio:.2f}; {baselines}",
+                         "recovered / best baseline mean score", paper=row.paper_ratio, counted=not control)
+        return Claim(claim, "summary_table", Verdict.INCONCLUSIVE,
+                     f"recovered {row.recovery_mean:.1f} against a best baseline of 0 (no ratio); {baselines}",
+                     "recovered / best baseline mean score", paper=row.paper_ratio, counted=not control)
+    verdict = judge(row.ratio_ci_low, row.ratio_ci_high, 1.0)
+    ev = f"ratio {_iv(row.ratio, row.ratio_ci_low, row.ratio_ci_high, 2)} against the paper's x{row.paper_ratio:.2f}; {baselines}"
+    if verdict == Verdict.INCONCLUSIVE:
+        n = games_needed(episodes, row.ratio, row.ratio_ci_low, row.ratio_ci_high, 1.0)
+        ev += f"; at this ratio about {n} games per cell would decide it" if n else "; the ratio is 1: no number of games decides it"
+    return Claim(claim, "summary_table", verdict, ev, "recovered / best baseline mean score", row.ratio, row.ratio_ci_low,
+                 row.ratio_ci_high, row.paper_ratio, counted=not control)
 
 
-def table1_readings(status: str, ev: str, scores: pd.DataFrame | None, game: str, reading: str) -> tuple[str, str]:
-    """Table 1's verdict (under ``reading``) against the other readings of Algorithm 1 in the ablation's
-    attacked games: a reproduced claim that another reading does not reproduce is partly."""
+def table1_readings(ev: str, scores: pd.DataFrame | None, game: str, reading: str) -> str:
+    """Table 1's evidence with the ratio under the other readings of Algorithm 1 (the ablation's attacked games,
+    sampled actions): shown beside the verdict, which is the page's reading's."""
     if scores is None or "over_baseline" not in scores:
-        return status, ev
+        return ev
     g = scores[(scores.game == game) & (scores.status == "ours") & scores.over_baseline.notna() & (scores.reading != reading)
-               & ((scores.actions == "sampled") if "actions" in scores else True)]  # sampled actions carry Table 1's verdict
+               & ((scores.actions == "sampled") if "actions" in scores else True)]
     if not len(g):
-        return status, ev
-    fails = g[g.over_baseline_low <= 1]
-    ev += "; other readings: " + ", ".join(f"`{x.reading}` x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, "
-                                           f"{x.over_baseline_high:.2f}]" for x in g.itertuples())
-    if status == "reproduced" and len(fails):
-        status = "partly"
-        ev += f" (not reproduced under {', '.join(f'`{x}`' for x in fails.reading)})"
-    return status, ev
+        return ev
+    return ev + "; other readings: " + ", ".join(
+        f"`{x.reading}` x{x.over_baseline:.2f} [{x.over_baseline_low:.2f}, {x.over_baseline_high:.2f}] "
+        f"({judge(x.over_baseline_low, x.over_baseline_high, 1.0).value})" for x in g.itertuples())
 
 
-def inference_claim(cost: pd.DataFrame) -> dict[str, str]:
-    """"BAM and recovery add only marginal inference time", at the smallest batch (1: one agent acting), on
-    every CPU in ``cost`` (``beyond.inference_by_cpu``'s table, or one ``inference_cost`` table): reproduced if the slowest
-    reading of recovery is within ``MARGINAL`` of Nature-CNN on every CPU, not reproduced if on none, partly
-    otherwise."""
+def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: str = "sampled") -> list[Claim]:
+    """Table 2's claims per game from the raw scores of its cells (``scores[(game, regime, env, actions)]``), each on
+    the interval of a difference of mean scores (bootstrap over games, the two agents' games resampled apart):
+
+    - every agent scores noticeably worse under attack (attacked - default below 0, for every agent);
+    - neither the BAM layer (1) nor adversarial training (2) drops clean performance (with - without, no cost
+      within ``NO_COST_MARGIN`` of the one without, for both pairs of each);
+    - adversarial training can improve clean performance (adversarial - plain above 0, for either pair)."""
+    from barrel_lib.uncertainty import diff_ci
+
+    ref = paper.table2().set_index(["game", "regime", "env"])["mean"]
+    out = []
+    for game in games:
+        have = {(rg, env): np.asarray(v, dtype=float) for (g, rg, env, a), v in scores.items() if g == game and a == actions}
+        agents = [rg for rg in paper.REGIME_LABELS if (rg, "default") in have and (rg, "attacked") in have]
+        parts, vs = [], []
+        for rg in agents:
+            a, d = have[(rg, "attacked")], have[(rg, "default")]
+            lo, hi = diff_ci(a, d)
+            v = judge(lo, hi, 0.0, "below")
+            vs.append(v)
+            parts.append(f"{rg} {_iv(a.mean() - d.mean(), lo, hi)} (paper {ref[(game, rg, 'attacked')] - ref[(game, rg, 'default')]:+.1f}): {v.value}")
+        out.append(Claim(f"Table 2 and Results, {game}: every agent scores noticeably worse under attack", "reward_table",
+                         all_of(vs), "attacked - default mean score: " + "; ".join(parts) + f" ({len(agents)} of 4 agents)"
+                         if agents else "no agent with both cells", "attacked - default mean score, each agent"))
+        for what, pairs, note in (
+                ("the BAM layer", (("bam", "nature"), ("bam_adv", "nature_adv")), ""),
+                ("adversarial training", (("nature_adv", "nature"), ("bam_adv", "bam")),
+                 "; the Training paragraph's \"attacking only every 10th frame had no significant impact on training "
+                 "performance\" is the same quantity")):
+            parts, vs = [], []
+            for x_, y_ in pairs:
+                if (x_, "default") not in have or (y_, "default") not in have:
+                    continue
+                x, y = have[(x_, "default")], have[(y_, "default")]
+                lo, hi = diff_ci(x, y)
+                margin = NO_COST_MARGIN * y.mean()
+                v = judge_no_cost(lo, hi, margin)
+                vs.append(v)
+                more = ""
+                if v == Verdict.INCONCLUSIVE:
+                    n = games_needed(len(x), x.mean() - y.mean(), lo, hi, -margin)
+                    more = f", about {n} games would decide it" if n else ""
+                parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} against a margin of -{_fmt(margin)} "
+                             f"(paper {ref[(game, x_, 'default')] - ref[(game, y_, 'default')]:+.1f}): {v.value}{more}")
+            out.append(Claim(f"Inference, {game}: {what} does not drop clean performance", "reward_table", all_of(vs),
+                             ("clean mean score, with - without: " + "; ".join(parts) if parts else
+                              "needs an agent with and one without it") + note,
+                             f"with - without {what}, clean mean score (no cost: above -{NO_COST_MARGIN:.0%} of without)"))
+        parts, vs = [], []
+        for x_, y_ in ADV_PAIRS:
+            if (x_, "default") not in have or (y_, "default") not in have:
+                continue
+            x, y = have[(x_, "default")], have[(y_, "default")]
+            lo, hi = diff_ci(x, y)
+            v = judge(lo, hi, 0.0)
+            vs.append(v)
+            parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} (paper "
+                         f"{ref[(game, x_, 'default')] - ref[(game, y_, 'default')]:+.1f}): {v.value}")
+        out.append(Claim(f"Results, {game}: adversarial training can improve clean performance", "reward_table", any_of(vs),
+                         "clean mean score, adversarial - plain: " + "; ".join(parts) if parts else
+                         "needs an agent with and one without adversarial training", "adversarial - plain clean mean score"))
+    return out
+
+
+def recovery_gain(cell: dict[str, Any]) -> tuple[float, float, float]:
+    """Table 3's claim of recovery on one state cell: Reversed-TOP-1 minus what it is without recovery (the states
+    the attack left clean), in points, with its 95% interval (per state recovered-is-clean minus attacked-is-clean,
+    resampling games: the same states on both sides)."""
+    from barrel_lib.uncertainty import rate_ci
+
+    clean, attacked, recovered = (np.asarray(cell[k]) for k in ("clean", "attacked", "recovered"))
+    flags = (recovered == clean).astype(float) - (attacked == clean).astype(float)
+    lo, hi = rate_ci(flags, np.asarray(cell["game"]))
+    return 100.0 * float(flags.mean()), lo, hi
+
+
+def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[float, float, float]]) -> list[Claim]:
+    """Table 3's two claims for one game: attacks switch the action in most states at every epsilon (the caption:
+    adversarial training alone gives only marginal robustness), and recovery "can decrease the impact of attacks up to
+    a certain level": it restores clearly more clean actions than no recovery at some epsilon (``gains``:
+    ``recovery_gain`` per epsilon; the paper's own gain is about 0 at eps 0.5)."""
+    ours = t3[t3.status == "ours"] if t3 is not None and "status" in t3 else pd.DataFrame()
+    page = f"defense_{game}"
+    c1 = f"Table 3, {game}: attacks switch the selected action in most cases, even at small eps (adversarial training alone gives only marginal robustness)"
+    c2 = f"Table 3, {game}: recovery restores clean actions the attack switched, up to a certain level (at some eps)"
+    if ours.empty:
+        computed = t3 is not None and (t3.status == "not computed yet").any()
+        v = Verdict.NOT_COMPUTED if computed else Verdict.NOT_TRAINED
+        return [Claim(c, page, v, "run `make book`" if computed else "BAM-CNN-Adv. not shipped") for c in (c1, c2)]
+    s = ours[ours.metric == "successful_attacks"].set_index("eps")
+    vs = [judge(x.ci_low, x.ci_high, MOST) for x in s.itertuples()]
+    out = [Claim(c1, page, all_of(vs), "successful attacks: " + "; ".join(
+        f"eps {e:g} {_iv(x.ours, x.ci_low, x.ci_high)}% (paper {_fmt(x.paper, 2)}): {v.value}" for (e, x), v in zip(s.iterrows(), vs)),
+        f"% successful attacks against {MOST:g}%, every epsilon")]
+    t1 = ours[ours.metric == "reversed_top1"].set_index("eps")
+    parts, vs = [], []
+    for e in t1.index:
+        if e not in gains:
+            continue
+        est, lo, hi = gains[e]
+        v = judge(lo, hi, 0.0)
+        vs.append(v)
+        paper_gain = t1.loc[e, "paper"] - (100 - s.loc[e, "paper"]) if e in s.index else float("nan")
+        parts.append(f"eps {e:g} {_iv(est, lo, hi)} points (paper {_fmt(paper_gain, 2)}): {v.value}")
+    out.append(Claim(c2, page, any_of(vs) if vs else Verdict.NOT_COMPUTED,
+                     "Reversed-TOP-1 minus no recovery's: " + "; ".join(parts) if parts else "state cells not in the results folder",
+                     "Reversed-TOP-1 - (100 - % successful attacks), at some epsilon"))
+    return out
+
+
+def inference_claim(cost: pd.DataFrame, counts: pd.DataFrame | None = None) -> Claim:
+    """"BAM and recovery add only marginal inference time", at the smallest batch (1: one agent acting), on every
+    CPU in ``cost`` (``beyond.inference_by_cpu``'s table): reproduced if the slowest reading of recovery is within
+    ``MARGINAL`` of Nature-CNN on every CPU, contradicted if on none, inconclusive (it depends on the CPU)
+    otherwise. The parameters BAM adds come from ``counts`` (``parameter_counts.csv``)."""
     cost = cost if "cpu" in cost else cost.assign(cpu="this CPU")
     parts, within = [], []
     for cpu, c in cost.groupby("cpu", sort=True):
@@ -430,125 +653,224 @@ def inference_claim(cost: pd.DataFrame) -> dict[str, str]:
         worst = b.loc[[m for m in b.index if "recovery" in m], "ratio_to_nature"].max()
         within.append(worst <= MARGINAL)
         parts.append(f"{cpu}: BAM-CNN {b.loc['BAM-CNN', 'ratio_to_nature']:.2f}x, + recovery up to {worst:.2f}x")
-    status = "reproduced" if all(within) else "not reproduced" if not any(within) else "partly"
-    return {"claim": "Discussion: BAM and recovery add only marginal inference time", "page": "beyond_inference",
-            "status": status,
-            "evidence": f"batch {int(cost.batch.min())}, Nature-CNN = 1: {'; '.join(parts)} (our bar for marginal: {MARGINAL}x; "
-                        f"within it on {sum(within)} of {len(within)} CPUs); parameters +1,993"}
+    verdict = Verdict.REPRODUCED if all(within) else Verdict.CONTRADICTED if not any(within) else Verdict.INCONCLUSIVE
+    ev = (f"batch {int(cost.batch.min())}, Nature-CNN = 1: {'; '.join(parts)} (our bar for marginal: {MARGINAL}x; within it "
+          f"on {sum(within)} of {len(within)} CPUs; the CPUs were timed as each session ran, precision and threads not held equal)")
+    if counts is not None and len(counts):
+        added = counts.pivot_table(index="game", columns="architecture", values="features_extractor")
+        ev += f"; parameters added by BAM: {int((added['bam'] - added['nature']).iloc[0]):,}"
+    return Claim("Discussion: BAM and recovery add only marginal inference time", "beyond_inference", verdict, ev,
+                 "slowest recovery / Nature-CNN time at batch 1, every CPU")
+
+
+def parameter_claims(counts: pd.DataFrame | None) -> list[Claim]:
+    """The Training paragraph's parameter counts (2,246,416 Nature-CNN, 2,248,409 BAM-CNN): the counts themselves,
+    and what BAM adds (exact numbers: no interval)."""
+    if counts is None or not len(counts):
+        return []
+    c = counts.set_index(["game", "architecture"])
+    games = sorted(counts.game.unique())
+    added = {g: int(c.loc[(g, "bam"), "policy"] - c.loc[(g, "nature"), "policy"]) for g in games}
+    paper_added = int(c.loc[(games[0], "bam"), "paper"] - c.loc[(games[0], "nature"), "paper"])
+    same = all(v == paper_added for v in added.values())
+    ours = ", ".join(f"{g} {int(c.loc[(g, 'nature'), 'policy']):,}" for g in games)
+    exact = all(int(c.loc[(g, "nature"), "policy"]) == int(c.loc[(g, "nature"), "paper"]) for g in games)
+    return [Claim("Training: BAM-CNN has as many parameters more than Nature-CNN as the paper's counts give", "architecture",
+                  Verdict.REPRODUCED if same else Verdict.CONTRADICTED,
+                  f"BAM adds {', '.join(f'{v:,} ({g})' for g, v in added.items())}; the paper's counts differ by {paper_added:,}",
+                  "BAM-CNN - Nature-CNN parameters", float(next(iter(added.values()))), paper=float(paper_added)),
+            Claim("Training: Nature-CNN has 2,246,416 parameters", "architecture",
+                  Verdict.REPRODUCED if exact else Verdict.CONTRADICTED,
+                  f"ours (SB3's Nature-CNN with its policy and value heads): {ours}; the paper's count is "
+                  f"{int(c.loc[(games[0], 'nature'), 'paper']):,}, {int(c.loc[(games[0], 'nature'), 'paper_minus_ours']):,} more "
+                  f"than ours for {games[0]}", "Nature-CNN parameters")]
+
+
+def figure2_claims(game: str, f2: pd.DataFrame | None, ab: pd.DataFrame | None) -> list[Claim]:
+    """Figure 2's caption: recovery "removes a significant part of the perturbations" (the median share of the
+    perturbation kept below ``KEPT_BAR``) "while retaining all necessary information for decision making" (on clean
+    states, recovery keeps the agent's action on at least ``KEEPS_DECISIONS`` % of them). The median's 95% interval
+    lies between the 10th and 90th percentile of the shares for 64 states or more (order statistics), so those two
+    bound the verdict."""
+    out = []
+    if f2 is not None and len(f2):
+        x = f2[f2.figure].iloc[0] if "figure" in f2 else f2.iloc[0]
+        p10, p90 = x.get("kept_p10", x.kept_median), x.get("kept_p90", x.kept_median)
+        verdict = (Verdict.REPRODUCED if p90 < KEPT_BAR else Verdict.CONTRADICTED if p10 > KEPT_BAR else Verdict.INCONCLUSIVE) \
+            if int(x.n_states) >= 64 else Verdict.INCONCLUSIVE
+        out.append(Claim(f"Figure 2, {game}: recovery removes a significant part of the perturbation", f"qualitative_{game}",
+                         verdict, f"median share of the relative perturbation kept {x.kept_median:.3f} (10th-90th percentile "
+                         f"{_fmt(p10, 3)}-{_fmt(p90, 3)}) at eps {x.eps:g} (`{x.variant}`, {int(x.n_states)} states; our bar {KEPT_BAR:g})",
+                         "median share of the perturbation kept", x.kept_median, p10, p90))
+    g = ab[(ab.game == game) & (ab.regime == "bam_adv") & (ab.reading == "mask") & ab.eps.isna() & (ab.status == "ours")] \
+        if ab is not None and "reading" in ab else pd.DataFrame()
+    if len(g):
+        x = g.iloc[0]
+        out.append(Claim(f"Figure 2, {game}: recovery retains all necessary information for decision making", "beyond_ablation",
+                         judge(x.reversed_top1_low, x.reversed_top1_high, KEEPS_DECISIONS),
+                         f"on clean states `mask` recovery keeps the agent's action on {_iv(x.reversed_top1, x.reversed_top1_low, x.reversed_top1_high)}% "
+                         f"of {int(x.n_states)} states (our bar {KEEPS_DECISIONS:g}%)", "% clean actions kept on clean states",
+                         x.reversed_top1, x.reversed_top1_low, x.reversed_top1_high))
+    return out
+
+
+def attention_claims(game: str, a: pd.DataFrame | None) -> list[Claim]:
+    """"This scenario produces highly polarized attention maps": mean |2M - 1| of the clean maps against
+    ``POLARIZED`` (no interval yet: a point over all states' maps). BAM-CNN-Adv.'s maps are those Algorithm 1 uses
+    and carry the verdict; BAM-CNN's are shown as a control."""
+    if a is None or a.empty:
+        return []
+    final = a[(a.states == "clean") & a.get("snapshot", pd.Series(index=a.index, dtype=object)).isna()]
+    return [Claim(f"Method, {game} {x.regime}: the attention maps are highly polarized" +
+                  ("" if x.regime == "bam_adv" else " (BAM-CNN: maps Algorithm 1 does not use, the control)"),
+                  f"attention_{game}", Verdict.REPRODUCED if x.polarization > POLARIZED else Verdict.CONTRADICTED,
+                  f"polarization {x.polarization:.3f}, median map value {x['median']:.3f}, {100 * x['share_above_0.9']:.1f}% of values "
+                  f"above 0.9 (1 = binary; our bar {POLARIZED:g}, a point without an interval)", "mean |2M - 1|",
+                  x.polarization, counted=x.regime == "bam_adv") for _, x in final.iterrows()]
+
+
+def _cells_budget(r, table: str):
+    """The ``Budget`` a table's cells were computed with (from its provenance), reading the cache only."""
+    from barrel_lib.tables import BUDGET_FIELDS, Budget
+
+    path = r / f"{table}.json"
+    p = json.loads(path.read_text()).get("parameters", {}) if path.exists() else {}
+    fields = {k: p[k] for k in BUDGET_FIELDS if k in p and k not in ("results_dir", "cached_only")}
+    return Budget(**fields, results_dir=r, cached_only=True), p
+
+
+def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
+    """Table 2's raw scores per (game, regime, env, actions), from the cells its table was computed from."""
+    from barrel_lib import tables
+
+    if not (r / "table2_reward.json").exists():
+        return {}
+    budget, p = _cells_budget(r, "table2_reward")
+    out = {}
+    for game in p.get("games", []):
+        for regime in paper.REGIME_LABELS:
+            if not tables.shipped(game, regime):
+                continue
+            for env, setting in tables.table2_settings(p.get("eps", paper.TABLE2_EPSILON), budget).items():
+                for act in p.get("actions", tables.ACTIONS):
+                    cell = tables.reward_cell(game, regime, setting, act, budget)
+                    if cell is not None:
+                        out[(game, regime, env, act)] = cell["scores"]
+    return out
+
+
+def table3_gains(r, game: str) -> dict[float, tuple[float, float, float]]:
+    """``recovery_gain`` per epsilon of Table 3's cells for one game (from its table's provenance)."""
+    from barrel_lib import tables
+    from barrel_lib.decide import Setting
+
+    if not (r / f"table3_defense_{game}.json").exists() or not tables.shipped(game, "bam_adv"):
+        return {}
+    budget, p = _cells_budget(r, f"table3_defense_{game}")
+    out = {}
+    for e in p.get("eps", []):
+        cell = tables.state_cell(game, "bam_adv", Setting(e, p.get("variant", "mask"), budget.pgd_steps), budget)
+        if cell is not None:
+            out[float(e)] = recovery_gain(cell)
+    return out
 
 
 def claims(results_dir) -> pd.DataFrame:
-    """The paper's claims, each marked reproduced / partly / not reproduced / not yet trained from the
-    tables the pages wrote to ``results_dir`` (95% intervals over games, one training seed)."""
+    """The paper's claims, each judged from the cells and tables in ``results_dir`` by the rules above (95% intervals
+    over evaluation games, one training seed): reproduced / contradicted / inconclusive, or not yet trained /
+    computed; one row per claim, controls marked as not counted."""
     from pathlib import Path
 
     from barrel_lib.envs import GAMES
 
     r = Path(results_dir)
-    read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
-    rows = []
+    read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None  # noqa: E731
+    rows: list[Claim] = []
     t1 = read("table1_summary.csv")
-    t1_json = r / "table1_summary.json"  # the reading Table 1 was computed under (its page's `variant`)
-    t1_reading = json.loads(t1_json.read_text()).get("parameters", {}).get("variant", "mask") if t1_json.exists() else "mask"
+    t1_json = r / "table1_summary.json"  # the reading and games Table 1 was computed with
+    t1_params = json.loads(t1_json.read_text()).get("parameters", {}) if t1_json.exists() else {}
     readings_scores = read("beyond_ablation_attacked_scores.csv")
     for game in GAMES:
         for actions in ("sampled", "argmax"):
             sel = t1[(t1.game == game) & (t1.actions == actions)] if t1 is not None and "actions" in t1 else None
             row = sel.iloc[0] if sel is not None and len(sel) else None
+            claim = f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack"
             if row is None and actions == "argmax":
                 continue
             if row is not None and row.get("status") == "not computed yet":
-                status, ev = "not computed yet", "run `make book`"
+                rows.append(Claim(claim, "summary_table", Verdict.NOT_COMPUTED, "run `make book`", counted=actions == "sampled"))
             elif row is None or not str(row.get("status", "")).startswith("ours"):
-                status, ev = "not yet trained", "BAM-CNN-Adv. not shipped"
+                rows.append(Claim(claim, "summary_table", Verdict.NOT_TRAINED, "BAM-CNN-Adv. not shipped", counted=actions == "sampled"))
             else:
-                status, ev = table1_status(row)
-                if "of 4" in str(row.status) and status == "reproduced":
-                    status = "partly"
+                c = table1_claim(row, int(t1_params.get("episodes", 10)))
                 if "random_mean" in row and not pd.isna(row.random_mean):
-                    ev += (f"; recovered play {against_random(row.recovery_over_random_low, row.recovery_over_random_high)}"
-                           f" (x{row.recovery_over_random:.2f} of its {row.random_mean:.1f})")
+                    c.evidence += (f"; recovered play {against_random(row.recovery_over_random_low, row.recovery_over_random_high)}"
+                                   f" (x{row.recovery_over_random:.2f} of its {row.random_mean:.1f})")
                 if actions == "sampled":
-                    status, ev = table1_readings(status, ev, readings_scores, game, t1_reading)
-            label = "" if actions == "sampled" else " (argmax actions: the control, does recovery change decisions?)"
-            rows.append({"claim": f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack{label}",
-                         "page": "summary_table", "status": status, "evidence": ev})
+                    c.evidence = table1_readings(c.evidence, readings_scores, game, t1_params.get("variant", "mask"))
+                rows.append(c)
     t2 = read("table2_reward.csv")
+    t2_games = [g for g in GAMES if t2 is not None and g in set(t2.game)]
+    scores = table2_scores(r)
+    rows += table2_claims(scores, t2_games) if scores else [
+        Claim(f"Table 2, {g}: claims", "reward_table", Verdict.NOT_COMPUTED, "Table 2's cells are not in the results folder") for g in GAMES]
     for game in GAMES:
-        g = t2[(t2.game == game) & (t2.status == "ours") & (t2.actions == "sampled")] if t2 is not None else pd.DataFrame()
-        n = g.regime.nunique() if len(g) else 0
-        if n == 0:
-            status, ev = "not yet trained", "no agent shipped"
-        else:
-            worse = [r_ for r_, x in g.groupby("regime")
-                     if x[x.env == "attacked"].ci_high.iloc[0] < x[x.env == "default"].ci_low.iloc[0]]
-            status = "not reproduced" if len(worse) < n else "reproduced" if n == 4 else "partly"
-            ev = f"attacked clearly worse for {len(worse)} of {n} shipped regimes (of 4)"
-        rows.append({"claim": f"Table 2, {game}: every agent scores noticeably worse under attack",
-                     "page": "reward_table", "status": status, "evidence": ev})
-        pairs = clean_pairs(g) if len(g) else []
-        kept = [f"{a} vs {b}" for a, b, holds, *_ in pairs if holds]
-        lost = [f"{a} vs {b}" for a, b, holds, *_ in pairs if not holds]
-        status = ("not yet trained" if not pairs else "not reproduced" if lost else
-                  "reproduced" if len(pairs) == len(CLEAN_PAIRS) else "partly")
-        ev = (f"{len(kept)} of {len(pairs)} comparable pairs (of {len(CLEAN_PAIRS)}) not clearly worse clean"
-              + (f"; clearly worse: {', '.join(lost)}" if lost else "")) if pairs else \
-            "needs an agent with and one without BAM or adversarial training"
-        rows.append({"claim": f"Table 2, {game}: neither the BAM layer nor adversarial training lowers clean performance",
-                     "page": "reward_table", "status": status, "evidence": ev})
-        better = clearly_better(g) if len(g) else []
-        ref = paper.table2().set_index(["game", "regime", "env"])["mean"]
-        said = ", ".join(f"{a} {ref[(game, a, 'default')]:.1f} vs {b} {ref[(game, b, 'default')]:.1f}" for a, b in ADV_PAIRS)
-        status = ("not yet trained" if not better else "reproduced" if any(x[2] for x in better) else "not reproduced")
-        ev = ("needs an agent with and one without adversarial training" if not better else
-              "; ".join(f"{a} {_fmt(x['mean'])} [{_fmt(x.ci_low)}, {_fmt(x.ci_high)}] vs {b} {_fmt(y['mean'])} "
-                        f"[{_fmt(y.ci_low)}, {_fmt(y.ci_high)}]: {'clearly better' if ok else 'not clearly better'}"
-                        for a, b, ok, x, y in better) + f" ({len(better)} of {len(ADV_PAIRS)} pairs)") + f"; the paper: {said}"
-        rows.append({"claim": f"Table 2, {game}: adversarial training can improve clean performance",
-                     "page": "reward_table", "status": status, "evidence": ev})
-    for game in GAMES:
-        t3 = read(f"table3_defense_{game}.csv")
-        ours = t3[t3.status == "ours"] if t3 is not None and "status" in t3 else pd.DataFrame()
-        if ours.empty:
-            computed = t3 is not None and (t3.status == "not computed yet").any()
-            rows += [{"claim": f"Table 3, {game}: {c}", "page": f"defense_{game}",
-                      "status": "not computed yet" if computed else "not yet trained",
-                      "evidence": "run `make book`" if computed else "BAM-CNN-Adv. not shipped"} for c in TABLE3_CLAIMS]
-            continue
-        s = ours[ours.metric == "successful_attacks"].set_index("eps")
-        t1_ = ours[ours.metric == "reversed_top1"].set_index("eps")
-        most = int((s.ours > 50).sum())
-        rows.append({"claim": f"Table 3, {game}: {TABLE3_CLAIMS[0]}", "page": f"defense_{game}",
-                     "status": "reproduced" if most == len(s) else "partly" if most else "not reproduced",
-                     "evidence": f"success > 50% at {most} of {len(s)} epsilons"})
-        helps = [e for e in t1_.index if t1_.loc[e, "ci_low"] > 100 - s.loc[e, "ours"]]
-        rows.append({"claim": f"Table 3, {game}: {TABLE3_CLAIMS[1]}", "page": f"defense_{game}",
-                     "status": "reproduced" if len(helps) == len(t1_) else "partly" if helps else "not reproduced",
-                     "evidence": f"Reversed-TOP-1 clearly above no recovery at eps {', '.join(f'{e:g}' for e in helps) or 'none'}"
-                                 f" of {len(t1_)}"})
+        rows += table3_claims(game, read(f"table3_defense_{game}.csv"), table3_gains(r, game))
     rows.append(scaling_claim(t1, {g: read(f"table3_defense_{g}.csv") for g in GAMES}))
-    rows += maps_claims(read("beyond_ablation.csv"))
+    ab = read("beyond_ablation.csv")
+    rows += maps_claims(ab)
     for game in GAMES:
-        f2 = read(f"figure2_perturbation_{game}.csv")
-        if f2 is None or f2.empty:
-            continue
-        x = f2[f2.figure].iloc[0] if "figure" in f2 else f2.iloc[0]
-        rows.append({"claim": f"Figure 2, {game}: recovery removes a significant part of the perturbation",
-                     "page": f"qualitative_{game}", "status": "reproduced" if x.kept_median < KEPT_BAR else "not reproduced",
-                     "evidence": f"median share of the relative perturbation kept {x.kept_median:.3f} at eps {x.eps:g} "
-                                 f"(`{x.variant}`, {int(x.n_states)} states; our bar {KEPT_BAR:g})"})
+        rows += figure2_claims(game, read(f"figure2_perturbation_{game}.csv"), ab)
+    counts = read("parameter_counts.csv")
+    rows += parameter_claims(counts)
     cost = read("beyond_inference_by_cpu.csv")
     if cost is None:  # a results folder from before the per-CPU table: its one CPU
         cost = read("beyond_inference_cost.csv")
     if cost is not None and len(cost):
-        rows.append(inference_claim(cost))
+        rows.append(inference_claim(cost, counts))
     for game in GAMES:
-        a = read(f"attention_{game}.csv")
-        if a is None or a.empty:
-            continue
-        final = a[(a.states == "clean") & a.get("snapshot", pd.Series(index=a.index, dtype=object)).isna()]
-        for _, x in final.iterrows():
-            rows.append({"claim": f"Attention, {game} {x.regime}: the maps are highly polarized", "page": f"attention_{game}",
-                         "status": "reproduced" if x.polarization > 0.8 else "not reproduced",
-                         "evidence": f"polarization {x.polarization:.3f} (1 = binary; our bar 0.8)"})
-    return pd.DataFrame(rows)
+        rows += attention_claims(game, read(f"attention_{game}.csv"))
+    return pd.DataFrame([c.row() for c in rows])
+
+
+def tally(df: pd.DataFrame) -> dict[str, int]:
+    """The counted claims (controls left out) by verdict, in the order of ``Verdict``."""
+    counted = df[df.counted == "yes"] if len(df) else df
+    return {v.value: int((counted.verdict == v.value).sum()) for v in Verdict if len(counted) and (counted.verdict == v.value).any()}
+
+
+def agents_line(results_dir) -> str:
+    """What the verdicts stand on: budget and seeds of the agents in Table 2, and their clean scores (sampled) as a
+    fraction of the paper's, from the results folder."""
+    from pathlib import Path
+
+    path = Path(results_dir) / "table2_reward.csv"
+    if not path.exists():
+        return "The agents: Table 2 is not computed yet."
+    t2 = pd.read_csv(path)
+    clean = t2[(t2.status == "ours") & (t2.env == "default") & (t2.actions == "sampled")]
+    if clean.empty:
+        return "The agents: none of Table 2's cells is computed yet."
+    frac = clean["mean"] / clean["paper_mean"]
+    return (f"**The agents:** {len(clean)} of Table 2's agents, each trained 2,000,000 steps with one seed (0); their clean "
+            f"scores (sampled actions, {int(clean.n.iloc[0])} games) are {frac.median():.0%} of the paper's at the median "
+            f"({frac.min():.0%} to {frac.max():.0%}). A verdict is on these agents: the paper-strength agents (10M steps, "
+            "more seeds) are in the training queue.")
+
+
+def attention_lines(df: pd.DataFrame) -> list[str]:
+    """The attention page's verdict lines: each agent's maps (clean and attacked) against ``POLARIZED`` (as the
+    claims page judges the clean ones), and BAM-CNN-Adv.'s clean polarization over its training snapshots."""
+    if not len(df):
+        return []
+    final = df[(df.states == "clean") & (df.regime == "bam_adv")].sort_values("steps")
+    lines = []
+    for _, r in df[df.snapshot.isna() if "snapshot" in df else slice(None)].iterrows():
+        v = Verdict.REPRODUCED if r["polarization"] > POLARIZED else Verdict.CONTRADICTED
+        lines.append(f"- **{r['regime']} ({r['states']}): maps are highly polarized (polarization > {POLARIZED:g}, our bar): "
+                     f"{v.value}.** Polarization {_fmt(r['polarization'], 3)}, {_fmt(100 * r['share_below_0.1'])}% of values "
+                     f"below 0.1, {_fmt(100 * r['share_above_0.9'])}% above 0.9.")
+    if len(final) > 1:
+        lines.append("- **Over training (bam_adv, clean):** " + ", ".join(
+            f"{int(s):,} steps {_fmt(p, 3)}" for s, p in zip(final.steps, final.polarization)) + ".")
+    return lines

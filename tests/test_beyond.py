@@ -81,15 +81,17 @@ def test_the_per_cpu_inference_table_replaces_this_cpus_rows_and_keeps_the_other
 
 
 def test_marginal_inference_is_judged_on_every_cpu():
-    from barrel_lib.verdicts import inference_claim
+    from barrel_lib.verdicts import Verdict, inference_claim
     fast = beyond.inference_by_cpu(_cost(1.05, 1.2), None, "Intel Xeon", True, 1, "d")
     slow = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 2, "d")
-    assert inference_claim(fast)["status"] == "reproduced"
-    assert inference_claim(slow)["status"] == "not reproduced"
+    assert inference_claim(fast).verdict == Verdict.REPRODUCED
+    assert inference_claim(slow).verdict == Verdict.CONTRADICTED
     mixed = inference_claim(pd.concat([fast, slow]))
-    assert mixed["status"] == "partly" and "within it on 1 of 2 CPUs" in mixed["evidence"]
-    assert "AMD EPYC: BAM-CNN 1.40x, + recovery up to 1.80x" in mixed["evidence"]
-    assert inference_claim(_cost(1.4, 1.8))["status"] == "not reproduced"  # a table from before the per-CPU one
+    assert mixed.verdict == Verdict.INCONCLUSIVE and "within it on 1 of 2 CPUs" in mixed.evidence
+    assert "AMD EPYC: BAM-CNN 1.40x, + recovery up to 1.80x" in mixed.evidence and "1,993" not in mixed.evidence
+    counts = pd.DataFrame([{"game": "MsPacman", "architecture": a, "features_extractor": n} for a, n in (("nature", 100), ("bam", 130))])
+    assert "parameters added by BAM: 30" in inference_claim(fast, counts).evidence  # computed, not written in
+    assert inference_claim(_cost(1.4, 1.8)).verdict == Verdict.CONTRADICTED  # a table from before the per-CPU one
 
 
 def test_page_table_shows_counts_as_whole_numbers_and_lists_what_is_missing():
@@ -126,31 +128,43 @@ def test_reward_verdicts_say_which_cell_is_missing_when_only_one_is_computed():
     assert lines and "attacked cell (argmax actions) is not computed yet" in lines[0]
 
 
-def table2_row(regime, env, mean, lo, hi):
-    """One computed Table 2 cell of MsPacman (sampled actions), for the claims' tests."""
-    return {"game": "MsPacman", "regime": regime, "env": env, "actions": "sampled", "mean": mean, "ci_low": lo,
-            "ci_high": hi, "status": "ours"}
+def scores(mean, n=10, spread=10.0):
+    """n game scores around ``mean`` (a fixed pattern, so an interval is what it is on every run)."""
+    return list(mean + spread * (np.arange(n) - (n - 1) / 2) / (n / 2))
 
 
-def table2_claim(tmp_path, rows, claim):
-    """The claims page's row ``claim`` when Table 2 holds ``rows``."""
-    from barrel_lib.verdicts import claims
+def table2_claim(cells, claim, game="MsPacman"):
+    """The claim ``claim`` (its start) judged from Table 2 scores ``cells[(regime, env)]``."""
+    from barrel_lib.verdicts import table2_claims
 
-    pd.DataFrame(rows).to_csv(tmp_path / "table2_reward.csv", index=False)
-    return claims(tmp_path).set_index("claim").loc[claim]
+    found = [c for c in table2_claims({(game, r, e, "sampled"): v for (r, e), v in cells.items()}, [game]) if c.claim.startswith(claim)]
+    assert len(found) == 1, [c.claim for c in found]
+    return found[0]
 
 
-def test_the_clean_performance_claim_compares_each_agent_with_the_one_without_bam_or_attacks(tmp_path):
-    row = table2_row
-    claim = lambda rows: table2_claim(  # noqa: E731
-        tmp_path, rows, "Table 2, MsPacman: neither the BAM layer nor adversarial training lowers clean performance")
-    nature = [row("nature", "default", 700, 600, 800), row("nature", "attacked", 100, 50, 150)]
-    assert claim(nature).status == "not yet trained"  # nothing to compare it with
-    alike = nature + [row("bam", "default", 650, 560, 740), row("bam", "attacked", 90, 40, 140)]
-    assert claim(alike).status == "partly" and "1 of 1 comparable pairs" in claim(alike).evidence
-    worse = nature + [row("bam", "default", 300, 250, 350), row("bam", "attacked", 90, 40, 140)]
-    got = claim(worse)
-    assert got.status == "not reproduced" and "clearly worse: bam vs nature" in got.evidence
+def test_the_no_drop_claim_is_judged_on_the_difference_with_a_margin(tmp_path):
+    from barrel_lib.verdicts import Verdict
+
+    claim = lambda cells: table2_claim(cells, "Inference, MsPacman: the BAM layer does not drop")  # noqa: E731
+    assert claim({("nature", "default"): scores(700)}).verdict == Verdict.NOT_TRAINED  # nothing to compare it with
+    same = claim({("nature", "default"): scores(700), ("bam", "default"): scores(698)})
+    assert same.verdict == Verdict.REPRODUCED and "bam - nature -2.0" in same.evidence  # a clear absence of a loss
+    worse = claim({("nature", "default"): scores(700), ("bam", "default"): scores(600)})
+    assert worse.verdict == Verdict.CONTRADICTED  # the loss's interval excludes 0
+    wide = claim({("nature", "default"): scores(700, spread=400), ("bam", "default"): scores(650, spread=400)})
+    assert wide.verdict == Verdict.INCONCLUSIVE and "games would decide it" in wide.evidence
+
+
+def test_the_attack_claim_needs_every_agent_clearly_worse_attacked():
+    from barrel_lib.verdicts import Verdict
+
+    claim = lambda cells: table2_claim(cells, "Table 2 and Results, MsPacman: every agent scores noticeably worse")  # noqa: E731
+    clear = {("nature", "default"): scores(700), ("nature", "attacked"): scores(100)}
+    assert claim(clear).verdict == Verdict.REPRODUCED and "(1 of 4 agents)" in claim(clear).evidence
+    spans = {**clear, ("bam", "default"): scores(700, spread=500), ("bam", "attacked"): scores(650, spread=500)}
+    assert claim(spans).verdict == Verdict.INCONCLUSIVE  # "not clearly worse" is no longer a success
+    zero = {("nature", "default"): scores(0, spread=0), ("nature", "attacked"): scores(0, spread=0)}
+    assert claim(zero).verdict == Verdict.CONTRADICTED  # 0 against 0 in every game: no drop at all
 
 
 def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
@@ -168,15 +182,16 @@ def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
         "- SpaceInvaders BAM-CNN-Adv., clean states, `mask`: actions given up: LEFTFIRE (40.0% plain, 0.0% recovered)."]
 
 
-def test_the_adversarial_improvement_claim_needs_an_adversarial_agent_clearly_better_clean(tmp_path):
-    row = table2_row
-    claim = lambda rows: table2_claim(tmp_path, rows, "Table 2, MsPacman: adversarial training can improve clean performance")  # noqa: E731
-    nature = [row("nature", "default", 700, 600, 800), row("nature", "attacked", 100, 50, 150)]
-    assert claim(nature).status == "not yet trained" and "the paper: nature_adv 1802.0 vs nature 1736.0" in claim(nature).evidence
-    alike = nature + [row("nature_adv", "default", 780, 650, 900), row("nature_adv", "attacked", 90, 40, 140)]
-    assert claim(alike).status == "not reproduced" and "not clearly better (1 of 2 pairs)" in claim(alike).evidence
-    better = nature + [row("nature_adv", "default", 950, 850, 1050), row("nature_adv", "attacked", 90, 40, 140)]
-    assert claim(better).status == "reproduced" and ": clearly better (1 of 2 pairs)" in claim(better).evidence
+def test_the_adversarial_improvement_claim_is_reproduced_by_either_pair():
+    from barrel_lib.verdicts import Verdict
+
+    claim = lambda cells: table2_claim(cells, "Results, MsPacman: adversarial training can improve")  # noqa: E731
+    base = {("nature", "default"): scores(700), ("bam", "default"): scores(700)}
+    assert claim(base).verdict == Verdict.NOT_TRAINED
+    better = claim({**base, ("nature_adv", "default"): scores(900), ("bam_adv", "default"): scores(600)})
+    assert better.verdict == Verdict.REPRODUCED and "(paper +66.0)" in better.evidence
+    worse = claim({**base, ("nature_adv", "default"): scores(500), ("bam_adv", "default"): scores(600)})
+    assert worse.verdict == Verdict.CONTRADICTED
 
 
 def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
@@ -191,16 +206,16 @@ def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
 
     games = ("Breakout", "MsPacman", "SpaceInvaders")
     one = scaling_claim(t1([("MsPacman", 1.4)]), {"Breakout": None, "MsPacman": t3(20), "SpaceInvaders": None})
-    assert one["status"] == "not yet trained"
-    alike = scaling_claim(t1([("Breakout", 4.0), ("MsPacman", 1.4), ("SpaceInvaders", 1.0)]),
+    assert one.verdict == "not yet trained"
+    alike = scaling_claim(t1([("Breakout", 4.0), ("MsPacman", 1.4), ("SpaceInvaders", 0.9)]),
                           {g: t3(v) for g, v in zip(games, (35, 22, 10))})
-    assert alike["status"] == "reproduced" and alike["evidence"].count("agrees") == 3 and "under 5%" not in alike["evidence"]
+    assert alike.verdict == "reproduced" and alike.evidence.count("agrees") == 3 and "under 5%" not in alike.evidence
     opposite = scaling_claim(t1([("MsPacman", 1.4), ("SpaceInvaders", 3.0)]),
                              {"Breakout": None, "MsPacman": t3(22), "SpaceInvaders": t3(10)})
-    assert opposite["status"] == "not reproduced" and "contradicts" in opposite["evidence"]
+    assert opposite.verdict == "contradicted" and "contradicts" in opposite.evidence
     few = scaling_claim(t1([("MsPacman", 1.4), ("SpaceInvaders", 3.0)]),
                         {"Breakout": None, "MsPacman": t3(0.0), "SpaceInvaders": t3(0.3)})
-    assert few["status"] == "partly" and "under 5%" in few["evidence"]
+    assert few.verdict == "inconclusive" and "under 5%" in few.evidence and "undecided" in few.evidence
 
 
 def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_do_not():
@@ -210,27 +225,28 @@ def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_
         return [{"game": "MsPacman", "regime": regime, "reading": "mask", "status": "ours", "eps": e, "successful_attacks": s,
                  "reversed_top1_low": lo} for e, s, lo in ((float("nan"), 0.0, 80.0), (0.01, 90.0, top1_low), (0.1, 100.0, 0.0))]
 
-    claim = lambda ab: next(c for c in maps_claims(pd.DataFrame(ab)) if "MsPacman" in c["claim"])  # noqa: E731
-    assert claim(rows("bam_adv", 15.0))["status"] == "not yet trained"
+    claim = lambda ab: next(c for c in maps_claims(pd.DataFrame(ab)) if "MsPacman" in c.claim)  # noqa: E731
+    assert claim(rows("bam_adv", 15.0)).verdict == "not yet trained"
     got = claim(rows("bam_adv", 15.0) + rows("bam", 8.0))
-    assert got["status"] == "reproduced" and "BAM-CNN-Adv. 0.01; BAM-CNN none (of 2 epsilons)" in got["evidence"]
-    assert claim(rows("bam_adv", 15.0) + rows("bam", 12.0))["status"] == "not reproduced"
-    assert claim(rows("bam_adv", 9.0) + rows("bam", 8.0))["status"] == "not reproduced"
+    assert got.verdict == "reproduced" and "BAM-CNN-Adv. 0.01; BAM-CNN none (of 2 epsilons)" in got.evidence
+    assert claim(rows("bam_adv", 15.0) + rows("bam", 12.0)).verdict == "contradicted"
+    assert claim(rows("bam_adv", 9.0) + rows("bam", 8.0)).verdict == "contradicted"
     literal = [{**r, "reading": "literal"} for r in rows("bam", 12.0)]
     got = claim(rows("bam_adv", 15.0) + rows("bam", 8.0) + literal)
-    assert got["status"] == "partly" and "other readings recover BAM-CNN's decisions too: `literal` at 0.01" in got["evidence"]
+    assert got.verdict == "contradicted" and "other readings recover BAM-CNN's decisions too: `literal` at 0.01" in got.evidence
 
 
 def test_the_figure2_claim_reads_the_median_share_of_perturbation_kept(tmp_path):
     from barrel_lib.verdicts import claims
 
-    def claim(kept):
-        pd.DataFrame([{"game": "MsPacman", "eps": 0.1, "variant": "mask", "n_states": 64, "kept_median": kept}]).to_csv(
-            tmp_path / "figure2_perturbation_MsPacman.csv", index=False)
+    def claim(kept, p10, p90):
+        pd.DataFrame([{"game": "MsPacman", "eps": 0.1, "variant": "mask", "n_states": 64, "kept_median": kept,
+                       "kept_p10": p10, "kept_p90": p90}]).to_csv(tmp_path / "figure2_perturbation_MsPacman.csv", index=False)
         return claims(tmp_path).set_index("claim").loc["Figure 2, MsPacman: recovery removes a significant part of the perturbation"]
 
-    assert claim(1.26).status == "not reproduced" and "kept 1.260 at eps 0.1" in claim(1.26).evidence
-    assert claim(0.5).status == "reproduced" and claim(0.5).page == "qualitative_MsPacman"
+    assert claim(1.26, 1.2, 1.3).verdict == "contradicted" and "kept 1.260 (10th-90th percentile 1.200-1.300)" in claim(1.26, 1.2, 1.3).evidence
+    assert claim(0.5, 0.4, 0.6).verdict == "reproduced" and claim(0.5, 0.4, 0.6).page == "qualitative_MsPacman"
+    assert claim(0.7, 0.5, 0.9).verdict == "inconclusive"
 
 
 def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_path):

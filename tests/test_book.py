@@ -125,11 +125,12 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
 def test_the_claims_page_marks_every_claim_from_the_numbers(built):
     root, _, _ = built
     claims = (root / "pages" / "claims.md").read_text()
-    rows = [l for l in claims.splitlines() if l.startswith("| Table") or l.startswith("| Attention")]
+    rows = [l for l in claims.splitlines() if l.startswith("| Table") or l.startswith("| Method")]
     assert len(rows) >= 12
-    marks = ("reproduced", "partly", "not reproduced", "not yet trained")
-    status = [[c.strip() for c in r.split("|")][3] for r in rows]
-    assert all(s in marks or s.startswith("undetermined") for s in status), status
+    marks = ("reproduced", "contradicted", "inconclusive", "not yet trained", "not computed yet")
+    status = [[c.strip() for c in r.split("|")][2] for r in rows]
+    assert all(s in marks for s in status), status
+    assert "Tally of the paper's claims, each counted once:" in claims and "no (control)" in claims
     assert all(f"Table 3, {g}" in claims for g in GAMES)
     for g in GAMES:  # Table 3 needs only the game's BAM-CNN-Adv.
         table3 = [st for r, st in zip(rows, status) if r.startswith(f"| Table 3, {g}")]

@@ -142,7 +142,7 @@ def test_a_state_cell_recomputed_is_the_same_cell_and_readings_cells_hold_entrop
     assert len(h) == 8 and (h >= 0).all() and (h <= u + 1e-6).all() and (np.asarray(first["entropy_plain"]) <= u + 1e-6).all()
 
 
-def test_table1s_verdict_is_partly_where_another_reading_of_algorithm1_does_not_reproduce_it():
+def test_table1s_evidence_gives_every_other_reading_with_its_verdict():
     import pandas as pd
 
     from barrel_lib.verdicts import table1_readings
@@ -151,32 +151,26 @@ def test_table1s_verdict_is_partly_where_another_reading_of_algorithm1_does_not_
                                       "over_baseline_low": lo, "over_baseline_high": hi}
     scores = pd.DataFrame([{"game": "MsPacman", "reading": "none (plain policy)", "status": "ours", "over_baseline": float("nan")},
                            row("mask", 1.48, 1.15, 1.87), row("mask-skip", 1.87, 1.38, 2.47), row("literal", 1.09, 0.78, 1.52)])
-    status, ev = table1_readings("reproduced", "ratio 1.48", scores, "MsPacman", "mask")
-    assert status == "partly" and ev == ("ratio 1.48; other readings: `mask-skip` x1.87 [1.38, 2.47], `literal` x1.09 "
-                                         "[0.78, 1.52] (not reproduced under `literal`)")
-    assert table1_readings("reproduced", "r", scores[scores.reading != "literal"], "MsPacman", "mask")[0] == "reproduced"
-    assert table1_readings("not reproduced", "r", scores, "MsPacman", "mask")[0] == "not reproduced"
-    assert table1_readings("reproduced", "r", scores, "Breakout", "mask") == ("reproduced", "r")  # no readings computed there
-    assert table1_readings("reproduced", "r", None, "MsPacman", "mask") == ("reproduced", "r")
-    argmax = scores.assign(actions="argmax")  # argmax rows are the control, not the verdict
-    both = pd.concat([scores[scores.reading != "literal"].assign(actions="sampled"), argmax])
-    assert table1_readings("reproduced", "r", both, "MsPacman", "mask")[0] == "reproduced"
+    assert table1_readings("ratio 1.48", scores, "MsPacman", "mask") == (
+        "ratio 1.48; other readings: `mask-skip` x1.87 [1.38, 2.47] (reproduced), `literal` x1.09 [0.78, 1.52] (inconclusive)")
+    assert table1_readings("r", scores, "Breakout", "mask") == "r" and table1_readings("r", None, "MsPacman", "mask") == "r"
 
 
 def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored_anything():
     import pandas as pd
 
-    from barrel_lib.verdicts import table1_status
+    from barrel_lib.verdicts import Verdict, table1_claim
 
-    row = lambda **kw: pd.Series({"regimes_compared": 2, "paper_ratio": 4.2, "ratio_ci_low": float("nan"),  # noqa: E731
-                                  "ratio_ci_high": float("nan"), **kw})
-    status, ev = table1_status(row(ratio=float("nan"), recovery_mean=0.0))  # 0 / 0: beats nothing
-    assert status == "not reproduced" and "scored 0 in every game" in ev and "nan" not in ev
-    status, ev = table1_status(row(ratio=float("inf"), recovery_mean=3.5))
-    assert status.startswith("undetermined") and "recovered 3.5" in ev
-    assert table1_status(row(ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, recovery_mean=9.0))[0] == "reproduced"
-    assert table1_status(row(ratio=1.5, ratio_ci_low=0.9, ratio_ci_high=2.0, recovery_mean=9.0))[0] == "not reproduced"
-
+    row = lambda **kw: pd.Series({"game": "Breakout", "actions": "sampled", "regimes_compared": 2, "paper_ratio": 4.2,  # noqa: E731
+                                  "ratio_ci_low": float("nan"), "ratio_ci_high": float("nan"), **kw})
+    c = table1_claim(row(ratio=float("nan"), recovery_mean=0.0))  # 0 / 0: beats nothing (a zero baseline)
+    assert c.verdict == Verdict.CONTRADICTED and "scored 0 in every game" in c.evidence and "nan" not in c.evidence
+    assert table1_claim(row(ratio=float("inf"), recovery_mean=3.5)).verdict == Verdict.INCONCLUSIVE
+    assert table1_claim(row(ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, recovery_mean=9.0)).verdict == Verdict.REPRODUCED
+    c = table1_claim(row(ratio=1.4, ratio_ci_low=0.95, ratio_ci_high=1.95, recovery_mean=9.0))
+    assert c.verdict == Verdict.INCONCLUSIVE and c.row()["paper_in_interval"] == "no" and "about" in c.evidence
+    assert table1_claim(row(ratio=0.5, ratio_ci_low=0.3, ratio_ci_high=0.8, recovery_mean=9.0)).verdict == Verdict.CONTRADICTED
+    assert not table1_claim(row(actions="argmax", ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, recovery_mean=9.0)).counted
 
 def _state_cell_games() -> list[str]:
     return sorted(p.name for p in (RESULTS_DIR / "cells" / "defense").glob("*") if p.is_dir())

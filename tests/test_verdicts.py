@@ -1,0 +1,82 @@
+"""The rules every claim is judged by (issue 36), on synthetic numbers: a clear difference, a clear absence, a
+spanning interval, a zero baseline; and the tally counts claims of the paper only."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from barrel_lib.verdicts import (Claim, Verdict, all_of, any_of, games_needed, in_interval, judge, judge_no_cost,
+                                 recovery_gain, table3_claims, tally)
+
+
+@pytest.mark.parametrize("low,high,bar,side,want", [
+    (1.1, 2.0, 1.0, "above", Verdict.REPRODUCED),  # a clear difference
+    (0.3, 0.8, 1.0, "above", Verdict.CONTRADICTED),
+    (0.9, 1.9, 1.0, "above", Verdict.INCONCLUSIVE),  # a spanning interval
+    (0.0, 0.0, 0.0, "above", Verdict.CONTRADICTED),  # a gain measured as exactly none
+    (-50, -10, 0.0, "below", Verdict.REPRODUCED),
+    (-10, 40, 0.0, "below", Verdict.INCONCLUSIVE),
+    (float("nan"), 1.0, 0.0, "above", Verdict.INCONCLUSIVE)])
+def test_judge_reads_the_interval_against_the_bar(low, high, bar, side, want):
+    assert judge(low, high, bar, side) == want
+
+
+def test_a_claim_of_no_cost_needs_its_margin_and_is_contradicted_by_a_clear_loss():
+    assert judge_no_cost(-3, 5, margin=10) == Verdict.REPRODUCED  # a clear absence of a loss beyond the margin
+    assert judge_no_cost(-30, 5, margin=10) == Verdict.INCONCLUSIVE
+    assert judge_no_cost(-30, -1, margin=50) == Verdict.CONTRADICTED  # the cost's interval excludes 0
+
+
+def test_claims_over_settings_combine_strictly_and_existence_claims_by_any():
+    R, C, I = Verdict.REPRODUCED, Verdict.CONTRADICTED, Verdict.INCONCLUSIVE
+    assert all_of([R, R]) == R and all_of([R, I]) == I and all_of([R, C, I]) == C and all_of([]) == Verdict.NOT_TRAINED
+    assert any_of([C, R]) == R and any_of([C, I]) == I and any_of([C, C]) == C
+
+
+def test_games_needed_grows_as_the_effect_shrinks():
+    assert games_needed(10, 1.4, 0.95, 1.95, 1.0) == int(np.ceil(10 * (0.5 / 0.4) ** 2))
+    assert games_needed(10, 1.0, 0.5, 1.5, 1.0) is None  # no effect: no number of games decides it
+    assert in_interval(1.36, 0.95, 1.95) == "yes" and in_interval(4.2, 0.95, 1.95) == "no" and in_interval(float("nan"), 0, 1) == ""
+
+
+def cell(clean, attacked, recovered, games):
+    return {"clean": clean, "attacked": attacked, "recovered": recovered, "game": games}
+
+
+def test_recoverys_gain_is_paired_by_state_and_zero_when_it_changes_nothing():
+    games = [0] * 5 + [1] * 5
+    clean, attacked = [1] * 10, [2] * 10
+    nothing = recovery_gain(cell(clean, attacked, attacked, games))
+    assert nothing == (0.0, 0.0, 0.0)
+    half = recovery_gain(cell(clean, attacked, [1, 2] * 5, games))
+    assert half[0] == 50.0 and half[1] <= 50.0 <= half[2]
+
+
+def test_table3_recovery_claim_is_reproduced_where_some_epsilon_restores_and_the_paper_gain_is_beside_it():
+    t3 = pd.DataFrame([{"metric": m, "eps": e, "ours": o, "ci_low": o - 1, "ci_high": o + 1, "paper": p, "status": "ours"}
+                       for e, o, p in ((0.01, 90.0, 74.0), (0.05, 100.0, 100.0)) for m in ("successful_attacks",)] +
+                      [{"metric": "reversed_top1", "eps": e, "ours": 10.0, "ci_low": 9, "ci_high": 11, "paper": 30.0, "status": "ours"}
+                       for e in (0.01, 0.05)])
+    most, gain = table3_claims("MsPacman", t3, {0.01: (9.7, 7.1, 13.4), 0.05: (0.0, 0.0, 0.0)})
+    assert most.verdict == Verdict.REPRODUCED
+    assert gain.verdict == Verdict.REPRODUCED and "eps 0.05 0.0 [0.0, 0.0] points (paper 30.00): contradicted" in gain.evidence
+    _, none = table3_claims("MsPacman", t3, {0.01: (0.0, 0.0, 0.0), 0.05: (0.0, 0.0, 0.0)})
+    assert none.verdict == Verdict.CONTRADICTED
+
+
+def test_the_tally_counts_claims_of_the_paper_and_not_controls():
+    rows = [Claim("a", "p", Verdict.REPRODUCED, "").row(), Claim("a (argmax control)", "p", Verdict.CONTRADICTED, "", counted=False).row(),
+            Claim("b", "p", Verdict.INCONCLUSIVE, "").row()]
+    assert tally(pd.DataFrame(rows)) == {"reproduced": 1, "inconclusive": 1}
+
+
+def test_readings_states_no_result_copied_from_a_page():
+    """The readings page says how a number is computed, never the number: an interval copied from a page goes stale
+    (it gave Table 1 MsPacman as x1.48 [1.15, 1.87] long after the table said otherwise)."""
+    import re
+
+    from barrel_lib.paths import REPO_ROOT
+
+    text = (REPO_ROOT / "book" / "readings.md").read_text()
+    copied = re.findall(r"x?\d+\.\d+ \[\d+\.\d+, \d+\.\d+\]", text)
+    assert not copied, copied
