@@ -39,7 +39,7 @@ seeds = [0, 1]
 
 def test_the_repository_grid_is_the_queue_of_the_paper_and_the_zoo_profile_scales_it():
     grid = load_grid()
-    queue = {(c.game, c.name) for c in cells() if c.bam_form == "sum"}
+    queue = {(c.game, c.name) for c in cells() if c.bam_form == "sum" and c.name == c.regime}  # the paper's grid at 2M
     assert {(c.game, c.name) for c in grid.train_cells()} == queue
     zoo = load_grid(profile="zoo").train_cells()
     assert len(zoo) == 36 and {c.timesteps for c in zoo} == {10_000_000} and {c.seed for c in zoo} == {0, 1, 2}
