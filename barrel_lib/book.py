@@ -210,7 +210,7 @@ def status_page(path: Path) -> Path:
 
 def record_time(results_dir: Path, page: str, seconds: float, mode: str) -> None:
     """Keep the last execution time of each page (and how it ran, on which CPU) in ``build_times.csv``: the
-    README's per-notebook timings come from there. A full-mode time covers whatever the cache lacked."""
+    per-notebook timings of docs/lab-notes.md came from there. A full-mode time covers whatever the cache lacked."""
     import datetime as dt
 
     import pandas as pd

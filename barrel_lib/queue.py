@@ -14,7 +14,8 @@ from typing import Any
 
 from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.precision import cpu_has_bf16
-from barrel_lib.training import PrecisionUnavailable, RunLocked, TrainConfig, exclusive, sidecar_mismatches, train
+from barrel_lib.training import (PrecisionUnavailable, ResumeFormatError, RunLocked, TrainConfig, exclusive,
+                                 sidecar_mismatches, train)
 
 # The priority order; a later experiment is one more line (any TrainConfig identity field may be set).
 QUEUE: list[dict[str, Any]] = [
@@ -24,7 +25,7 @@ QUEUE: list[dict[str, Any]] = [
     dict(game="MsPacman", arch="bam", adversarial=False),
     # Table 3 on every game next. Breakout's cells press FIRE after a life loss (envs.FIRE_STALLED): the
     # learning-parity benchmark found stock SB3 learning Breakout about twice as fast as our adapter
-    # without it (README, "Breakout and the RL Zoo"); the handed-over Breakout nature, trained without it,
+    # without it (docs/lab-notes.md, "Breakout and the RL Zoo"); the handed-over Breakout nature, trained without it,
     # stays shipped until its cell is trained again under the same protocol as the other three
     dict(game="SpaceInvaders", arch="bam", adversarial=True),
     dict(game="Breakout", arch="bam", adversarial=True),
@@ -68,7 +69,7 @@ def waits_for_bf16(cfg: TrainConfig, bf16_here: bool | None = None) -> bool:
     """A partial run computing in bfloat16, under ``auto``, on a CPU without bf16 instructions (``bf16_here``:
     this one's flags unless given). Here it could only go on in float32, and would stay float32 after (a
     resumed run keeps its precision); on a bf16 CPU its rest runs 2.7x faster (adversarial regime; most hours saved,
-    README "Which cell a machine trains"), so here the queue trains the other cells of the paper's grid first."""
+    docs/lab-notes.md, "Which cell a machine trains"), so here the queue trains the other cells of the paper's grid first."""
     if cfg.precision != "auto" or cfg.device == "cuda" or (cpu_has_bf16() if bf16_here is None else bf16_here):
         return False
     point = None if cfg.is_done() else cfg.resume_point()
@@ -184,7 +185,7 @@ def train_cell(cfg: TrainConfig, who: str = "queue") -> str:
     print(f"{who}: training {label} ({cfg.command()})", flush=True)
     try:
         train(cfg, resume=True)
-    except (PrecisionUnavailable, RunLocked) as err:
+    except (PrecisionUnavailable, RunLocked, ResumeFormatError) as err:
         print(f"{who}: skipping {label}: {err}", flush=True)
         return f"skipped: {err}"
     print(f"{who}: exported {label} to {cfg.checkpoint}; the pages that use it: python -m barrel_lib.book --stale", flush=True)

@@ -143,8 +143,10 @@ def write_table(df: pd.DataFrame, name: str, parameters: dict[str, Any], checkpo
     return out
 
 
-def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR) -> list[Path]:
-    """A matplotlib figure as PNG and SVG under ``results_dir``, the same bytes for the same figure."""
+def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR, show: bool = True) -> list[Path]:
+    """A matplotlib figure as PNG and SVG under ``results_dir``, the same bytes for the same figure; in a notebook
+    (``show``) the saved PNG is also shown on the page, where the text around it speaks of it (figures are drawn
+    with matplotlib's Agg backend, which shows nothing by itself)."""
     import matplotlib.pyplot as plt
 
     paths = []
@@ -157,7 +159,21 @@ def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR) -> list[Path]:
             fig.savefig(tmp, dpi=110, bbox_inches="tight", metadata={"Date": None} if ext == "svg" else None)
         tmp.replace(path)
         paths.append(path)
+    if show and _in_notebook():
+        from IPython.display import Image, display
+
+        display(Image(filename=str(paths[0])))
     return paths
+
+
+def _in_notebook() -> bool:
+    """Whether this runs in a Jupyter kernel (papermill's included), not a plain Python process."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    shell = get_ipython()
+    return shell is not None and "IPKernelApp" in getattr(shell, "config", {})
 
 
 def provenance_note(checkpoints: dict[str, str]) -> str:

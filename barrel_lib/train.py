@@ -45,10 +45,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--adv", dest="adversarial", action="store_true", help="adversarial training (PGD every --adv-period steps)")
     p.add_argument("--all", action="store_true", help="train every unfinished cell of the queue, in order")
     p.add_argument("--status", action="store_true", help="print the queue: done / partial / not started")
-    p.add_argument("--resume", action="store_true", help="continue the run folder's latest.zip, or the parked copy")
+    p.add_argument("--resume", action="store_true", help="continue the run folder's resume point, or the parked copy")
     p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it), "
                    "without its Adam moments and with float16 weights (a sixth the size; see training.compact_resume_point)")
-    p.add_argument("--full-park", action="store_true", help="with --park: copy the zip as it is (Adam moments, float32 weights)")
+    p.add_argument("--full-park", action="store_true", help="with --park: copy the resume point as it is (Adam's state, float32 weights)")
+    p.add_argument("--convert-zip", type=Path, metavar="FOLDER", help="convert a run folder's or park's SB3 latest.zip "
+                   "(as runs saved before) into latest.safetensors, once; this unpickles the zip: only for one you trust")
     for f in dataclasses.fields(TrainConfig):
         if f.name in CELL:
             continue
@@ -62,6 +64,11 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     """Parse arguments; train one cell, park it, run the queue or print it."""
     a = parser().parse_args(argv)
+    if a.convert_zip is not None:
+        from barrel_lib.training import convert_zip
+
+        print(f"wrote {convert_zip(a.convert_zip)}")
+        return
     if not a.status and not keep_freed_memory():  # the update reuses mapped pages (barrel_lib.alloc)
         print("train: glibc's mallopt not available here; memory is allocated as the C library does by default")
     overrides = {f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)

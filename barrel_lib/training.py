@@ -36,7 +36,9 @@ from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16
 RUNS_DIR = Path(os.environ.get("BARREL_RUNS_DIR", Path.home() / ".local" / "share" / "barrel_lib" / "runs"))
 TRAINING_DIR = REPO_ROOT / "data" / "training"
 PARKED_DIR = REPO_ROOT / "data" / "partial"
-PARKED_FILES = ("latest.zip", "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
+RESUME_FILE = "latest.safetensors"  # a run's resume point: policy weights and Adam's state, no pickle
+OLD_RESUME_FILE = "latest.zip"  # SB3's zip, as runs saved before: loading it unpickles code (``convert_zip``)
+PARKED_FILES = (RESUME_FILE, "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
 DEFAULT_TIMESTEPS = 2_000_000
 N_ENVS = 8
 PPO_HYPERPARAMS: dict[str, Any] = {  # RL Zoo's atari entry for PPO
@@ -232,20 +234,107 @@ class RunHistory:
                 "precisions": sorted({s["precision"] for s in self.segments})}
 
 
+class ResumeFormatError(RuntimeError):
+    """A run folder holds a resume point in a format that is not loaded without an explicit step (an SB3 zip)."""
+
+
+def resume_tensors(model: PPO, optimizer: bool = True) -> dict[str, torch.Tensor]:
+    """What a run resumes from, as plain tensors: the policy's weights (``policy/<name>``, SB3's aliases of the
+    shared extractor left out) and, with ``optimizer``, Adam's state per parameter (``optimizer/<i>/<name>``)."""
+    out = {f"policy/{k}": v for k, v in weights(model.policy).items()}
+    if optimizer:
+        for i, state in model.policy.optimizer.state_dict()["state"].items():
+            for name, t in state.items():
+                out[f"optimizer/{i}/{name}"] = torch.as_tensor(t).detach().cpu().contiguous()
+    return out
+
+
+def resume_steps(path: Path) -> int:
+    """The step count a resume point holds (its own metadata), without loading its tensors."""
+    from safetensors import safe_open
+
+    with safe_open(str(path), "pt") as f:
+        return int((f.metadata() or {})["num_timesteps"])
+
+
 def save_resume_point(model: PPO, run_dir: Path, history: RunHistory | None = None,
                       env: dict[str, Any] | None = None) -> None:
-    """Atomically write ``latest.zip`` (SB3 model with optimizer state), its step count, the run history and
-    ``env``, the env protocol it trains in (``TrainConfig.env``), which a resume checks."""
-    tmp = run_dir / "latest.tmp.zip"
-    model.save(tmp)
-    tmp.replace(run_dir / "latest.zip")
+    """Atomically write ``latest.safetensors`` (weights and Adam's state, its step count in its metadata) and
+    ``latest.json`` (step count, update count, precision, the run history and ``env``, the env protocol it trains
+    in, which a resume checks), the JSON last. Nothing in either is code: a resume unpickles nothing."""
+    from safetensors.torch import save_file
+
+    tmp = run_dir / f".{RESUME_FILE}.tmp"
+    save_file(resume_tensors(model), str(tmp), metadata={"num_timesteps": str(model.num_timesteps)})
+    tmp.replace(run_dir / RESUME_FILE)
     history = history or RunHistory(run_dir)
     history.update(model.num_timesteps)
-    marker = {"num_timesteps": model.num_timesteps, "precision": model.policy.features_extractor.precision,
-              **(env or {}), "segments": history.segments}
+    marker = {"num_timesteps": model.num_timesteps, "n_updates": model._n_updates,
+              "precision": model.policy.features_extractor.precision, **(env or {}), "segments": history.segments}
     tmp_json = run_dir / "latest.tmp.json"
     tmp_json.write_text(json.dumps(marker) + "\n")
     tmp_json.replace(run_dir / "latest.json")
+
+
+def load_resume_point(cfg: "TrainConfig", env: VecEnv, run_dir: Path | None = None) -> PPO:
+    """A PPO model at a run's resume point: built anew for ``cfg`` (``make_ppo``, in the precision the run computes
+    in), the policy's weights and Adam's state loaded from ``latest.safetensors`` (float16 weights of a compact park
+    load into the float32 parameters; a park without Adam's state starts fresh moments), its step and update
+    counts from ``latest.json``. No pickle: an SB3 zip is refused with the command that converts it."""
+    from safetensors.torch import load_file
+
+    run_dir = Path(run_dir or cfg.run_dir)
+    path, marker = run_dir / RESUME_FILE, json.loads((run_dir / "latest.json").read_text())
+    if not path.exists():
+        raise ResumeFormatError(
+            f"{run_dir} holds its resume point as an SB3 zip ({OLD_RESUME_FILE}), which unpickles code when loaded: convert "
+            f"it once, if you trust where it came from, with `python -m barrel_lib.train --convert-zip {run_dir}`")
+    steps = resume_steps(path)
+    if steps != marker["num_timesteps"]:
+        raise ResumeFormatError(f"{path} holds step {steps} but latest.json says {marker['num_timesteps']}: "
+                                "the run was killed between the two writes; delete latest.json's folder's stray file or restore a park")
+    tensors = load_file(str(path))
+    model = make_ppo(env, cfg.arch, cfg.seed, cfg.device, str(run_dir / "tb"), marker.get("precision", "float32"),
+                     cfg.bam_form)
+    policy = {k.removeprefix("policy/"): v for k, v in tensors.items() if k.startswith("policy/")}
+    missing, unexpected = model.policy.load_state_dict(policy, strict=False)
+    if unexpected or any(not k.startswith(("pi_features_extractor.", "vf_features_extractor.")) for k in missing):
+        raise ResumeFormatError(f"{path} does not fit a {cfg.arch} policy: missing {missing}, unexpected {unexpected}")
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for k, v in tensors.items():
+        if k.startswith("optimizer/"):
+            _, i, name = k.split("/", 2)
+            state.setdefault(int(i), {})[name] = v
+    if state:
+        sd = model.policy.optimizer.state_dict()
+        model.policy.optimizer.load_state_dict({**sd, "state": state})
+    model.num_timesteps, model._n_updates = steps, int(marker.get("n_updates", 0))
+    return model
+
+
+def convert_zip(folder: Path) -> Path:
+    """Convert an SB3 zip resume point (``latest.zip``, as runs saved before) into ``latest.safetensors``, once:
+    this loads the zip with ``PPO.load``, which unpickles its ``data`` record, so only do it for a zip you trust.
+    ``latest.json`` keeps its history (and gains the update count); the zip is kept as ``latest.zip.converted``."""
+    from safetensors.torch import save_file
+
+    folder = Path(folder)
+    zip_path, marker_path = folder / OLD_RESUME_FILE, folder / "latest.json"
+    if not zip_path.exists():
+        raise FileNotFoundError(f"{folder} has no {OLD_RESUME_FILE} to convert")
+    print(f"convert: loading {zip_path} with PPO.load, which unpickles code from it (only for a zip you trust)", flush=True)
+    model = PPO.load(zip_path, device="cpu", custom_objects={"rollout_buffer_class": ChannelsLastRolloutBuffer})
+    marker = json.loads(marker_path.read_text())
+    if marker["num_timesteps"] != model.num_timesteps:
+        raise ResumeFormatError(f"{zip_path} holds step {model.num_timesteps} but latest.json says {marker['num_timesteps']}")
+    has_moments = bool(model.policy.optimizer.state_dict()["state"])
+    tmp = folder / f".{RESUME_FILE}.tmp"
+    save_file(resume_tensors(model, has_moments), str(tmp), metadata={"num_timesteps": str(model.num_timesteps)})
+    tmp.replace(folder / RESUME_FILE)
+    marker["n_updates"] = model._n_updates
+    marker_path.write_text(json.dumps(marker) + "\n")
+    zip_path.replace(folder / f"{OLD_RESUME_FILE}.converted")
+    return folder / RESUME_FILE
 
 
 def copy_resume_point(src: Path, dst: Path) -> Path:
@@ -259,83 +348,60 @@ def copy_resume_point(src: Path, dst: Path) -> Path:
 PARK_WEIGHTS = torch.float16  # how a compact park stores the policy's weights (see ``compact_resume_point``)
 
 
-def compact_resume_point(zip_path: Path, weights: torch.dtype | None = PARK_WEIGHTS) -> None:
-    """Rewrite an SB3 zip in place as a compact park: the optimizer's state emptied (param groups kept) and
-    the policy's weights stored in float16. ``PPO.load`` resumes from it with fresh Adam moments, as a new
-    optimizer would start, and float32 weights again (``load_state_dict`` copies into the float32
-    parameters); the zip is a sixth of a full one. ``weights=None`` keeps them in float32.
+def compact_resume_point(path: Path, weights: torch.dtype | None = PARK_WEIGHTS) -> None:
+    """Rewrite a resume point in place as a compact park: Adam's state dropped and the policy's weights stored in
+    float16. A resume from it starts fresh Adam moments, as a new optimizer would, with float32 weights again
+    (``load_state_dict`` copies into the float32 parameters); it is about a sixth of a full one. ``weights=None``
+    keeps them in float32.
 
     Why the moments can go (``python -m benchmarks.resume_fidelity --game MsPacman --arch nature --warm 100000
-    --steps 200000``, 2026-12-15, AMD EPYC): cut at 100k of a 300k run, the weights-only resume scored as
-    the full one did over the next 200k steps (training games per fifth 574-703 against 622-673, the
-    uninterrupted run 495-658); its final policy is 0.057 nats of KL from the uninterrupted one's, the full
-    resume's 0.029: any resume diverges, and the divergence did not show in the scores.
-    Why float16 weights do (``python -m benchmarks.park_precision --game SpaceInvaders --arch bam --adv``): the
-    rounding moves the policy by a KL some seven orders of magnitude below what 80,000 steps of training
-    move it, and changes no argmax action on the probe states (README, "Keeping the clone small").
-    """
-    import io
-    import zipfile
+    --steps 200000``, AMD EPYC): cut at 100k of a 300k run, the weights-only resume scored as the full one did over
+    the next 200k steps, and any resume diverges (final policy 0.057 nats of KL from the uninterrupted one's, the
+    full resume's 0.029) without it showing in the scores. Why float16 weights do
+    (``python -m benchmarks.park_precision``): the rounding moves the policy by a KL some seven orders of magnitude
+    below what 80,000 steps of training move it, and changes no argmax action on the probe states."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
 
-    def rewrite(name: str, state: dict) -> dict:
-        if name == "policy.optimizer.pth":
-            return {**state, "state": {}}
-        if not weights:
-            return state
-        # SB3's shared extractor is in the state dict three times over one storage: convert it once, keep it shared
-        done: dict[tuple[int, tuple[int, ...]], torch.Tensor] = {}
-        return {k: done.setdefault((v.data_ptr(), tuple(v.shape)), v.to(weights)) if torch.is_tensor(v) and v.is_floating_point() else v
-                for k, v in state.items()}
-
-    tmp = zip_path.with_suffix(".compact.tmp")
-    with zipfile.ZipFile(zip_path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename in ("policy.optimizer.pth", "policy.pth"):
-                buf = io.BytesIO()
-                torch.save(rewrite(item.filename, torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)), buf)
-                data = buf.getvalue()
-            item.compress_type = zipfile.ZIP_DEFLATED  # SB3 stores its members; its "data" record deflates 20x
-            zout.writestr(item, data)
-    tmp.replace(zip_path)
-
-
-def zip_timesteps(zip_path: Path) -> int:
-    """The step count an SB3 zip holds (its ``data`` record), without loading the model."""
-    import zipfile
-
-    with zipfile.ZipFile(zip_path) as z:
-        return int(json.loads(z.read("data"))["num_timesteps"])
+    with safe_open(str(path), "pt") as f:
+        metadata = f.metadata()
+    tensors = {k: (v.to(weights) if weights is not None and v.is_floating_point() else v)
+               for k, v in load_file(str(path)).items() if k.startswith("policy/")}
+    tmp = path.with_name(f".{path.name}.compact.tmp")
+    save_file(tensors, str(tmp), metadata=metadata)
+    tmp.replace(path)
 
 
 def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
-    ``compact`` (the default) drops the Adam moments from the copy and stores its weights in float16
-    (``compact_resume_point``: 3.6 MB, not 21.7, for SpaceInvaders bam_adv at 1,380,000 steps).
+    ``compact`` (the default) drops Adam's state from the copy and stores its weights in float16
+    (``compact_resume_point``).
 
-    A run that is training saves while it is copied now and then (zip and ``latest.json`` one after the
-    other): the copy is checked (the zip's own step count against ``latest.json``'s) and taken again, up
+    A run that is training saves while it is copied now and then (weights and ``latest.json`` one after the
+    other): the copy is checked (the resume point's own step count against ``latest.json``'s) and taken again, up
     to ``tries`` times; it is refused if the two never agree."""
-    if not (run_dir / "latest.zip").exists():
-        raise FileNotFoundError(f"{run_dir} has no latest.zip to park: train it first")
+    if not (run_dir / RESUME_FILE).exists():
+        raise FileNotFoundError(f"{run_dir} has no {RESUME_FILE} to park: train it first"
+                                + (f" (or convert its {OLD_RESUME_FILE}: --convert-zip {run_dir})" if (run_dir / OLD_RESUME_FILE).exists() else ""))
     for _ in range(tries):
         copy_resume_point(run_dir, parked_dir)
-        in_zip = zip_timesteps(parked_dir / "latest.zip")
+        in_file = resume_steps(parked_dir / RESUME_FILE)
         in_json = json.loads((parked_dir / "latest.json").read_text())["num_timesteps"]
-        if in_zip == in_json:
+        if in_file == in_json:
             break
         time.sleep(1)
     else:
-        raise RuntimeError(f"parking {run_dir}: the copied latest.zip holds step {in_zip} but latest.json says {in_json} "
+        raise RuntimeError(f"parking {run_dir}: the copied {RESUME_FILE} holds step {in_file} but latest.json says {in_json} "
                            f"after {tries} tries (the run saved meanwhile); park again right after a save")
     if compact:
-        compact_resume_point(parked_dir / "latest.zip")
+        compact_resume_point(parked_dir / RESUME_FILE)
+    (parked_dir / OLD_RESUME_FILE).unlink(missing_ok=True)  # a park converted from a zip keeps no zip
     return parked_dir
 
 
 def unpark(parked_dir: Path, run_dir: Path) -> bool:
     """Seed an empty run folder from a parked copy, if there is one; True if it did."""
-    if (run_dir / "latest.zip").exists() or not (parked_dir / "latest.zip").exists():
+    if (run_dir / RESUME_FILE).exists() or (run_dir / OLD_RESUME_FILE).exists() or not (parked_dir / RESUME_FILE).exists():
         return False
     copy_resume_point(parked_dir, run_dir)
     print(f"seeded {run_dir} from the parked run {parked_dir}", flush=True)
@@ -530,7 +596,7 @@ class TrainConfig:
         """``latest.json`` of the run folder, else of the parked copy (only the parked one, the one in git,
         with ``parked_only``), with ``where`` it lies; None if there is none."""
         for folder in (self.parked,) if parked_only else (self.run_dir, self.parked):
-            if (folder / "latest.json").exists() and (folder / "latest.zip").exists():
+            if (folder / "latest.json").exists() and any((folder / f).exists() for f in (RESUME_FILE, OLD_RESUME_FILE)):
                 return {**json.loads((folder / "latest.json").read_text()), "where": str(folder)}
         return None
 
@@ -613,26 +679,26 @@ def float32_policy(model: PPO, arch: str, bam_form: str = "sum"):
 def train(cfg: TrainConfig, resume: bool = False) -> Path:
     """Train one cell to its budget and export checkpoint, sidecar and learning curve.
 
-    With ``resume`` it continues the run folder's ``latest.zip``, or, if that is gone (a fresh machine),
+    With ``resume`` it continues the run folder's resume point (``load_resume_point``), or, if that is gone (a fresh machine),
     the parked copy under ``parked_dir``, which is deleted once the run is exported. Without ``resume`` an
     existing run is refused. Two processes never train one run: the second gets ``RunLocked``.
     """
-    run_dir, latest = cfg.run_dir, cfg.run_dir / "latest.zip"
+    run_dir = cfg.run_dir
+    held = any((run_dir / f).exists() for f in (RESUME_FILE, OLD_RESUME_FILE))
     with exclusive(cfg.runs_dir / cfg.game / f".{cfg.name}.lock", f"training of {cfg.game} {cfg.name}"):
         if resume:
             unpark(cfg.parked, run_dir)
-        elif latest.exists():
+        elif held:
             raise FileExistsError(f"{run_dir} holds a run already: pass --resume to continue it, or delete the folder")
         run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(min(2, torch.get_num_threads()))
-        if latest.exists():
+        if any((run_dir / f).exists() for f in (RESUME_FILE, OLD_RESUME_FILE)):
             check_resume_env(cfg, json.loads((run_dir / "latest.json").read_text()))
             env = make_train_env(cfg.game, cfg.seed, cfg.adversarial, fire=cfg.fire, **cfg.adv)
-            model = PPO.load(latest, env=env, device=cfg.device, tensorboard_log=str(run_dir / "tb"),
-                             custom_objects={"rollout_buffer_class": ChannelsLastRolloutBuffer})  # older zips: SB3's
             try:
+                model = load_resume_point(cfg, env, run_dir)
                 precision = resume_precision(model, cfg.precision)
-            except PrecisionUnavailable:
+            except (PrecisionUnavailable, ResumeFormatError):
                 env.close()
                 raise
             dropped = truncate_log(run_dir / "episodes.csv", model.num_timesteps)

@@ -1,12 +1,12 @@
 """What storing a park's weights in float16 (or bfloat16) does to the policy, against what training does.
 
 python -m benchmarks.park_precision --game SpaceInvaders --arch bam --adv
-Loads the cell's resume point (the run folder's ``latest.zip``), rounds its policy's weights to float16 and
+Loads the cell's resume point (the run folder's ``latest.safetensors``), rounds its policy's weights to float16 and
 to bfloat16, and compares each rounded policy with the float32 one on 512 states of random play: mean
 KL(float32 || rounded), the share of states whose argmax action is unchanged and the largest weight change.
 Beside it, the same comparison with the cell's parked copy (``data/partial/...``, an earlier step of the
 same run) says how far the training in between moved the policy: the yardstick for "negligible". It also
-prints the sizes of the full zip, of the zip without Adam moments and of the compact park
+prints the sizes of the full resume point, of it without Adam's state and of the compact park
 (``training.compact_resume_point``). Reads files only; it does not train (a few seconds, one thread).
 """
 
@@ -19,13 +19,13 @@ from pathlib import Path
 
 import pandas as pd
 import torch
-from stable_baselines3 import PPO
 
 from benchmarks.resume_fidelity import probe_states
 from barrel_lib.models import obs_logits
 from barrel_lib.precision import cpu_name
 from barrel_lib.results import RESULTS_DIR, write_table
-from barrel_lib.training import PARK_WEIGHTS, TrainConfig, compact_resume_point
+from barrel_lib.training import (PARK_WEIGHTS, RESUME_FILE, TrainConfig, compact_resume_point, load_resume_point,
+                                 make_train_env)
 
 
 def log_probs(policy, states: torch.Tensor) -> torch.Tensor:
@@ -46,11 +46,11 @@ def rounded(policy, dtype: torch.dtype) -> tuple[dict[str, torch.Tensor], float]
 
 
 def zip_sizes(zip_path: Path) -> dict[str, int]:
-    """Bytes of the full zip, of the zip without Adam moments (float32 weights) and of the compact park."""
+    """Bytes of the full resume point, of it without Adam's state (float32 weights) and of the compact park."""
     sizes = {"full": zip_path.stat().st_size}
     with tempfile.TemporaryDirectory() as tmp:
         for name, weights in (("no_moments", None), ("compact", PARK_WEIGHTS)):
-            copy = Path(tmp) / f"{name}.zip"
+            copy = Path(tmp) / f"{name}{zip_path.suffix}"
             shutil.copy2(zip_path, copy)
             compact_resume_point(copy, weights)
             sizes[name] = copy.stat().st_size
@@ -67,10 +67,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = TrainConfig(args.game, args.arch, args.adv)
-    latest = cfg.run_dir / "latest.zip"
+    latest = cfg.run_dir / RESUME_FILE
     if not latest.exists():
         raise SystemExit(f"park_precision: {latest} does not exist: train the cell first ({cfg.command()})")
-    model = PPO.load(latest, device="cpu")
+    model = load_resume_point(cfg, make_train_env(cfg.game, cfg.seed, cfg.adversarial))
     states = probe_states(args.game, args.states, 0)
     p = log_probs(model.policy, states)
     original = {k: v.clone() for k, v in model.policy.state_dict().items()}
@@ -81,9 +81,9 @@ def main() -> None:
         rows.append({"against": f"{name} rounding", "steps_apart": 0, **compare(p, log_probs(model.policy, states)),
                      "max_weight_change": max_change})
         model.policy.load_state_dict(original)
-    parked = cfg.parked / "latest.zip"
+    parked = cfg.parked / RESUME_FILE
     if parked.exists():
-        earlier = PPO.load(parked, device="cpu")
+        earlier = load_resume_point(cfg, make_train_env(cfg.game, cfg.seed, cfg.adversarial), cfg.parked)
         change = max(float((earlier.policy.state_dict()[k].float() - v).abs().max()) for k, v in original.items() if v.is_floating_point())
         rows.append({"against": f"the park at {earlier.num_timesteps:,}", "steps_apart": model.num_timesteps - earlier.num_timesteps,
                      **compare(p, log_probs(earlier.policy, states)), "max_weight_change": change})

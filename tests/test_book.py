@@ -282,3 +282,15 @@ def test_the_notebooks_are_committed_without_outputs_and_with_cell_ids_and_a_par
         assert "parameters" in nb.cells[0].metadata.get("tags", []), f"{path.name}: the first cell is not tagged parameters"
         assert not any(c.get("outputs") or c.get("execution_count") for c in nb.cells if c.cell_type == "code"), \
             f"{path.name}: committed with outputs (clear them)"
+
+
+def test_every_page_that_saves_a_figure_shows_it(built):
+    """A figure saved to data/results/ is also on its page (the text around it speaks of it)."""
+    import nbformat
+
+    root, _, _ = built
+    for page in sorted((root / "pages").glob("*.ipynb")):
+        cells = [c for c in nbformat.read(page, as_version=4).cells if c.cell_type == "code"]
+        saves = sum(c.source.count("save_figure(") for c in cells)
+        shown = sum("image/png" in o.get("data", {}) for c in cells for o in c.get("outputs", []))
+        assert shown >= min(saves, 1), f"{page.name} saves {saves} figure(s) and shows {shown}"

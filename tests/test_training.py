@@ -20,7 +20,7 @@ from barrel_lib.checkpoints import load_checkpoint
 from barrel_lib.models import build_policy
 from barrel_lib.envs import make_vec_env
 from barrel_lib.training import (
-    PARKED_FILES, AdversarialObservations, ChannelsLastRolloutBuffer, RunLocked, TrainConfig, append_games,
+    PARKED_FILES, RESUME_FILE, AdversarialObservations, ChannelsLastRolloutBuffer, RunLocked, TrainConfig, append_games,
     discard_parked, exclusive, learning_curve, make_ppo, make_train_env, park, sidecar_mismatches, train, truncate_log,
 )
 
@@ -111,7 +111,7 @@ def test_each_regime_trains_end_to_end_and_exports(tmp_path, arch, adv):
     assert meta["evaluation"]["actions"] == "sampled" and meta["evaluation_argmax"]["actions"] == "argmax"
     assert meta["precision"] == "float32" and meta["training"]["segments"][0]["end_step"] == 1024
     assert meta["command"] == cfg.command() and sidecar_mismatches(cfg, meta) == []
-    assert (cfg.run_dir / "latest.zip").exists() and cfg.curve.exists()
+    assert (cfg.run_dir / RESUME_FILE).exists() and cfg.curve.exists()
     assert meta["weights_dtype"] == "float16" and {v.dtype for v in policy.parameters()} == {torch.float32}
 
 
@@ -212,20 +212,15 @@ def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(
     shutil.copytree(tmp_path / "runs1" / "MsPacman" / "nature-t1024", run)
     park(run, parked)
     assert sorted(p.name for p in parked.iterdir()) == sorted(PARKED_FILES)
-    # the park is compact: the Adam moments are gone (param groups kept), the weights are the run's in float16,
-    # stored once for SB3's three names of the shared extractor
-    with zipfile.ZipFile(parked / "latest.zip") as z, zipfile.ZipFile(run / "latest.zip") as full:
-        opt = torch.load(io.BytesIO(z.read("policy.optimizer.pth")), weights_only=False)
-        assert opt["state"] == {} and opt["param_groups"]
-        small = torch.load(io.BytesIO(z.read("policy.pth")), weights_only=False)
-        exact = torch.load(io.BytesIO(full.read("policy.pth")), weights_only=False)
-    assert small.keys() == exact.keys()
-    for k, v in exact.items():
-        assert small[k].dtype == torch.float16
-        torch.testing.assert_close(small[k].float(), v, rtol=1e-3, atol=1e-4)
-    first_layer = next(k for k in small if k.startswith("features_extractor."))
-    assert small[first_layer].data_ptr() == small[f"pi_{first_layer}"].data_ptr()
-    assert (parked / "latest.zip").stat().st_size < 0.25 * (run / "latest.zip").stat().st_size
+    # the park is compact: Adam's state is gone, the weights are the run's in float16
+    from safetensors.torch import load_file
+
+    small, full = load_file(str(parked / RESUME_FILE)), load_file(str(run / RESUME_FILE))
+    assert not any(k.startswith("optimizer/") for k in small) and any(k.startswith("optimizer/") for k in full)
+    for k, v in small.items():
+        assert v.dtype == torch.float16
+        torch.testing.assert_close(v.float(), full[k], rtol=1e-3, atol=1e-4)
+    assert (parked / RESUME_FILE).stat().st_size < 0.25 * (run / RESUME_FILE).stat().st_size
     log = (run / "episodes.csv").read_text()
     shutil.rmtree(tmp_path / "runs")  # the machine comes back fresh: only what was committed is left
     out = train(first, resume=True)
@@ -246,7 +241,7 @@ def test_a_parked_run_further_along_is_kept(tmp_path):
 
 
 def test_parking_a_run_that_does_not_exist_says_so(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no latest.zip"):
+    with pytest.raises(FileNotFoundError, match="no latest.safetensors"):
         park(tmp_path / "runs" / "MsPacman" / "bam_adv", tmp_path / "partial")
 
 
@@ -257,7 +252,7 @@ def test_a_park_whose_zip_and_step_count_disagree_is_refused(tmp_path, monkeypat
     marker = cfg.run_dir / "latest.json"
     marker.write_text(json.dumps({**json.loads(marker.read_text()), "num_timesteps": 512}))
     monkeypatch.setattr(time, "sleep", lambda s: None)
-    with pytest.raises(RuntimeError, match="holds step 1024 but latest.json says 512 after 3 tries"):
+    with pytest.raises(RuntimeError, match="latest.safetensors holds step 1024 but latest.json says 512 after 3 tries"):
         park(cfg.run_dir, cfg.parked)
 
 
@@ -343,3 +338,57 @@ def test_one_cell_trained_by_hand_exports_into_its_runs_folder_not_the_repositor
     assert (tmp_path / "runs" / "exports" / "models" / "MsPacman" / "nature-t1024.safetensors").exists()
     assert (tmp_path / "runs" / "exports" / "training" / "MsPacman" / "nature-t1024.csv").exists()
     assert sorted(MODELS_DIR.rglob("*")) == before and "give --models-dir data/models to ship it" in capsys.readouterr().out
+
+
+def test_the_resume_path_loads_no_pickle(tmp_path, monkeypatch):
+    """A resume point (a run folder's or a park committed by anyone) is tensors and JSON: resuming calls neither
+    ``PPO.load`` (cloudpickle) nor ``torch.load`` without ``weights_only``; Adam's state comes back exactly."""
+    import stable_baselines3
+
+    import barrel_lib.training as tr
+
+    cfg = tiny(tmp_path, timesteps=2048)
+    model_before = {}
+    real_save = tr.save_resume_point
+
+    def keep(model, *a, **kw):
+        model_before["adam"] = {i: {k: v.clone() for k, v in st.items()} for i, st in model.policy.optimizer.state_dict()["state"].items()}
+        return real_save(model, *a, **kw)
+
+    monkeypatch.setattr(tr, "save_resume_point", keep)
+    train(cfg)
+    cfg.checkpoint.unlink()
+    real_torch_load = torch.load
+
+    def safe_only(*a, **kw):
+        assert kw.get("weights_only") is True, "torch.load without weights_only on the resume path"
+        return real_torch_load(*a, **kw)
+
+    def no_pickle(*a, **kw):
+        raise AssertionError("PPO.load on the resume path")
+
+    monkeypatch.setattr(stable_baselines3.PPO, "load", no_pickle)
+    monkeypatch.setattr(torch, "load", safe_only)
+    loaded = tr.load_resume_point(cfg, make_train_env(cfg.game, cfg.seed, False))
+    adam = loaded.policy.optimizer.state_dict()["state"]
+    assert loaded.num_timesteps == 2048 and adam.keys() == model_before["adam"].keys()
+    assert all(torch.equal(adam[i][k], v) for i, st in model_before["adam"].items() for k, v in st.items())
+    assert train(cfg, resume=True) == cfg.checkpoint and cfg.is_done()
+
+
+def test_an_sb3_zip_resume_point_is_refused_until_converted_explicitly(tmp_path, capsys):
+    cfg = tiny(tmp_path, timesteps=2048)
+    first = cfg.replace(timesteps=1024, runs_dir=tmp_path / "runs1")
+    train(first)  # a run stopped at 1024 steps, its resume point then saved as SB3's zip (as runs saved before)
+    model = __import__("barrel_lib.training", fromlist=["load_resume_point"]).load_resume_point(
+        first, make_train_env(cfg.game, cfg.seed, False))
+    shutil.copytree(first.run_dir, cfg.run_dir)
+    (cfg.run_dir / RESUME_FILE).unlink()
+    model.save(cfg.run_dir / "latest.zip")
+    with pytest.raises(Exception, match=r"SB3 zip \(latest.zip\), which unpickles code.*--convert-zip"):
+        train(cfg, resume=True)
+    cli.main(["--convert-zip", str(cfg.run_dir)])
+    assert "unpickles code from it" in capsys.readouterr().out
+    assert (cfg.run_dir / RESUME_FILE).exists() and (cfg.run_dir / "latest.zip.converted").exists()
+    policy, meta = load_checkpoint(train(cfg, resume=True), "nature")
+    assert meta["timesteps"] == 2048 and [s["end_step"] for s in meta["training"]["segments"]] == [1024, 2048]
