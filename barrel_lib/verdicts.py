@@ -474,7 +474,9 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
             have[game] = ((a.ratio, a.ratio_ci_low, a.ratio_ci_high), (b.ours, b.ci_low, b.ci_high))
     claim = f"Results: Table 1's gain scales with the defense's success rate (Reversed-TOP-1 at eps {eps:g})"
     if len(have) < 2:
-        return Claim(claim, "summary_table", Verdict.NOT_TRAINED, f"needs two games with a ratio in Table 1 and Table 3; have {len(have)}")
+        judged = t1 is not None and "status" in t1 and t1[t1.actions == "sampled"].status.astype(str).str.startswith("ours").all()
+        return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged and len(t1) else Verdict.NOT_TRAINED,
+                     f"needs two games with a finite ratio in Table 1 (a best baseline above 0) and Table 3; have {len(have)}")
     pairs = []
     for g, h in combinations(sorted(have), 2):
         (rg, rh), (dg, dh) = (have[g][0], have[h][0]), (have[g][1], have[h][1])
@@ -530,7 +532,13 @@ def table1_readings(ev: str, scores: pd.DataFrame | None, game: str, reading: st
         f"({judge(x.over_baseline_low, x.over_baseline_high, 1.0).value})" for x in g.itertuples())
 
 
-def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: str = "sampled") -> list[Claim]:
+def _missing(regimes, game: str, is_shipped) -> Verdict:
+    """What a claim lacking the cells of ``regimes`` is: not computed where every one of them is shipped."""
+    return Verdict.NOT_COMPUTED if all(is_shipped(game, r) for r in regimes) else Verdict.NOT_TRAINED
+
+
+def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: str = "sampled",
+                  is_shipped=lambda game, regime: False) -> list[Claim]:
     """Table 2's claims per game from the raw scores of its cells (``scores[(game, regime, env, actions)]``), each on
     the interval of a difference of mean scores (bootstrap over games, the two agents' games resampled apart):
 
@@ -553,7 +561,7 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
             vs.append(v)
             parts.append(f"{rg} {_iv(a.mean() - d.mean(), lo, hi)} (paper {ref[(game, rg, 'attacked')] - ref[(game, rg, 'default')]:+.1f}): {v.value}")
         out.append(Claim(f"Table 2 and Results, {game}: every agent scores noticeably worse under attack", "reward_table",
-                         all_of(vs), "attacked - default mean score: " + "; ".join(parts) + f" ({len(agents)} of 4 agents)"
+                         all_of(vs) if vs else _missing(paper.REGIME_LABELS, game, is_shipped), "attacked - default mean score: " + "; ".join(parts) + f" ({len(agents)} of 4 agents)"
                          if agents else "no agent with both cells", "attacked - default mean score, each agent"))
         for what, pairs, note in (
                 ("the BAM layer", (("bam", "nature"), ("bam_adv", "nature_adv")), ""),
@@ -575,7 +583,8 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
                     more = f", about {n} games would decide it" if n else ""
                 parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} against a margin of -{_fmt(margin)} "
                              f"(paper {ref[(game, x_, 'default')] - ref[(game, y_, 'default')]:+.1f}): {v.value}{more}")
-            out.append(Claim(f"Inference, {game}: {what} does not drop clean performance", "reward_table", all_of(vs),
+            out.append(Claim(f"Inference, {game}: {what} does not drop clean performance", "reward_table",
+                             all_of(vs) if vs else _missing({r for pair in pairs for r in pair}, game, is_shipped),
                              ("clean mean score, with - without: " + "; ".join(parts) if parts else
                               "needs an agent with and one without it") + note,
                              f"with - without {what}, clean mean score (no cost: above -{NO_COST_MARGIN:.0%} of without)"))
@@ -589,7 +598,8 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
             vs.append(v)
             parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} (paper "
                          f"{ref[(game, x_, 'default')] - ref[(game, y_, 'default')]:+.1f}): {v.value}")
-        out.append(Claim(f"Results, {game}: adversarial training can improve clean performance", "reward_table", any_of(vs),
+        out.append(Claim(f"Results, {game}: adversarial training can improve clean performance", "reward_table",
+                         any_of(vs) if vs else _missing({r for pair in ADV_PAIRS for r in pair}, game, is_shipped),
                          "clean mean score, adversarial - plain: " + "; ".join(parts) if parts else
                          "needs an agent with and one without adversarial training", "adversarial - plain clean mean score"))
     return out
@@ -812,7 +822,9 @@ def claims(results_dir) -> pd.DataFrame:
     t2 = read("table2_reward.csv")
     t2_games = [g for g in GAMES if t2 is not None and g in set(t2.game)]
     scores = table2_scores(r)
-    rows += table2_claims(scores, t2_games) if scores else [
+    from barrel_lib.tables import shipped
+
+    rows += table2_claims(scores, t2_games, is_shipped=shipped) if scores else [
         Claim(f"Table 2, {g}: claims", "reward_table", Verdict.NOT_COMPUTED, "Table 2's cells are not in the results folder") for g in GAMES]
     for game in GAMES:
         rows += table3_claims(game, read(f"table3_defense_{game}.csv"), table3_gains(r, game))
