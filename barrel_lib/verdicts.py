@@ -553,6 +553,14 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
     for game in games:
         have = {(rg, env): np.asarray(v, dtype=float) for (g, rg, env, a), v in scores.items() if g == game and a == actions}
         agents = [rg for rg in paper.REGIME_LABELS if (rg, "default") in have and (rg, "attacked") in have]
+
+        def clean_diffs(pairs):
+            """Per pair with both clean cells: the two regimes, their scores, the difference's interval and the
+            paper's difference."""
+            for x_, y_ in pairs:
+                if (x_, "default") in have and (y_, "default") in have:
+                    x, y = have[(x_, "default")], have[(y_, "default")]
+                    yield (x_, y_, x, y, *diff_ci(x, y), ref[(game, x_, "default")] - ref[(game, y_, "default")])
         parts, vs = [], []
         for rg in agents:
             a, d = have[(rg, "attacked")], have[(rg, "default")]
@@ -569,11 +577,7 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
                  "; the Training paragraph's \"attacking only every 10th frame had no significant impact on training "
                  "performance\" is the same quantity")):
             parts, vs = [], []
-            for x_, y_ in pairs:
-                if (x_, "default") not in have or (y_, "default") not in have:
-                    continue
-                x, y = have[(x_, "default")], have[(y_, "default")]
-                lo, hi = diff_ci(x, y)
+            for x_, y_, x, y, lo, hi, paper_diff in clean_diffs(pairs):
                 margin = NO_COST_MARGIN * y.mean()
                 v = judge_no_cost(lo, hi, margin)
                 vs.append(v)
@@ -582,22 +586,17 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
                     n = games_needed(len(x), x.mean() - y.mean(), lo, hi, -margin)
                     more = f", about {n} games would decide it" if n else ""
                 parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} against a margin of -{_fmt(margin)} "
-                             f"(paper {ref[(game, x_, 'default')] - ref[(game, y_, 'default')]:+.1f}): {v.value}{more}")
+                             f"(paper {paper_diff:+.1f}): {v.value}{more}")
             out.append(Claim(f"Inference, {game}: {what} does not drop clean performance", "reward_table",
                              all_of(vs) if vs else _missing({r for pair in pairs for r in pair}, game, is_shipped),
                              ("clean mean score, with - without: " + "; ".join(parts) if parts else
                               "needs an agent with and one without it") + note,
                              f"with - without {what}, clean mean score (no cost: above -{NO_COST_MARGIN:.0%} of without)"))
         parts, vs = [], []
-        for x_, y_ in ADV_PAIRS:
-            if (x_, "default") not in have or (y_, "default") not in have:
-                continue
-            x, y = have[(x_, "default")], have[(y_, "default")]
-            lo, hi = diff_ci(x, y)
+        for x_, y_, x, y, lo, hi, paper_diff in clean_diffs(ADV_PAIRS):
             v = judge(lo, hi, 0.0)
             vs.append(v)
-            parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} (paper "
-                         f"{ref[(game, x_, 'default')] - ref[(game, y_, 'default')]:+.1f}): {v.value}")
+            parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} (paper {paper_diff:+.1f}): {v.value}")
         out.append(Claim(f"Results, {game}: adversarial training can improve clean performance", "reward_table",
                          any_of(vs) if vs else _missing({r for pair in ADV_PAIRS for r in pair}, game, is_shipped),
                          "clean mean score, adversarial - plain: " + "; ".join(parts) if parts else
