@@ -474,8 +474,12 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
             have[game] = ((a.ratio, a.ratio_ci_low, a.ratio_ci_high), (b.ours, b.ci_low, b.ci_high))
     claim = f"Results: Table 1's gain scales with the defense's success rate (Reversed-TOP-1 at eps {eps:g})"
     if len(have) < 2:
-        judged = t1 is not None and "status" in t1 and t1[t1.actions == "sampled"].status.astype(str).str.startswith("ours").all()
-        return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged and len(t1) else Verdict.NOT_TRAINED,
+        # Every game judged (an "ours" row in Table 1 and a Table 3 cell) but too few finite ratios: inconclusive;
+        # a game not judged yet: not trained.
+        ours = set() if t1 is None or "status" not in t1 or "actions" not in t1 else \
+            set(t1[(t1.actions == "sampled") & t1.status.astype(str).str.startswith("ours")].game)
+        judged = all(g in ours and t is not None for g, t in t3.items())
+        return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged else Verdict.NOT_TRAINED,
                      f"needs two games with a finite ratio in Table 1 (a best baseline above 0) and Table 3; have {len(have)}")
     pairs = []
     for g, h in combinations(sorted(have), 2):
