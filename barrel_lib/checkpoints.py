@@ -5,8 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import subprocess
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -17,10 +15,10 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from barrel_lib.envs import check_game
 from barrel_lib.models import build_policy
 from barrel_lib.paths import REPO_ROOT
+from barrel_lib.provenance import git_commit, package_versions
 
 REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
 MODELS_DIR = REPO_ROOT / "data" / "models"
-TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "ale-py", "envpool", "foolbox", "safetensors", "numpy")
 
 
 class CheckpointError(RuntimeError):
@@ -77,20 +75,6 @@ def train_command(game: str, regime: str) -> str:
 def sha256(path: Path) -> str:
     """Hex sha256 of a file."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def package_versions() -> dict[str, str]:
-    """Installed versions of the packages that decide what a checkpoint computes."""
-    return {name: metadata.version(name) for name in TRACKED_PACKAGES}
-
-
-def git_commit() -> str:
-    """The repository's current commit, or ``unknown`` outside a git checkout."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 ALIASES = ("pi_features_extractor.", "vf_features_extractor.")  # SB3's views of the shared features_extractor

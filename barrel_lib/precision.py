@@ -15,11 +15,12 @@ tables always compute in float32.
 from __future__ import annotations
 
 import json
-import platform
 import time
 from pathlib import Path
 
 import torch
+
+from barrel_lib.provenance import cpu_name  # noqa: F401 (benchmarks and training name the CPU through here too)
 
 PRECISIONS = ("float32", "bfloat16")
 CHOICES = ("auto",) + PRECISIONS
@@ -54,17 +55,6 @@ def cpu_flags() -> set[str]:
         if line.startswith("flags"):
             return set(line.split(":", 1)[1].split())
     return set()
-
-
-def cpu_name() -> str:
-    """The CPU's model name, for benchmarks and sidecars to say which machine they ran on."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def cpu_has_bf16(flags: set[str] | None = None) -> bool:

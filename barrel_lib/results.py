@@ -17,8 +17,8 @@ from typing import Any, Callable
 
 import pandas as pd
 
-from barrel_lib.checkpoints import REPO_ROOT, git_commit, package_versions
-from barrel_lib.precision import cpu_name
+from barrel_lib.paths import REPO_ROOT
+from barrel_lib.provenance import cpu_name, git_commit, package_versions
 
 RESULTS_DIR = Path(os.environ.get("BARREL_RESULTS_DIR", REPO_ROOT / "data" / "results"))
 

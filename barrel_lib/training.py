@@ -30,7 +30,8 @@ from barrel_lib.checkpoints import (MODELS_DIR, REPO_ROOT, SHIP_WEIGHTS, Checkpo
 from barrel_lib.envs import Backend, check_game, fire_after_life_loss, gym_env_id, make_vec_env
 from barrel_lib.evaluation import Games, evaluate
 from barrel_lib.models import BAM_FORMS, build_policy, check_arch, policy_kwargs
-from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16, cpu_name
+from barrel_lib.precision import check_precision, choose_precision, cpu_has_bf16
+from barrel_lib.provenance import cpu_name
 
 # Run folders live outside the work tree, so a work tree laid anew keeps them; BARREL_RUNS_DIR moves them.
 RUNS_DIR = Path(os.environ.get("BARREL_RUNS_DIR", Path.home() / ".local" / "share" / "barrel_lib" / "runs"))
