@@ -133,6 +133,68 @@ def perturbation_kept(game: str, states: torch.Tensor, eps: float = 0.1, variant
     return df.assign(kept=df.after / df.before)
 
 
+def _pack(a: np.ndarray) -> dict[str, Any]:
+    """An array as JSON: dtype, shape and its bytes in base64 (exact, compact)."""
+    import base64
+
+    a = np.ascontiguousarray(a)
+    return {"dtype": str(a.dtype), "shape": list(a.shape), "b64": base64.b64encode(a.tobytes()).decode()}
+
+
+def _unpack(d: dict[str, Any]) -> np.ndarray:
+    import base64
+
+    return np.frombuffer(base64.b64decode(d["b64"]), dtype=d["dtype"]).reshape(d["shape"])
+
+
+def _figure2_key(game: str, eps: float, variant: str, episodes: int, max_states: int) -> dict[str, Any]:
+    from barrel_lib.tables import EVAL_SEED, STATE_ACTIONS, agent_key
+
+    return {**agent_key(game, "bam_adv"), "eps": eps, "variant": variant, "state_episodes": episodes,
+            "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED, "torch_seed": 0}
+
+
+def figure2_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states) -> dict[str, Any]:
+    """Figure 2's arrays (``qualitative``) for the first ``n_states`` of one clean game of BAM-CNN-Adv., cached:
+    the figure and its numbers are drawn from the cell (``states``: a callable, called only to compute it)."""
+    from barrel_lib.results import cached
+
+    key = _figure2_key(game, eps, variant, 1, n_states)
+    path = Path(results_dir) / "cells" / "figure2" / game / f"bam_adv-pgd{eps:g}-{variant}-n{n_states}.json"
+
+    def compute() -> dict[str, Any]:
+        q = qualitative(game, states()[0], eps, variant)
+        return {"arrays": {k: _pack(np.asarray(q[k], dtype=np.float32)) for k in q if k != "actions"}, "actions": q["actions"]}
+
+    return cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]})
+
+
+def figure2_arrays(cell: dict[str, Any]) -> dict[str, Any]:
+    """``qualitative``'s dict back from a Figure 2 cell."""
+    return {**{k: _unpack(v) for k, v in cell["arrays"].items()}, "actions": cell["actions"]}
+
+
+def kept_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states) -> dict[str, Any]:
+    """``perturbation_kept`` on ``n_states`` states of two clean games of BAM-CNN-Adv. at one epsilon, cached."""
+    from barrel_lib.results import cached
+
+    key = _figure2_key(game, eps, variant, 2, n_states)
+    path = Path(results_dir) / "cells" / "figure2" / game / f"bam_adv-kept-pgd{eps:g}-{variant}-n{n_states}.json"
+
+    def compute() -> dict[str, Any]:
+        df = perturbation_kept(game, states()[0], eps, variant)
+        return {"before": df.before.tolist(), "after": df.after.tolist()}
+
+    cell = cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]})
+    return cell
+
+
+def kept_frame(cell: dict[str, Any]) -> pd.DataFrame:
+    """``perturbation_kept``'s per-state frame back from its cell."""
+    df = pd.DataFrame({"before": cell["before"], "after": cell["after"]})
+    return df.assign(kept=df.after / df.before)
+
+
 def qualitative_figure(q: dict[str, Any], eps: float):
     """Figure 2's layout: one row per state."""
     cols = [("obs", "observation (last frame)"), ("obs_adv", f"attacked, eps {eps:g}"), ("F", "conv1 activations"),
@@ -171,6 +233,98 @@ def polarization_row(values: np.ndarray) -> dict[str, float]:
     """The polarization measure and the share of values near 0 and near 1."""
     return {"polarization": polarization(values), "share_below_0.1": float((values < 0.1).mean()),
             "share_above_0.9": float((values > 0.9).mean()), "median": float(np.median(values))}
+
+
+def contrast_per_state(m: torch.Tensor, areas: bool = True) -> np.ndarray:
+    """Per state, the contrast between its map's high- and low-attention areas: the mean of its top 10% of
+    attention values minus the mean of its bottom 10% (1 for a map with areas at 1 and at 0, 0 for a map of one
+    value everywhere, and near 0 for a map near 0 everywhere, which mean |2M - 1| calls polarized). ``areas``:
+    over the positions of the map averaged over channels (the map Figure 2 draws: areas of the screen), else
+    over all values of the (channels, height, width) volume, where channel attention alone makes contrast."""
+    m = m.detach().double()
+    if areas and m.dim() == 4:
+        m = m.mean(1)
+    v = m.flatten(1).sort(dim=1).values
+    k = max(1, v.shape[1] // 10)
+    return (v[:, -k:].mean(1) - v[:, :k].mean(1)).numpy()
+
+
+HIST_BINS = 50  # the attention histogram's bins over [0, 1]
+
+
+def attention_cell(game: str, regime: str, eps: float | None, episodes: int, max_states: int, states,
+                   results_dir: Path, state_regime: str = "bam_adv", snapshot: tuple[str, int] | None = None,
+                   batch: int = 64) -> dict[str, Any] | None:
+    """The attention page's cell of one agent (or one of its parked snapshots, ``(commit, steps)``) on the
+    clean play of ``state_regime`` (``states``: a callable, called only when the cell is computed), clean or attacked
+    at ``eps``: today's polarization row over all values, per state the mean |2M - 1| and the high/low contrast
+    (over the screen's areas, and over the whole volume), and the values' histogram.
+    Cached, so a render reads the numbers it showed before on any CPU."""
+    from barrel_lib.metrics import polarization_per_state
+    from barrel_lib.results import cached
+    from barrel_lib.tables import EVAL_SEED, STATE_ACTIONS, agent_key
+
+    key = {**agent_key(game, regime), "eps": eps, "state_regime": state_regime, "state_episodes": episodes,
+           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED, "hist_bins": HIST_BINS,
+           "contrast": "top-bottom 10%, areas and volume"}
+    if snapshot is not None:
+        key["snapshot"] = snapshot[0]
+    setting = "clean" if eps is None else f"pgd{eps:g}"
+    name = f"{regime}{'-at' + snapshot[0] if snapshot else ''}-{setting}-n{max_states}.json"
+    path = Path(results_dir) / "cells" / "attention" / game / name
+
+    def compute() -> dict[str, Any]:
+        policy = snapshot_policy(snapshot[0], game, regime) if snapshot else load_model(game, regime)[0]
+        if policy is None:
+            raise FileNotFoundError(f"snapshot {snapshot[0]} is not in this clone's git history (a shallow clone?)")
+        obs, games = states()
+        fx = policy.features_extractor
+        vals, pol, con, vol = [], [], [], []
+        torch.manual_seed(0)  # PGD's random start: the same values on every computation
+        for i in range(0, len(obs), batch):
+            o = obs[i:i + batch]
+            x = decide(policy, o, Setting(eps)).adversarial if eps is not None else o.float() / 255.0
+            with torch.no_grad():
+                m = fx.bam.attention(fx.conv1_activations(x))
+            vals.append(m.flatten().numpy())
+            pol.append(polarization_per_state(m).numpy())
+            con.append(contrast_per_state(m))
+            vol.append(contrast_per_state(m, areas=False))
+        v = np.concatenate(vals)
+        counts, _ = np.histogram(v, bins=HIST_BINS, range=(0, 1))
+        return {**polarization_row(v), "n_values": int(v.size), "hist": counts.tolist(),
+                "polarization_per_state": np.concatenate(pol).tolist(), "contrast_per_state": np.concatenate(con).tolist(),
+                "contrast_volume_per_state": np.concatenate(vol).tolist(),
+                "game": np.asarray(games).tolist()}
+
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]})
+
+
+def attention_row(cell: dict[str, Any]) -> dict[str, Any]:
+    """The attention page's row of one cell: the measures over all values, and the per-state ones with 95%
+    intervals resampling games (the mean over states of mean |2M - 1|, the median contrast)."""
+    from barrel_lib.uncertainty import games_ci
+
+    pol, con = np.asarray(cell["polarization_per_state"]), np.asarray(cell["contrast_per_state"])
+    (pl, ph), (cl, ch) = games_ci(pol, cell["game"], np.mean), games_ci(con, cell["game"], np.median)
+    return {k: cell[k] for k in ("polarization", "share_below_0.1", "share_above_0.9", "median")} | {
+        "polarization_ci_low": pl, "polarization_ci_high": ph, "contrast": float(np.median(con)),
+        "contrast_ci_low": cl, "contrast_ci_high": ch,
+        "contrast_volume": float(np.median(cell["contrast_volume_per_state"])), "states_n": len(con), "games_n": len(set(cell["game"]))}
+
+
+def attention_histogram(cells: dict[str, dict[str, Any]]):
+    """The attention values' densities (log scale) of each labelled cell, from the cells' histograms."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    edges = np.linspace(0, 1, HIST_BINS + 1)
+    for label, cell in cells.items():
+        counts = np.asarray(cell["hist"], dtype=float)
+        ax.stairs(counts / counts.sum() / np.diff(edges), edges, label=label)
+    ax.set_xlabel("attention value M")
+    ax.set_ylabel("density")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    return fig
 
 
 def snapshot_policy(commit: str, game: str = "MsPacman", regime: str = "bam_adv"):

@@ -89,3 +89,16 @@ def diff_ci(a: ArrayLike, b: ArrayLike, n_boot: int = N_BOOT, level: float = LEV
     ma = a[rng.integers(0, len(a), (n_boot, len(a)))].mean(axis=1)
     mb = b[rng.integers(0, len(b), (n_boot, len(b)))].mean(axis=1)
     return _interval(ma - mb, level)
+
+
+def games_ci(values: ArrayLike, games: ArrayLike, statistic=np.mean, n_boot: int = N_BOOT, level: float = LEVEL,
+             seed: int = 0) -> tuple[float, float]:
+    """Interval of ``statistic`` of per-state ``values``, resampling the games the states came from (as
+    ``rate_ci``): each replicate pools the states of as many games, drawn with replacement, as there are."""
+    values, games = np.asarray(values, dtype=float), np.asarray(games)
+    if len(values) == 0:
+        return float("nan"), float("nan")
+    ids = np.unique(games)
+    parts = [values[games == g] for g in ids]
+    draw = np.random.default_rng(seed).integers(0, len(ids), (n_boot, len(ids)))
+    return _interval(np.array([statistic(np.concatenate([parts[i] for i in d])) for d in draw]), level)
