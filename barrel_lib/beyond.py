@@ -344,8 +344,9 @@ def bam_form_table(game: str = "MsPacman", budget: Budget = Budget(max_states=50
 def inference_cost(batches=(1, 64), repeats: int = 30, n_actions: int = 9, readings=VARIANTS,
                    seed: int = 0) -> pd.DataFrame:
     """Forward time per batch of Nature-CNN, BAM-CNN and BAM-CNN + recovery (each reading), float32 on this
-    CPU, measured interleaved in one run (every repeat times each model once, in turn), as ms and as a ratio
-    to Nature-CNN. Random weights: the cost of a forward pass does not depend on them."""
+    CPU with the torch threads it is given, measured interleaved in one run (every repeat times each model once,
+    in turn), as ms and as a ratio to Nature-CNN with a 95% interval (the repeats resampled, each with its
+    Nature-CNN time). Random weights: the cost of a forward pass does not depend on them."""
     from barrel_lib.models import build_policy, obs_logits
     from barrel_lib.recovery import recover
 
@@ -367,11 +368,28 @@ def inference_cost(batches=(1, 64), repeats: int = 30, n_actions: int = 9, readi
                     fn(x)
                     times[name].append(time.perf_counter() - t)
         base, bam_t = float(np.median(times["Nature-CNN"])), float(np.median(times["BAM-CNN"]))
+        draw = np.random.default_rng(seed).integers(0, repeats, (2000, repeats))  # the repeats, resampled in pairs
+        nat = np.median(np.asarray(times["Nature-CNN"])[draw], axis=1)
         for name, ts in times.items():
+            lo, hi = np.quantile(np.median(np.asarray(ts)[draw], axis=1) / nat, [0.025, 0.975])
             rows.append({"batch": n, "model": name, "ms_median": 1000 * float(np.median(ts)),
                          "ms_p90": 1000 * float(np.quantile(ts, 0.9)), "ratio_to_nature": float(np.median(ts)) / base,
-                         "ratio_to_bam": float(np.median(ts)) / bam_t})
+                         "ratio_ci_low": float(lo), "ratio_ci_high": float(hi), "ratio_to_bam": float(np.median(ts)) / bam_t})
     return pd.DataFrame(rows)
+
+
+def measured_here(previous: pd.DataFrame | None, cpu: str, threads: int, batches, readings) -> pd.DataFrame | None:
+    """This CPU's rows of the per-CPU table when they were timed at this protocol (``threads``, with intervals, every
+    batch and reading asked for), as ``inference_cost`` returns them; else None (time it). A render then shows
+    the times measured before instead of new ones on every build."""
+    if previous is None or previous.empty or "ratio_ci_low" not in previous:
+        return None
+    mine = previous[(previous.cpu == cpu) & (previous.threads == threads)]
+    models = {"Nature-CNN", "BAM-CNN", *(f"BAM-CNN + recovery ({r})" for r in readings)}
+    if mine.ratio_ci_low.isna().any() or set(mine.batch) != set(batches) or set(mine.model) != models:
+        return None
+    columns = ["batch", "model", "ms_median", "ms_p90", "ratio_to_nature", "ratio_ci_low", "ratio_ci_high", "ratio_to_bam"]
+    return mine[columns].reset_index(drop=True)
 
 
 def inference_by_cpu(df: pd.DataFrame, previous: pd.DataFrame | None, cpu: str, bf16: bool, threads: int,

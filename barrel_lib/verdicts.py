@@ -47,7 +47,8 @@ MOST = 50.0  # "switch the selected action in most cases": more than half of the
 KEEPS_DECISIONS = 90.0  # Figure 2's "retaining all necessary information": recovery keeps >= 90% of clean actions
 KEPT_BAR = 0.75  # Figure 2's "a significant part" of the perturbation removed: at most 3/4 of it kept (median)
 MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature-CNN forward pass
-POLARIZED = 0.8  # "highly polarized" maps: mean |2M - 1| above 0.8
+POLARIZED = 0.8  # "highly polarized" maps, read as values near 0 or 1: mean |2M - 1| above 0.8
+CONTRAST = 0.5  # "very high contrast between high- and low-attention areas": top-10% minus bottom-10% mean of a map above 0.5
 FEW_RESTORED = 5.0  # % of states: a Reversed-TOP-1 below it restores almost no decisions (a note, not a bar)
 
 
@@ -654,26 +655,39 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
     return out
 
 
+INFERENCE_THREADS = 1  # the protocol every CPU's inference times are compared at: float32, one torch thread
+
+
 def inference_claim(cost: pd.DataFrame, counts: pd.DataFrame | None = None) -> Claim:
     """"BAM and recovery add only marginal inference time", at the smallest batch (1: one agent acting), on every
-    CPU in ``cost`` (``beyond.inference_by_cpu``'s table): reproduced if the slowest reading of recovery is within
-    ``MARGINAL`` of Nature-CNN on every CPU, contradicted if on none, inconclusive (it depends on the CPU)
-    otherwise. The parameters BAM adds come from ``counts`` (``parameter_counts.csv``)."""
+    CPU in ``cost`` (``beyond.inference_by_cpu``'s table) timed at the protocol (float32, ``INFERENCE_THREADS``):
+    per CPU, the slowest reading of recovery's time over Nature-CNN's, judged on its interval against
+    ``MARGINAL``; reproduced if it is within on every CPU, contradicted if it is above on any. CPUs timed with
+    other thread counts are named, not judged. The parameters BAM adds come from ``counts``."""
     cost = cost if "cpu" in cost else cost.assign(cpu="this CPU")
-    parts, within = [], []
+    cost = cost if "threads" in cost else cost.assign(threads=INFERENCE_THREADS)
+    parts, verdicts, other = [], [], []
     for cpu, c in cost.groupby("cpu", sort=True):
+        if (c.threads != INFERENCE_THREADS).any() or "ratio_ci_low" not in c or c.ratio_ci_low.isna().any():
+            other.append(cpu)
+            continue
         b = c[c.batch == c.batch.min()].set_index("model")
-        worst = b.loc[[m for m in b.index if "recovery" in m], "ratio_to_nature"].max()
-        within.append(worst <= MARGINAL)
-        parts.append(f"{cpu}: BAM-CNN {b.loc['BAM-CNN', 'ratio_to_nature']:.2f}x, + recovery up to {worst:.2f}x")
-    verdict = Verdict.REPRODUCED if all(within) else Verdict.CONTRADICTED if not any(within) else Verdict.INCONCLUSIVE
-    ev = (f"batch {int(cost.batch.min())}, Nature-CNN = 1: {'; '.join(parts)} (our bar for marginal: {MARGINAL}x; within it "
-          f"on {sum(within)} of {len(within)} CPUs; the CPUs were timed as each session ran, precision and threads not held equal)")
+        worst = b.loc[[m for m in b.index if "recovery" in m]].sort_values("ratio_to_nature").iloc[-1]
+        v = judge(worst.ratio_ci_low, worst.ratio_ci_high, MARGINAL, side="below")
+        verdicts.append(v)
+        parts.append(f"{cpu}: BAM-CNN {_iv(b.loc['BAM-CNN', 'ratio_to_nature'], b.loc['BAM-CNN', 'ratio_ci_low'], b.loc['BAM-CNN', 'ratio_ci_high'], 2)}x, "
+                     f"slowest recovery ({worst.name.split('(')[-1].rstrip(')')}) {_iv(worst.ratio_to_nature, worst.ratio_ci_low, worst.ratio_ci_high, 2)}x: {v.value}")
+    batch = int(cost.batch.min()) if len(cost) else 1
+    ev = (f"batch {batch}, float32, {INFERENCE_THREADS} torch thread, Nature-CNN = 1: " + ("; ".join(parts) or "no CPU timed at this protocol yet")
+          + f" (our bar for marginal: {MARGINAL}x)")
+    if other:
+        ev += f"; timed at another thread count or before the intervals, not judged: {', '.join(other)} (rerun the page there)"
     if counts is not None and len(counts):
         added = counts.pivot_table(index="game", columns="architecture", values="features_extractor")
         ev += f"; parameters added by BAM: {int((added['bam'] - added['nature']).iloc[0]):,}"
-    return Claim("Discussion: BAM and recovery add only marginal inference time", "beyond_inference", verdict, ev,
-                 "slowest recovery / Nature-CNN time at batch 1, every CPU")
+    return Claim("Discussion: BAM and recovery add only marginal inference time", "beyond_inference",
+                 all_of(verdicts) if verdicts else Verdict.NOT_COMPUTED, ev,
+                 "slowest recovery / Nature-CNN time at batch 1, float32, one thread, every CPU")
 
 
 def parameter_claims(counts: pd.DataFrame | None) -> list[Claim]:
@@ -728,18 +742,33 @@ def figure2_claims(game: str, f2: pd.DataFrame | None, ab: pd.DataFrame | None) 
 
 
 def attention_claims(game: str, a: pd.DataFrame | None) -> list[Claim]:
-    """"This scenario produces highly polarized attention maps": mean |2M - 1| of the clean maps against
-    ``POLARIZED`` (no interval yet: a point over all states' maps). BAM-CNN-Adv.'s maps are those Algorithm 1 uses
-    and carry the verdict; BAM-CNN's are shown as a control."""
+    """"This scenario produces highly polarized attention maps (i.e., very high contrast between high- and
+    low-attention areas)": the median over clean states of each map's contrast between its areas (the map
+    averaged over channels, as Figure 2 draws it; ``figures.contrast_per_state``)
+    against ``CONTRAST``, with its interval over games; mean |2M - 1| (values near 0 or 1) beside it, against
+    ``POLARIZED``. BAM-CNN-Adv.'s maps are those Algorithm 1 uses and carry the verdict; BAM-CNN's are shown as a
+    control. A table computed before the contrast existed is judged on mean |2M - 1| as a point."""
     if a is None or a.empty:
         return []
     final = a[(a.states == "clean") & a.get("snapshot", pd.Series(index=a.index, dtype=object)).isna()]
-    return [Claim(f"Method, {game} {x.regime}: the attention maps are highly polarized" +
-                  ("" if x.regime == "bam_adv" else " (BAM-CNN: maps Algorithm 1 does not use, the control)"),
-                  f"attention_{game}", Verdict.REPRODUCED if x.polarization > POLARIZED else Verdict.CONTRADICTED,
-                  f"polarization {x.polarization:.3f}, median map value {x['median']:.3f}, {100 * x['share_above_0.9']:.1f}% of values "
-                  f"above 0.9 (1 = binary; our bar {POLARIZED:g}, a point without an interval)", "mean |2M - 1|",
-                  x.polarization, counted=x.regime == "bam_adv") for _, x in final.iterrows()]
+    out = []
+    for _, x in final.iterrows():
+        claim = f"Method, {game} {x.regime}: the attention maps are highly polarized (high contrast between high- and low-attention areas)" + \
+            ("" if x.regime == "bam_adv" else " (BAM-CNN: maps Algorithm 1 does not use, the control)")
+        if "contrast" in x and x.contrast == x.contrast:
+            out.append(Claim(claim, f"attention_{game}", judge(x.contrast_ci_low, x.contrast_ci_high, CONTRAST),
+                             f"median contrast {_iv(x.contrast, x.contrast_ci_low, x.contrast_ci_high, 3)} (our bar {CONTRAST:g}); "
+                             f"mean |2M - 1| {_iv(x.polarization, x.polarization_ci_low, x.polarization_ci_high, 3)} "
+                             f"({judge(x.polarization_ci_low, x.polarization_ci_high, POLARIZED).value} against {POLARIZED:g}), "
+                             f"median map value {x['median']:.3f}, {100 * x['share_above_0.9']:.1f}% of values above 0.9, median contrast "
+                             f"over the (channels, height, width) volume {_fmt(x.get('contrast_volume', float('nan')), 3)}; {int(x.states_n)} states of {int(x.games_n)} games", "median contrast of a map (top - bottom 10%)",
+                             x.contrast, x.contrast_ci_low, x.contrast_ci_high, counted=x.regime == "bam_adv"))
+        else:
+            out.append(Claim(claim, f"attention_{game}", Verdict.REPRODUCED if x.polarization > POLARIZED else Verdict.CONTRADICTED,
+                             f"polarization {x.polarization:.3f}, median map value {x['median']:.3f}, {100 * x['share_above_0.9']:.1f}% of values "
+                             f"above 0.9 (1 = binary; our bar {POLARIZED:g}, a point without an interval)", "mean |2M - 1|",
+                             x.polarization, counted=x.regime == "bam_adv"))
+    return out
 
 
 def _cells_budget(r, table: str):
@@ -874,18 +903,28 @@ def agents_line(results_dir) -> str:
 
 
 def attention_lines(df: pd.DataFrame) -> list[str]:
-    """The attention page's verdict lines: each agent's maps (clean and attacked) against ``POLARIZED`` (as the
-    claims page judges the clean ones), and BAM-CNN-Adv.'s clean polarization over its training snapshots."""
+    """The attention page's verdict lines: each agent's maps (clean and attacked) by the claims page's rule
+    (``attention_claims``: the contrast against ``CONTRAST``, mean |2M - 1| against ``POLARIZED``), and
+    BAM-CNN-Adv.'s clean measures over its training snapshots."""
     if not len(df):
         return []
     final = df[(df.states == "clean") & (df.regime == "bam_adv")].sort_values("steps")
     lines = []
     for _, r in df[df.snapshot.isna() if "snapshot" in df else slice(None)].iterrows():
-        v = Verdict.REPRODUCED if r["polarization"] > POLARIZED else Verdict.CONTRADICTED
-        lines.append(f"- **{r['regime']} ({r['states']}): maps are highly polarized (polarization > {POLARIZED:g}, our bar): "
-                     f"{v.value}.** Polarization {_fmt(r['polarization'], 3)}, {_fmt(100 * r['share_below_0.1'])}% of values "
-                     f"below 0.1, {_fmt(100 * r['share_above_0.9'])}% above 0.9.")
+        c = judge(r["contrast_ci_low"], r["contrast_ci_high"], CONTRAST)
+        p = judge(r["polarization_ci_low"], r["polarization_ci_high"], POLARIZED)
+        lines.append(f"- **{r['regime']} ({r['states']}): high contrast between high- and low-attention areas (median "
+                     f"contrast > {CONTRAST:g}, our bar): {c.value}.** Median contrast "
+                     f"{_iv(r['contrast'], r['contrast_ci_low'], r['contrast_ci_high'], 3)}; mean |2M - 1| "
+                     f"{_iv(r['polarization'], r['polarization_ci_low'], r['polarization_ci_high'], 3)} ({p.value} against "
+                     f"{POLARIZED:g}); {_fmt(100 * r['share_below_0.1'])}% of values below 0.1, "
+                     f"{_fmt(100 * r['share_above_0.9'])}% above 0.9.")
     if len(final) > 1:
-        lines.append("- **Over training (bam_adv, clean):** " + ", ".join(
-            f"{int(s):,} steps {_fmt(p, 3)}" for s, p in zip(final.steps, final.polarization)) + ".")
+        lines.append("- **Over training (bam_adv, clean), median contrast:** " + ", ".join(
+            f"{int(s):,} steps {_fmt(c, 3)}" for s, c in zip(final.steps, final.contrast)) + ".")
     return lines
+
+
+def claim_line(c: Claim) -> str:
+    """One claim as a page's verdict line, worded as the claims page judges it."""
+    return f"- **{c.claim}: {c.verdict.value}.** {c.evidence}."

@@ -62,9 +62,10 @@ def test_inference_cost_times_every_model_at_every_batch():
     assert set(df.model) == {"Nature-CNN", "BAM-CNN", "BAM-CNN + recovery (mask)"}
 
 
-def _cost(bam: float, recovered: float) -> pd.DataFrame:
+def _cost(bam: float, recovered: float, width: float = 0.05) -> pd.DataFrame:
+    r = [1.0, bam, recovered, 1.0]
     return pd.DataFrame({"batch": [1, 1, 1, 64], "model": ["Nature-CNN", "BAM-CNN", "BAM-CNN + recovery (mask)", "Nature-CNN"],
-                         "ratio_to_nature": [1.0, bam, recovered, 1.0]})
+                         "ratio_to_nature": r, "ratio_ci_low": [x - width for x in r], "ratio_ci_high": [x + width for x in r]})
 
 
 def test_the_per_cpu_inference_table_replaces_this_cpus_rows_and_keeps_the_others():
@@ -80,18 +81,29 @@ def test_the_per_cpu_inference_table_replaces_this_cpus_rows_and_keeps_the_other
         beyond.inference_by_cpu(_cost(1.0, 1.1), pd.DataFrame({"batch": [1]}), "x", False, 1, "d")
 
 
-def test_marginal_inference_is_judged_on_every_cpu():
+def test_marginal_inference_is_judged_on_every_cpu_at_one_thread_on_its_interval():
     from barrel_lib.verdicts import Verdict, inference_claim
-    fast = beyond.inference_by_cpu(_cost(1.05, 1.2), None, "Intel Xeon", True, 1, "d")
-    slow = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 2, "d")
+    fast = beyond.inference_by_cpu(_cost(1.05, 1.15), None, "Intel Xeon", True, 1, "d")
+    slow = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 1, "d")
     assert inference_claim(fast).verdict == Verdict.REPRODUCED
     assert inference_claim(slow).verdict == Verdict.CONTRADICTED
-    mixed = inference_claim(pd.concat([fast, slow]))
-    assert mixed.verdict == Verdict.INCONCLUSIVE and "within it on 1 of 2 CPUs" in mixed.evidence
-    assert "AMD EPYC: BAM-CNN 1.40x, + recovery up to 1.80x" in mixed.evidence and "1,993" not in mixed.evidence
+    both = inference_claim(pd.concat([fast, slow]))
+    assert both.verdict == Verdict.CONTRADICTED and "AMD EPYC: BAM-CNN 1.40 [1.35, 1.45]x, slowest recovery (mask) 1.80 [1.75, 1.85]x: contradicted" in both.evidence
+    spanning = beyond.inference_by_cpu(_cost(1.1, 1.25, 0.1), None, "Intel Xeon", True, 1, "d")
+    assert inference_claim(spanning).verdict == Verdict.INCONCLUSIVE
+    # a CPU timed with two threads is named, not judged
+    two = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 2, "d")
+    mixed = inference_claim(pd.concat([fast, two]))
+    assert mixed.verdict == Verdict.REPRODUCED and "another thread count or before the intervals, not judged: AMD EPYC" in mixed.evidence
+    assert inference_claim(two).verdict == Verdict.NOT_COMPUTED and "1,993" not in mixed.evidence
     counts = pd.DataFrame([{"game": "MsPacman", "architecture": a, "features_extractor": n} for a, n in (("nature", 100), ("bam", 130))])
     assert "parameters added by BAM: 30" in inference_claim(fast, counts).evidence  # computed, not written in
-    assert inference_claim(_cost(1.4, 1.8)).verdict == Verdict.CONTRADICTED  # a table from before the per-CPU one
+
+
+def test_the_inference_ratios_carry_an_interval_over_repeats():
+    df = beyond.inference_cost(batches=(1,), repeats=5, readings=("mask",))
+    assert (df.ratio_ci_low <= df.ratio_to_nature + 1e-12).all() and (df.ratio_to_nature <= df.ratio_ci_high + 1e-12).all()
+    assert df.set_index("model").loc["Nature-CNN", ["ratio_ci_low", "ratio_ci_high"]].tolist() == [1.0, 1.0]
 
 
 def test_page_table_shows_counts_as_whole_numbers_and_lists_what_is_missing():
@@ -316,3 +328,14 @@ def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_pa
     df.to_csv(tmp_path / "beyond_bam_form_MsPacman.csv", index=False)
     (finding,) = beyond_findings(tmp_path).finding
     assert finding == "Reversed-TOP-1 of the product form eps 0.01: 40.0% against 20.0% (higher); eps 0.1: 22.0% against 20.0% (not distinguishable)"
+
+
+def test_the_inference_page_reuses_this_cpus_times_at_its_protocol_and_times_anew_otherwise():
+    df = beyond.inference_cost(batches=(1, 4), repeats=3, readings=("mask",))
+    table = beyond.inference_by_cpu(df, None, "Intel Xeon", False, 1, "d")
+    again = beyond.measured_here(table, "Intel Xeon", 1, (1, 4), ("mask",))
+    assert again is not None and again.equals(df[again.columns]) and list(again.columns) == list(df.columns)
+    assert beyond.measured_here(table, "Intel Xeon", 2, (1, 4), ("mask",)) is None  # another thread count
+    assert beyond.measured_here(table, "AMD EPYC", 1, (1, 4), ("mask",)) is None  # another CPU
+    assert beyond.measured_here(table, "Intel Xeon", 1, (1, 64), ("mask",)) is None  # another batch
+    assert beyond.measured_here(table, "Intel Xeon", 1, (1, 4), ("mask", "literal")) is None  # another reading

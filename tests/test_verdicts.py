@@ -80,3 +80,22 @@ def test_readings_states_no_result_copied_from_a_page():
     text = (REPO_ROOT / "book" / "readings.md").read_text()
     copied = re.findall(r"x?\d+\.\d+ \[\d+\.\d+, \d+\.\d+\]", text)
     assert not copied, copied
+
+
+def test_the_intros_conclusion_groups_each_claim_by_the_papers_sections_and_games():
+    import pandas as pd
+
+    from barrel_lib.answer import claim_grid, conclusion, verdict_figure
+
+    df = pd.DataFrame({"claim": ["Table 3, Breakout: recovery restores", "Table 3, MsPacman: recovery restores",
+                                 "Training: BAM adds parameters", "Table 1, MsPacman: recovery wins (argmax: the control)",
+                                 "Method, MsPacman bam_adv: maps are polarized"],
+                       "verdict": ["contradicted", "reproduced", "reproduced", "inconclusive", "reproduced"],
+                       "counted": ["yes", "yes", "yes", "no (control)", "yes"]})
+    grid = claim_grid(df)
+    assert list(grid.section) == ["Training", "Method", "Table 3", "Table 3"]  # the paper's order, controls left out
+    assert grid[grid.section == "Method"].game.item() == "MsPacman"
+    lines = conclusion(df)
+    assert lines[2] == "**Table 3: attack and recovery on states.** Recovery restores: contradicted (Breakout); reproduced (MsPacman)."
+    assert lines[0].endswith("BAM adds parameters: reproduced.")
+    assert len(verdict_figure(df).axes[0].patches) == 4
