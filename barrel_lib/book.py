@@ -89,19 +89,23 @@ def execute(notebook: str, page: Path, parameters: dict[str, Any]) -> str | None
 
 
 def for_the_book(path: Path, game: str | None = None) -> None:
-    """Tag every code cell ``hide-input`` (the page shows tables, figures and verdicts, code on a click), drop
-    what cells wrote to stderr (progress bars: a computing run's page then reads as a cached one's) and name
-    the game in the title of a page executed for one game."""
+    """Tag every code cell ``remove-input`` (the page shows tables, figures and verdicts; the code is the
+    notebook's, in ``notebooks/``), drop what cells wrote to stderr (progress bars: a computing run's page then
+    reads as a cached one's) and the times of the execution (a page rendered again from the same cells is the
+    same file), and name the game in the title of a page executed for one game."""
     import nbformat
 
     nb = nbformat.read(path, as_version=4)
     titled = game is None
+    for meta in [nb.metadata.get("papermill", {})] + [c.metadata.get("papermill", {}) for c in nb.cells]:
+        for k in ("start_time", "end_time", "duration"):  # when it ran is not what it shows: a re-render is the same bytes
+            meta.pop(k, None)
     for cell in nb.cells:
+        cell.metadata.pop("execution", None)
         if cell.cell_type == "code":
             cell.outputs = [o for o in cell.outputs if not (o.get("output_type") == "stream" and o.get("name") == "stderr")]
-            tags = cell.metadata.setdefault("tags", [])
-            if "hide-input" not in tags:
-                tags.append("hide-input")
+            tags = [t for t in cell.metadata.get("tags", []) if t != "hide-input"]
+            cell.metadata["tags"] = tags + ["remove-input"] if "remove-input" not in tags else tags
         elif not titled and cell.source.startswith("# "):
             head, _, rest = cell.source.partition("\n")
             cell.source = f"{head}: {game}\n{rest}"
@@ -154,18 +158,32 @@ def missing_agents(pages: Path) -> list[str]:
     return [f"{c.game}/{c.name}" for c in cells() if c.checkpoint.exists() and f"{c.game}/{c.name}" not in used]
 
 
-def claims_page(path: Path, results_dir: Path) -> Path:
-    """The claims, each marked from our numbers, and the shipped agents the built pages do not include."""
-    from barrel_lib.verdicts import claims
+def page_title(pages: Path, name: str) -> str:
+    """The title of an executed page (its first Markdown heading), or its name if it has none yet."""
+    import nbformat
 
-    from barrel_lib.verdicts import agents_line, tally
+    path = Path(pages) / f"{name}.ipynb"
+    if path.exists():
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type == "markdown" and cell.source.startswith("# "):
+                return cell.source.partition("\n")[0][2:].strip()
+    return name
+
+
+def claims_page(path: Path, results_dir: Path) -> Path:
+    """The claims, grouped as the paper makes them, each marked from our numbers; the findings beyond the paper
+    on a page of their own (``findings.md`` beside it); the shipped agents the built pages do not include."""
+    from barrel_lib.answer import SECTIONS, _NAME
+    from barrel_lib.verdicts import agents_line, beyond_findings, claims, tally
 
     df = claims(results_dir)
     counts = tally(df)
-    shown = df.assign(page=df.page.map(lambda p: f"[{p}]({p}.ipynb)"),
+    titles = {p: page_title(path.parent, p) for p in set(df.page)} if len(df) else {}
+    shown = df.assign(page=df.page.map(lambda p: f"[{titles[p]}]({p}.ipynb)"),
                       ours=[("" if o != o else f"{o:.3g} [{lo:.3g}, {hi:.3g}]" if lo == lo else f"{o:.3g}")
                             for o, lo, hi in zip(df.ours, df.ci_low, df.ci_high)] if len(df) else [],
-                      paper=[("" if p != p else f"{p:g}") for p in df.paper] if len(df) else [])
+                      paper=[("" if p != p else f"{p:g}") for p in df.paper] if len(df) else [],
+                      section=[(m["section"] if (m := _NAME.match(c)) else "Other") for c in df.claim] if len(df) else [])
     lines = ["# The paper's claims, checked", "",
              "Each claim is a quantity with a direction (a difference, a ratio, a rate against its no-recovery "
              "baseline), computed with its own 95% interval (bootstrap over evaluation games). **Reproduced**: the "
@@ -173,20 +191,27 @@ def claims_page(path: Path, results_dir: Path) -> Path:
              "the cost's interval excludes 0); **inconclusive**: it spans both. Beside it, whether the paper's own number "
              "lies in our interval. Bars that are ours, not the paper's, are declared on [the readings page](../readings.md). "
              "Controls (argmax play, BAM-CNN's maps) are shown and not counted. Generated at build time from the results "
-             "folder.", "", agents_line(results_dir), "",
-             "Tally of the paper's claims, each counted once: " + (", ".join(f"**{k}** {v}" for k, v in counts.items()) or "none") + ".", "",
-             shown[["claim", "verdict", "ours", "paper", "paper_in_interval", "counted", "page", "evidence"]].to_markdown(index=False)
-             if len(df) else ""]
-    from barrel_lib.verdicts import beyond_findings
-
-    extra = beyond_findings(results_dir)
-    if len(extra):
-        lines += ["", "## Beyond the paper: what the extra tests found", "",
-                  "Questions the paper leaves open (its discussion names the adaptive attack); each row is a measured "
-                  "number with its 95% interval, not a verdict on a claim.", "",
-                  extra.assign(page=extra.page.map(lambda p: f"[{p}]({p}.ipynb)")).to_markdown(index=False)]
+             "folder; what the tests beyond the paper found is on [its own page](findings.md).", "", agents_line(results_dir), "",
+             "Tally of the paper's claims, each counted once: " + (", ".join(f"**{k}** {v}" for k, v in counts.items()) or "none") + "."]
+    order = [s for s, _ in SECTIONS] + sorted(set(shown.section) - {s for s, _ in SECTIONS}) if len(df) else []
+    heading = dict(SECTIONS)
+    for section in order:
+        part = shown[shown.section == section]
+        if len(part):
+            lines += ["", f"## {heading.get(section, section)}", "",
+                      part[["claim", "verdict", "ours", "paper", "paper_in_interval", "counted", "page", "evidence"]]
+                      .rename(columns={"ours": "ours [95% interval]", "paper_in_interval": "paper's number in our interval"})
+                      .to_markdown(index=False)]
     missing = missing_agents(path.parent)
     lines += ["", "Shipped agents this build's pages do not include yet: " + (", ".join(missing) if missing else "none") + "."]
+    extra = beyond_findings(results_dir)
+    findings = ["# Beyond the paper: what the extra tests found", "",
+                "Questions the paper leaves open (its discussion names the adaptive attack); each row is a measured "
+                "number with its 95% interval, not a verdict on a claim of the paper. Generated at build time from the "
+                "results folder.", ""]
+    findings += [extra.assign(page=extra.page.map(lambda p: f"[{page_title(path.parent, p)}]({p}.ipynb)")).to_markdown(index=False)
+                 if len(extra) else "No chapter beyond the paper has been computed yet."]
+    write_atomic(path.with_name("findings.md"), "\n".join(findings) + "\n")
     return write_atomic(path, "\n".join(lines) + "\n")
 
 
@@ -209,13 +234,14 @@ def status_page(path: Path) -> Path:
 
 
 def record_time(results_dir: Path, page: str, seconds: float, mode: str) -> None:
-    """Keep the last execution time of each page (and how it ran, on which CPU) in ``build_times.csv``: the
-    per-notebook timings of docs/lab-notes.md came from there. A full-mode time covers whatever the cache lacked."""
+    """Keep the last execution time of each page (and how it ran, on which CPU) in ``build_times.csv``, a local
+    file that git ignores (every build changes it; the per-notebook timings of docs/lab-notes.md came from
+    there). A full-mode time covers whatever the cache lacked."""
     import datetime as dt
 
     import pandas as pd
 
-    from barrel_lib.precision import cpu_name
+    from barrel_lib.provenance import cpu_name
 
     path = Path(results_dir) / "build_times.csv"
     old = pd.read_csv(path) if path.exists() else pd.DataFrame(columns=["page", "mode"])
@@ -283,12 +309,18 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
             print(f"book: {name} FAILED ({kept}):\n{err}", file=sys.stderr, flush=True)
     status_page(pages / "status.md")
     claims_page(pages / "claims.md", Path(results_dir) if results_dir is not None else RESULTS_DIR)
+    if (book_dir / "intro.md").exists():  # the first screen: the conclusion and the verdict figure, from the claims
+        from barrel_lib.answer import write_intro
+
+        write_intro(book_dir / "intro.md", Path(results_dir) if results_dir is not None else RESULTS_DIR, pages)
     for name in PAGES:  # a page that never ran still needs a file for the table of contents
         if (pages / f"{name}.ipynb").exists():
             (pages / f"{name}.md").unlink(missing_ok=True)
         else:
             write_atomic(pages / f"{name}.md", f"# {name}\n\nThis page has not been built yet: "
                          f"`python -m barrel_lib.book --only {name}`.\n")
+    for page in sorted(pages.glob("*.ipynb")):  # pages executed before a change of tags read as today's
+        for_the_book(page)
     if html:
         jb = Path(sys.executable).with_name("jupyter-book")
         out = subprocess.run([str(jb), "build", "-W", "-n", "--keep-going", str(book_dir)], capture_output=True, text=True)

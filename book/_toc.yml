@@ -4,6 +4,8 @@ parts:
   - caption: The paper's results
     chapters:
       - file: pages/claims
+      - file: readings
+      - file: pages/architecture
       - file: pages/summary_table
       - file: pages/reward_table
       - file: pages/defense_MsPacman
@@ -15,9 +17,9 @@ parts:
       - file: pages/attention_MsPacman
       - file: pages/attention_Breakout
       - file: pages/attention_SpaceInvaders
-      - file: pages/architecture
   - caption: Beyond the paper
     chapters:
+      - file: pages/findings
       - file: pages/beyond_adaptive
       - file: pages/beyond_sweep_MsPacman
       - file: pages/beyond_sweep_Breakout
@@ -28,6 +30,6 @@ parts:
       - file: pages/beyond_inference
   - caption: How we got there
     chapters:
-      - file: readings
+      - file: running
       - file: pages/training_curves
       - file: pages/status

@@ -119,7 +119,27 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
     assert "--bam-form product" in " ".join(text(pages / "beyond_bam_form.html").split())  # a code span's words are spans
     assert "ratio_to_nature" in text(pages / "beyond_inference.html")
     claims = (root / "pages" / "claims.md").read_text()
-    assert "Beyond the paper" in claims and "Adaptive attack, MsPacman" in claims and "marginal inference time" in claims
+    findings = (root / "pages" / "findings.md").read_text()
+    assert "Adaptive attack, MsPacman" in findings and "Adaptive attack" not in claims and "marginal inference time" in claims
+    assert (root / "_build" / "html" / "pages" / "findings.html").exists()
+
+
+def test_the_intro_opens_with_the_answer_from_the_claims_pages_numbers(built):
+    root, _, _ = built
+    intro, claims = (root / "intro.md").read_text(), (root / "pages" / "claims.md").read_text()
+    tally = re.search(r"\*\*reproduced\*\* \d+, \*\*contradicted\*\* \d+, \*\*inconclusive\*\* \d+", claims)
+    assert tally and tally.group(0) in intro.split("## Reproduce one page")[0]
+    assert intro.index("## The answer") < intro.index("This book checks") and (root / "pages" / "verdicts.png").exists()
+    assert intro.count(book_answer().START) == 1  # a rebuild replaces the block, it does not add a second
+    headings = re.findall(r"^## (.+)$", claims, re.M)
+    order = [h for _, h in book_answer().SECTIONS]  # grouped as the paper makes its claims, in its order
+    assert "Table 3: attack and recovery on states" in headings and headings == [h for h in order if h in headings]
+
+
+def book_answer():
+    from barrel_lib import answer
+
+    return answer
 
 
 def test_the_claims_page_marks_every_claim_from_the_numbers(built):
@@ -210,6 +230,14 @@ def test_the_built_index_and_defense_page_render_in_a_headless_browser(built, tm
     shot.parent.mkdir(parents=True, exist_ok=True)
     run(f"--screenshot={shot}", "--window-size=1280,1800", (html / "pages" / "defense_MsPacman.html").as_uri())
     assert shot.exists() and shot.stat().st_size > 10_000  # kept for a look: build/screenshots/
+    for name in ("intro", "pages/claims", "pages/qualitative_MsPacman"):
+        page = html / f"{name}.html"
+        dom = run("--dump-dom", page.as_uri()).stdout
+        assert "Show code cell source" not in dom and "cell_input" not in dom, f"{name} shows code"
+        shot = REPO_ROOT / "build" / "screenshots" / f"{name.split('/')[-1]}.png"
+        run(f"--screenshot={shot}", "--window-size=1400,1800", page.as_uri())
+        assert shot.exists() and shot.stat().st_size > 10_000
+    assert re.search(r'<img[^>]+verdicts\.png', run("--dump-dom", (html / "intro.html").as_uri()).stdout), "no verdict figure"
 
 
 def test_cached_only_renders_missing_cells_as_rows_and_computes_nothing(tmp_path):
@@ -259,7 +287,7 @@ def test_a_page_keeps_what_its_cells_show_but_not_their_progress_bars(tmp_path):
     book.for_the_book(path, "Breakout")
     out = nbformat.read(path, as_version=4)
     assert [o.get("name", o["output_type"]) for o in out.cells[1].outputs] == ["stdout", "display_data"]
-    assert out.cells[0].source.strip() == "# Sweep: Breakout" and "hide-input" in out.cells[1].metadata["tags"]
+    assert out.cells[0].source.strip() == "# Sweep: Breakout" and "remove-input" in out.cells[1].metadata["tags"] and "hide-input" not in out.cells[1].metadata["tags"]
 
 
 def test_a_game_selects_its_own_pages_and_every_page_over_all_games():
