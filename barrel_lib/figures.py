@@ -215,6 +215,63 @@ def qualitative_figure(q: dict[str, Any], eps: float):
     return fig
 
 
+# ---------------------------------------------------------------- Table 3 as a figure
+TABLE3_TITLES = {"successful_attacks": "successful attacks", "reversed_top1": "Reversed-TOP-1",
+                 "reversed_top2": "Reversed-TOP-2", "reversed_any": "Reversed-ANY"}
+
+
+def table3_figure(df: pd.DataFrame, game: str):
+    """Table 3 of one game as its four metrics against epsilon: ours with the 95% interval over games, the
+    paper's values as crosses, and for Reversed-TOP-1 the share of states whose attacked action already is the
+    clean one (no recovery: the bar recovery must clear)."""
+    ours = df[df.status == "ours"] if "status" in df else df
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    for ax, (metric, title) in zip(axes.flat, TABLE3_TITLES.items()):
+        m = ours[ours.metric == metric].sort_values("eps")
+        ax.errorbar(m.eps, m.ours, yerr=[m.ours - m.ci_low, m.ci_high - m.ours], marker="o", capsize=3, label="ours [95%]")
+        ax.plot(m.eps, m.paper, "x", color="black", markersize=8, label="paper")
+        if metric == "reversed_top1":
+            s = ours[ours.metric == "successful_attacks"].sort_values("eps")
+            ax.plot(s.eps, 100 - s.ours, "--", color="grey", label="no recovery")
+        ax.set_xscale("log")
+        ax.set_xticks(sorted(ours.eps.unique()), [f"{e:g}" for e in sorted(ours.eps.unique())])
+        ax.minorticks_off()
+        ax.set_ylim(-3, 103)
+        ax.set_title(title, fontsize=11)
+        ax.set_ylabel("% of attacked states", fontsize=10)
+        ax.tick_params(labelsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("epsilon (L-inf, PGD-40)", fontsize=10)
+    axes[0, 1].legend(fontsize=9)
+    fig.suptitle(f"Table 3, {game}: BAM-CNN-Adv. under attack, with recovery", fontsize=12)
+    fig.tight_layout()
+    return fig
+
+
+def table2_figure(wide: pd.DataFrame, actions: str = "sampled"):
+    """Table 2 as intervals, one panel per game: each agent's clean and attacked mean score with its 95%
+    interval (dots), the paper's means (crosses), on one axis per game (the games' scores differ in scale)."""
+    games = list(dict.fromkeys(wide.game))
+    fig, axes = plt.subplots(len(games), 1, figsize=(8, 2.3 * len(games)), squeeze=False)
+    for ax, game in zip(axes[:, 0], games):
+        g = wide[wide.game == game].reset_index(drop=True)
+        for k, (env, colour, dy) in enumerate((("clean", "tab:blue", -0.15), ("attacked", "tab:red", 0.15))):
+            y = np.arange(len(g)) + dy
+            ax.errorbar(g[f"{env}_mean"], y, xerr=[g[f"{env}_mean"] - g[f"{env}_low"], g[f"{env}_high"] - g[f"{env}_mean"]],
+                        fmt="o", color=colour, capsize=3, label=f"{env}, ours [95%]")
+            ax.plot(g[f"{env}_paper"], y, "x", color=colour, markersize=8, label=f"{env}, paper")
+        ax.set_yticks(np.arange(len(g)), g.agent, fontsize=9)
+        ax.invert_yaxis()
+        ax.set_title(game, fontsize=11)
+        ax.set_xlabel(f"mean game score ({actions} actions)", fontsize=9)
+        ax.grid(alpha=0.3, axis="x")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, ncol=4, loc="lower center", frameon=False)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    return fig
+
+
 # ---------------------------------------------------------------- attention polarization
 def attention_values(policy, states: torch.Tensor, eps: float | None = None, batch: int = 64) -> np.ndarray:
     """All attention values M of BAM-CNN on states (attacked at ``eps`` first if given), flattened."""

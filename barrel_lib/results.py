@@ -177,15 +177,15 @@ def _in_notebook() -> bool:
 
 
 def provenance_note(checkpoints: dict[str, str]) -> str:
-    """The last line of every page: which checkpoints (sha256), commit, date and CPU computed it.
-
-    ``barrel_lib.book.page_checkpoints`` reads the checkpoints back from an executed page, so a test can
-    tell a committed page computed from a checkpoint that has changed since.
-    """
-    p = provenance({}, checkpoints)
-    ck = "; ".join(f"`{k}` sha256 `{v}`" for k, v in sorted(checkpoints.items())) or "no checkpoint"
-    return (f"**Computed from:** {ck}. Commit `{p['git_commit'][:12]}`, {p['date']}, {p['cpu']}, float32. "
-            "Results with full provenance in `data/results/`.")
+    """The last line of every page: the checkpoints it was computed from, by the first 12 digits of their sha256;
+    the full hashes follow in an HTML comment the page does not show, where ``barrel_lib.book.page_checkpoints``
+    reads them back (so a test can tell a committed page computed from a checkpoint that has changed since).
+    Commit, date, CPU and package versions are in each table's JSON beside its CSV: the page names none of
+    them, so a page rendered again from the same cells is the same file."""
+    short = ", ".join(f"`{k}` (`{v[:12]}`)" for k, v in sorted(checkpoints.items())) or "no checkpoint"
+    full = "; ".join(f"`{k}` sha256 `{v}`" for k, v in sorted(checkpoints.items()))
+    return (f"<small>Computed from {short}, float32; commit, date, CPU and package versions of each table in its "
+            f"JSON beside the CSV in `data/results/`.</small>" + (f"\n<!-- {full} -->" if full else ""))
 
 
 def page_table(df: pd.DataFrame, columns: list[str]) -> str:
@@ -205,6 +205,28 @@ def page_table(df: pd.DataFrame, columns: list[str]) -> str:
         cols = [c for c in ("game", "regime", "status", "command") if c in todo]
         text += "\n\nNot yet:\n\n" + todo[cols].drop_duplicates().to_markdown(index=False)
     return text
+
+
+def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2) -> str:
+    """A page's short table for reading: each header (the reader's words, with units) takes a column name, an
+    ``(estimate, low, high)`` triple shown as ``x [low, high]``, or a ``(mean, std)`` pair shown as ``m ± s``; a
+    missing number shows as a dash. The full table is named below it (``csv``, under ``data/results/``)."""
+    def num(x: Any) -> str:
+        if x is None or (isinstance(x, float) and x != x):
+            return "–"
+        return f"{x:,.{d}f}" if isinstance(x, float) else str(x)
+
+    def cell(row: pd.Series, spec: Any) -> str:
+        if isinstance(spec, tuple) and len(spec) == 3:
+            est, lo, hi = (row.get(c) for c in spec)
+            return "–" if num(est) == "–" else f"{num(est)} [{num(lo)}, {num(hi)}]" if num(lo) != "–" else num(est)
+        if isinstance(spec, tuple):
+            m, sd = (row.get(c) for c in spec)
+            return "–" if num(m) == "–" else f"{num(m)} ± {num(sd)}"
+        return num(row.get(spec))
+
+    out = pd.DataFrame([{h: cell(r, spec) for h, spec in columns.items()} for _, r in df.iterrows()], columns=list(columns))
+    return out.to_markdown(index=False) + f"\n\nEvery column of the table: `data/results/{csv}`."
 
 
 def eps_label(e: float) -> str:

@@ -242,6 +242,23 @@ def reward_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pap
     return pd.DataFrame(rows)
 
 
+def table2_wide(df: pd.DataFrame, actions: str = "sampled") -> pd.DataFrame:
+    """Table 2 as the paper lays it out, one row per game and agent: the default and the attacked env's mean
+    score with its interval, each beside the paper's, for one way of acting (computed rows only)."""
+    ours = df[(df.status == "ours") & (df.actions == actions)] if "status" in df and len(df) else df.iloc[0:0]
+    rows = []
+    for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
+        row = {"game": game, "agent": paper.REGIME_LABELS.get(regime, regime)}
+        for env, name in (("default", "clean"), ("attacked", "attacked")):
+            e = g[g.env == env]
+            if len(e):
+                x = e.iloc[0]
+                row |= {f"{name}_mean": x["mean"], f"{name}_low": x.ci_low, f"{name}_high": x.ci_high,
+                        f"{name}_paper": x.paper_mean, f"{name}_paper_std": x.paper_std}
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def pooled_rewards(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
                    actions=ACTIONS) -> pd.DataFrame:
     """Table 2 pooled over games, as rliable pools Atari: human-normalized scores, their interquartile mean

@@ -91,7 +91,7 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     t2 = text(pages / "reward_table.html")
     assert ("not trained yet" in t2) == bool(UNSHIPPED)
     assert all(names(t2, g, r) for g, r in UNSHIPPED)
-    assert "1826.0" in t2  # the paper's MsPacman BAM-CNN-Adv. score beside ours
+    assert "1,826.0" in t2  # the paper's MsPacman BAM-CNN-Adv. score beside ours
     t1 = text(pages / "summary_table.html")
     assert "ratio" in t1 and ("pending" in t1) == any(not shipped(g, "bam_adv") for g in GAMES)
     for game in GAMES:

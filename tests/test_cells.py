@@ -92,3 +92,16 @@ def test_a_table_rendered_again_with_the_same_numbers_keeps_its_provenance(tmp_p
     assert json.loads(out.with_suffix(".json").read_text())["date"] == "2000-01-01T00:00:00+00:00"
     write_table(df.assign(a=[1.5, 2.5]), "t", {"eps": [0.1]}, {"MsPacman/bam_adv": "ab"}, tmp_path)  # new numbers
     assert json.loads(out.with_suffix(".json").read_text())["date"] != "2000-01-01T00:00:00+00:00"
+
+
+def test_a_reader_table_joins_estimates_with_their_intervals_and_shows_a_dash_for_what_is_missing():
+    import pandas as pd
+
+    from barrel_lib.results import reader_table
+
+    df = pd.DataFrame([{"game": "MsPacman", "m": 568.0, "s": 220.9, "r": 1.39, "lo": 0.95, "hi": 1.95},
+                       {"game": "Breakout", "m": 0.0, "s": 0.0, "r": float("nan"), "lo": float("nan"), "hi": float("nan")}])
+    text = reader_table(df, {"game": "game", "score": ("m", "s"), "ratio [95%]": ("r", "lo", "hi")}, "t.csv")
+    rows = [l for l in text.splitlines() if l.startswith("|")]
+    assert "568.00 ± 220.90" in rows[2] and "1.39 [0.95, 1.95]" in rows[2]
+    assert rows[3].rstrip(" |").endswith("–") and "nan" not in text and "`data/results/t.csv`" in text

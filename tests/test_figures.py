@@ -70,3 +70,19 @@ def test_the_attention_claim_reads_the_contrasts_interval_against_its_bar(contra
     (c,) = attention_claims("MsPacman", _attention(contrast, low, high))
     assert c.verdict.value == want and c.counted and "mean |2M - 1| 0.9 [0.8" in c.evidence.replace("0.900", "0.9")
     assert f": {want}.**" in attention_lines(_attention(contrast, low, high))[0]
+
+
+def test_table2_and_table3_figures_draw_ours_the_papers_and_the_no_recovery_bar():
+    from barrel_lib.figures import table2_figure, table3_figure
+    from barrel_lib.paths import DATA_DIR
+    from barrel_lib.tables import table2_wide
+
+    t3 = pd.read_csv(DATA_DIR / "results" / "table3_defense_MsPacman.csv")
+    fig = table3_figure(t3, "MsPacman")
+    top1 = fig.axes[1]
+    assert top1.get_title() == "Reversed-TOP-1" and "no recovery" in [l.get_label() for l in top1.get_lines()]
+    ok = t3[(t3.metric == "successful_attacks")].sort_values("eps")
+    no_recovery = next(l for l in top1.get_lines() if l.get_label() == "no recovery")
+    assert np.allclose(no_recovery.get_ydata(), 100 - ok.ours.to_numpy())
+    wide = table2_wide(pd.read_csv(DATA_DIR / "results" / "table2_reward.csv"))
+    assert len(table2_figure(wide).axes) == wide.game.nunique() and len(wide) == 12
