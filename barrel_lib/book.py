@@ -43,6 +43,7 @@ PAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "beyond_ablation": ("recovery_ablation", {}),
     "beyond_bam_form": ("bam_form", {}),
     "beyond_inference": ("inference_cost", {}),
+    "performance": ("performance", {}),
 }
 _FOUR = tuple(REGIMES)  # the paper's grid
 # notebook -> the shipped cells (``Game/cell name`` patterns, fnmatch; ``{game}``: a per-game page's game) it is
@@ -51,6 +52,7 @@ _FOUR = tuple(REGIMES)  # the paper's grid
 USES: dict[str, tuple[str, ...]] = {
     "architecture": (),
     "inference_cost": (),
+    "performance": (),  # the benchmarks' results in data/results, no agent
     "training_curves": ("*/*",),  # every shipped cell, experiments beyond the grid too (figures.shipped_cells)
     "reward_table": tuple(f"*/{r}" for r in _FOUR),
     "summary_table": tuple(f"*/{r}" for r in _FOUR),

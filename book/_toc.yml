@@ -33,3 +33,4 @@ parts:
       - file: running
       - file: pages/training_curves
       - file: pages/status
+      - file: pages/performance
