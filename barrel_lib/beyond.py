@@ -306,7 +306,7 @@ def polarization_bins(game: str, budget: Budget = Budget(max_states=1000), eps: 
 
 
 # ---------------------------------------------------------------- BAM's gate: sum or product
-BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # model name -> BAM form
+from barrel_lib.registry import BAM_FORM_MODELS  # noqa: E402 (model name -> BAM form, one list for the book and this module)
 
 
 def bam_form_parameters(n_actions: int = 9) -> pd.DataFrame:

@@ -20,51 +20,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-from barrel_lib.beyond import BAM_FORM_MODELS
-from barrel_lib.checkpoints import REGIMES, REPO_ROOT, read_sidecar
+from barrel_lib import registry
+from barrel_lib.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.envs import GAMES
 from barrel_lib.queue import cell_state, cells, committed_state, interim_agents
 from barrel_lib.results import RESULTS_DIR, write_atomic
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 BOOK_DIR = REPO_ROOT / "book"
-# page name -> (notebook, parameters); the per-game notebooks are one page per game
-PAGES: dict[str, tuple[str, dict[str, Any]]] = {
-    "architecture": ("architecture", {}),
-    "training_curves": ("training_curves", {}),
-    "reward_table": ("reward_table", {}),
-    **{f"defense_{g}": ("defense_table", {"game": g}) for g in GAMES},
-    "summary_table": ("summary_table", {}),
-    **{f"qualitative_{g}": ("qualitative", {"game": g}) for g in GAMES},
-    **{f"attention_{g}": ("attention", {"game": g}) for g in GAMES},
-    **{f"beyond_sweep_{g}": ("attack_sweep", {"game": g}) for g in GAMES},
-    "beyond_strength": ("attack_strength", {}),
-    "beyond_adaptive": ("adaptive_attack", {}),
-    "beyond_ablation": ("recovery_ablation", {}),
-    "beyond_bam_form": ("bam_form", {}),
-    "beyond_inference": ("inference_cost", {}),
-    "performance": ("performance", {}),
-}
-_FOUR = tuple(REGIMES)  # the paper's grid
-# notebook -> the shipped cells (``Game/cell name`` patterns, fnmatch; ``{game}``: a per-game page's game) it is
-# computed from: a page must include every shipped cell its patterns match (``stale``), and a newly shipped
-# agent makes just the pages that match it stale (``python -m barrel_lib.book --stale``)
-USES: dict[str, tuple[str, ...]] = {
-    "architecture": (),
-    "inference_cost": (),
-    "performance": (),  # the benchmarks' results in data/results, no agent
-    "training_curves": ("*/*",),  # every shipped cell, experiments beyond the grid too (figures.shipped_cells)
-    "reward_table": tuple(f"*/{r}" for r in _FOUR),
-    "summary_table": tuple(f"*/{r}" for r in _FOUR),
-    "defense_table": ("{game}/bam_adv",),
-    "qualitative": ("{game}/bam_adv",),
-    "attention": ("{game}/bam", "{game}/bam_adv"),
-    "attack_sweep": tuple(f"{{game}}/{r}" for r in _FOUR),
-    "attack_strength": ("*/nature", "*/bam_adv"),
-    "adaptive_attack": ("*/bam_adv",),
-    "recovery_ablation": ("*/bam", "*/bam_adv"),
-    "bam_form": tuple(f"MsPacman/{m}" for m in BAM_FORM_MODELS),  # the notebook's game
-}
+# page name -> (notebook, parameters), and notebook -> the shipped cells it is computed from: both from the
+# registry (``barrel_lib.registry``), where a new page is one entry
+PAGES: dict[str, tuple[str, dict[str, Any]]] = {p.name: (p.notebook, p.params) for p in registry.PAGES}
+USES: dict[str, tuple[str, ...]] = {n.name: n.uses for n in registry.NOTEBOOKS.values()}
 
 
 def page_uses(name: str) -> tuple[str, ...]:
@@ -253,8 +220,7 @@ def record_time(results_dir: Path, page: str, seconds: float, mode: str) -> None
     write_atomic(path, pd.concat([keep, pd.DataFrame([row])], ignore_index=True).sort_values(["page", "mode"]).to_csv(index=False))
 
 
-CACHED_ONLY = ("reward_table", "defense_table", "summary_table", "attack_sweep", "attack_strength", "adaptive_attack",
-               "recovery_ablation", "bam_form")  # notebooks with a cached_only parameter
+CACHED_ONLY = tuple(n.name for n in registry.NOTEBOOKS.values() if n.cached_only)  # notebooks with a cached_only parameter
 
 
 class CommittedBook(ValueError):
@@ -321,6 +287,9 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
         else:
             write_atomic(pages / f"{name}.md", f"# {name}\n\nThis page has not been built yet: "
                          f"`python -m barrel_lib.book --only {name}`.\n")
+    write_atomic(book_dir / "_toc.yml", registry.toc_yaml())  # the table of contents and the intro's commands: from the registry
+    if (book_dir / "intro.md").exists():
+        write_commands(book_dir / "intro.md")
     for page in sorted(pages.glob("*.ipynb")):  # pages executed before a change of tags read as today's
         for_the_book(page)
     if html:
@@ -330,6 +299,18 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
         if out.returncode != 0:
             failures.append(f"jupyter-book build: exit {out.returncode}: {out.stderr[-1500:]}")
     return failures
+
+
+COMMANDS = ("<!-- commands: generated from barrel_lib.registry, do not edit -->", "<!-- commands: end -->")
+
+
+def write_commands(intro: Path) -> Path:
+    """Replace the intro's table of commands (between the ``COMMANDS`` markers) by the registry's."""
+    text = Path(intro).read_text()
+    if COMMANDS[0] not in text:
+        return Path(intro)
+    head, rest = text.split(COMMANDS[0], 1)
+    return write_atomic(Path(intro), f"{head}{COMMANDS[0]}\n{registry.commands_table()}\n{COMMANDS[1]}{rest.split(COMMANDS[1], 1)[1]}")
 
 
 def pages_for(game: str) -> list[str]:

@@ -107,10 +107,10 @@ def coerce(name: str, value: Any, default: Any) -> Any:
 def notebook_parameters(notebook: str, namespace: dict[str, Any], notebooks_dir: Path = NOTEBOOKS_DIR) -> dict[str, Any]:
     """Check a notebook's namespace (its ``globals()`` right after the parameters) against its parameters cell and
     return the values to set: every parameter coerced to its default's type, and, with ``quick``, the quick
-    profile's tiny values (``tables.QUICK``) and a temporary results folder. Raises ``ParameterError`` for a name
+    profile's tiny values (``registry.NOTEBOOKS``) and a temporary results folder. Raises ``ParameterError`` for a name
     the notebook does not have (a misspelling papermill only warns about), a value of the wrong type, and a
     parameter given explicitly that the quick profile would replace."""
-    from barrel_lib.tables import quick_profile
+    from barrel_lib.registry import quick_profile
 
     known = defaults(notebook, notebooks_dir)
     unknown = sorted(k for k, v in namespace.items() if not k.startswith("_") and k not in known and k not in KERNEL_NAMES

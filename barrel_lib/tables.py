@@ -611,25 +611,3 @@ def check_parameters(**params: Any) -> Budget:
     return budget
 
 
-QUICK = {  # tiny parameters per notebook: every code path in seconds to minutes (the tests' profile)
-    "reward_table": {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2},
-    "defense_table": {"episodes": 1, "max_states": 16, "pgd_steps": 2},
-    "summary_table": {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2},
-    "qualitative": {"n_states": 2, "n_measure": 4, "measure_eps": [0.1]},
-    "attention": {"episodes": 1, "max_states": 16},
-    "attack_sweep": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.01, 0.1]},
-    "attack_strength": {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]},
-    "adaptive_attack": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100,
-                        "attacked_max_steps": 30},
-    "recovery_ablation": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100,
-                          "attacked_max_steps": 30},
-    "inference_cost": {"repeats": 2},
-    "bam_form": {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]},
-}
-
-
-def quick_profile(notebook: str, results_dir: str | None = None) -> dict[str, Any]:
-    """The quick profile's parameters of a notebook, with a temporary results folder unless one is given."""
-    import tempfile
-
-    return {**QUICK.get(notebook, {}), "results_dir": results_dir or tempfile.mkdtemp(prefix="barrel-quick-")}

@@ -7,7 +7,9 @@ import pytest
 
 from barrel_lib import book
 from barrel_lib.params import ParameterError, coerce, defaults, notebook_parameters
-from barrel_lib.tables import QUICK
+from barrel_lib.registry import NOTEBOOKS
+
+QUICK = {n: nb.quick for n, nb in NOTEBOOKS.items()}
 
 
 def test_the_defaults_are_read_from_the_parameters_cell_arithmetic_included():

@@ -1,0 +1,123 @@
+"""The book's one registry: every notebook (the shipped cells it is computed from, its quick profile, whether it
+renders from the cache alone, the command that runs it) and every page (which notebook, with which parameters,
+where in the table of contents). ``book.py`` executes the pages from it, the quick profile and the parameter
+checks read it, and the table of contents (``book/_toc.yml``) and the intro's table of commands are generated
+from it: a new page is one entry here."""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any
+
+from barrel_lib.checkpoints import REGIMES
+from barrel_lib.envs import GAMES
+
+_FOUR = tuple(REGIMES)  # the paper's grid
+BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # the BAM-form experiment: model -> BAM form
+
+
+@dataclass(frozen=True)
+class Notebook:
+    """One notebook of ``notebooks/``. ``uses``: the shipped cells (``Game/cell name`` patterns, fnmatch;
+    ``{game}``: a per-game page's game) it is computed from, so a page must include every shipped cell they
+    match and a newly shipped agent makes just the pages that match it stale. ``quick``: the tiny parameters of
+    the tests' profile. ``cached_only``: it has a ``cached_only`` parameter (render from the cache, play
+    nothing). ``label`` and ``example``: the intro's row (what it regenerates, papermill's ``-p`` arguments)."""
+
+    name: str
+    label: str
+    uses: tuple[str, ...] = ()
+    quick: dict[str, Any] = field(default_factory=dict)
+    cached_only: bool = False
+    example: str = ""
+
+
+NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
+    Notebook("summary_table", "Table 1", tuple(f"*/{r}" for r in _FOUR),
+             {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2}, True),
+    Notebook("reward_table", "Table 2", tuple(f"*/{r}" for r in _FOUR),
+             {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2}, True,
+             "-p episodes 10 -p eps 0.05"),
+    Notebook("defense_table", "Table 3, one game", ("{game}/bam_adv",), {"episodes": 1, "max_states": 16, "pgd_steps": 2},
+             True, "-p game MsPacman -p variant mask"),
+    Notebook("qualitative", "Figure 2", ("{game}/bam_adv",), {"n_states": 2, "n_measure": 4, "measure_eps": [0.1]},
+             example="-p game MsPacman -p eps 0.1"),
+    Notebook("attention", "attention", ("{game}/bam", "{game}/bam_adv"), {"episodes": 1, "max_states": 16},
+             example="-p game MsPacman"),
+    Notebook("architecture", "Figure 1"),
+    Notebook("training_curves", "learning curves", ("*/*",)),  # every shipped cell, experiments beyond the grid too
+    Notebook("performance", "performance and fidelity of the engineering"),  # the benchmarks' results, no agent
+    Notebook("adaptive_attack", "adaptive attack", ("*/bam_adv",),
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30},
+             True, "-p games '[\"MsPacman\"]'"),
+    Notebook("attack_sweep", "epsilon sweep, one game", tuple(f"{{game}}/{r}" for r in _FOUR),
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.01, 0.1]}, True, "-p game MsPacman"),
+    Notebook("attack_strength", "attack strength", ("*/nature", "*/bam_adv"),
+             {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]}, True),
+    Notebook("recovery_ablation", "recovery ablation", ("*/bam", "*/bam_adv"),
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30}, True),
+    Notebook("bam_form", "BAM's gate", tuple(f"MsPacman/{m}" for m in BAM_FORM_MODELS),  # the notebook's game
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]}, True),
+    Notebook("inference_cost", "inference cost", quick={"repeats": 2}),
+)}
+
+
+@dataclass(frozen=True)
+class Page:
+    """One page of the book: a notebook executed with ``params`` into ``book/pages/<name>.ipynb``."""
+
+    name: str
+    notebook: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def _per_game(prefix: str, notebook: str) -> list[Page]:
+    return [Page(f"{prefix}_{g}", notebook, {"game": g}) for g in GAMES]
+
+
+# in the order a build executes them
+PAGES: tuple[Page, ...] = (
+    Page("architecture", "architecture"), Page("training_curves", "training_curves"), Page("reward_table", "reward_table"),
+    *_per_game("defense", "defense_table"), Page("summary_table", "summary_table"),
+    *_per_game("qualitative", "qualitative"), *_per_game("attention", "attention"),
+    *_per_game("beyond_sweep", "attack_sweep"), Page("beyond_strength", "attack_strength"),
+    Page("beyond_adaptive", "adaptive_attack"), Page("beyond_ablation", "recovery_ablation"),
+    Page("beyond_bam_form", "bam_form"), Page("beyond_inference", "inference_cost"), Page("performance", "performance"),
+)
+PAGE = {p.name: p for p in PAGES}
+
+# the table of contents, in the paper's order: (caption, files under book/); a page of PAGES by its name, the
+# generated pages (claims, findings, status) and the Markdown chapters by their file
+TOC: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("The paper's results", ("pages/claims", "readings", "pages/architecture", "pages/summary_table", "pages/reward_table",
+                             *(f"pages/defense_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
+                             *(f"pages/qualitative_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
+                             *(f"pages/attention_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")))),
+    ("Beyond the paper", ("pages/findings", "pages/beyond_adaptive",
+                          *(f"pages/beyond_sweep_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
+                          "pages/beyond_strength", "pages/beyond_ablation", "pages/beyond_bam_form", "pages/beyond_inference")),
+    ("How we got there", ("running", "pages/training_curves", "pages/status", "pages/performance")),
+)
+
+
+def toc_yaml() -> str:
+    """``book/_toc.yml`` as the registry gives it."""
+    lines = ["format: jb-book", "root: intro", "parts:"]
+    for caption, files in TOC:
+        lines += [f"  - caption: {caption}", "    chapters:"] + [f"      - file: {f}" for f in files]
+    return "\n".join(lines) + "\n"
+
+
+def commands_table() -> str:
+    """The intro's table: the papermill command of every notebook (one row per notebook, in the registry's order)."""
+    rows = ["| page | command |", "| --- | --- |"]
+    for n in NOTEBOOKS.values():
+        rows.append(f"| {n.label} | `papermill notebooks/{n.name}.ipynb OUT.ipynb{' ' + n.example if n.example else ''}` |")
+    return "\n".join(rows)
+
+
+def quick_profile(notebook: str, results_dir: str | None = None) -> dict[str, Any]:
+    """The quick profile's parameters of a notebook, with a temporary results folder unless one is given."""
+    quick = NOTEBOOKS[notebook].quick if notebook in NOTEBOOKS else {}
+    return {**quick, "results_dir": results_dir or tempfile.mkdtemp(prefix="barrel-quick-")}
