@@ -166,7 +166,7 @@ def figure2_cell(game: str, eps: float, variant: str, n_states: int, results_dir
         q = qualitative(game, states()[0], eps, variant)
         return {"arrays": {k: _pack(np.asarray(q[k], dtype=np.float32)) for k in q if k != "actions"}, "actions": q["actions"]}
 
-    return cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]})
+    return cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]}, check=check_figure2_cell)
 
 
 def figure2_arrays(cell: dict[str, Any]) -> dict[str, Any]:
@@ -185,8 +185,7 @@ def kept_cell(game: str, eps: float, variant: str, n_states: int, results_dir: P
         df = perturbation_kept(game, states()[0], eps, variant)
         return {"before": df.before.tolist(), "after": df.after.tolist()}
 
-    cell = cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]})
-    return cell
+    return cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]}, check=check_figure2_cell)
 
 
 def kept_frame(cell: dict[str, Any]) -> pd.DataFrame:
@@ -354,7 +353,29 @@ def attention_cell(game: str, regime: str, eps: float | None, episodes: int, max
                 "contrast_volume_per_state": np.concatenate(vol).tolist(),
                 "game": np.asarray(games).tolist()}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]})
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, check=check_attention_cell)
+
+
+def check_attention_cell(cell: dict[str, Any]) -> None:
+    """An attention cell's shape and ranges: one measure per state, each in [0, 1], the histogram over every value."""
+    n = len(cell["game"])
+    for k in ("polarization_per_state", "contrast_per_state", "contrast_volume_per_state"):
+        v = np.asarray(cell[k], dtype=float)
+        if len(v) != n or not ((v >= -1e-9) & (v <= 1 + 1e-9)).all():
+            raise ValueError(f"{k} must hold one value in [0, 1] per state ({n}), has {len(v)}")
+    if len(cell["hist"]) != HIST_BINS or sum(cell["hist"]) != cell["n_values"]:
+        raise ValueError(f"the histogram must count all {cell['n_values']} values in {HIST_BINS} bins")
+
+
+def check_figure2_cell(cell: dict[str, Any]) -> None:
+    """A Figure 2 cell's shape: the same number of states in every array and action list; or a kept cell's one
+    before and one after per state."""
+    if "arrays" in cell:
+        n = {k: _unpack(v).shape[0] for k, v in cell["arrays"].items()} | {k: len(v) for k, v in cell["actions"].items()}
+        if len(set(n.values())) != 1:
+            raise ValueError(f"every array of the figure must hold the same states, has {n}")
+    elif len(cell["before"]) != len(cell["after"]) or not len(cell["before"]):
+        raise ValueError("a kept cell must hold one before and one after per state")
 
 
 def attention_row(cell: dict[str, Any]) -> dict[str, Any]:

@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from barrel_lib.figures import check_attention_cell, check_figure2_cell
 from barrel_lib.results import CellError, cached, cell_digest, read_cell, seal_cells, write_cell
 from barrel_lib.tables import RESULTS_DIR, check_reward_cell, check_state_cell
 
@@ -73,6 +74,10 @@ def test_every_committed_cell_is_sealed_and_in_shape():
         record = read_cell(path)
         if path.parts[-3] == "defense":
             check_state_cell(path.parts[-2])(record)
+        elif path.parts[-3] == "attention":
+            check_attention_cell(record)
+        elif path.parts[-3] == "figure2":
+            check_figure2_cell(record)
         else:
             check_reward_cell(record["key"]["episodes"])(record)
 
