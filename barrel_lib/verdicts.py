@@ -27,6 +27,11 @@ def _fmt(x: float, d: int = 1) -> str:
     return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{d}f}"
 
 
+def _paper(x: float) -> str:
+    """A number of the paper's as it prints it (its tables give up to three decimals: 0.045, 34.627)."""
+    return "n/a" if x is None or x != x else f"{round(float(x), 3):g}"
+
+
 # ---------------------------------------------------------------- the rules every claim is judged by
 
 
@@ -199,28 +204,21 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
     return out
 
 
-def defense_verdicts(df: pd.DataFrame) -> list[str]:
-    """Table 3's claims: attacks flip most actions even at small eps; recovery reverses some of them."""
+def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
+    """Table 3's page: its two claims judged as the claims page judges them (``table3_claims``, recovery's paired
+    gain per epsilon from the cells in ``results_dir``), then what decides recovery and how many of the paper's
+    cells lie in our intervals."""
     ours = _ours(df)
     if ours.empty and (df["status"] == "not computed yet").any():
         return ["- **Not computed yet:** `make book` computes these cells (the page was rendered with `cached_only`)."]
     if ours.empty:
         return [f"- **Pending:** {df['game'].iloc[0]} BAM-CNN-Adv. is not trained yet (`{df['command'].iloc[0]}`)."]
-    out = []
+    from pathlib import Path
+
+    from barrel_lib.results import RESULTS_DIR
+
     game = ours["game"].iloc[0]
-    s = ours[ours.metric == "successful_attacks"].set_index("eps")
-    t1 = ours[ours.metric == "reversed_top1"].set_index("eps")
-    most = (s["ours"] > 50).all()
-    out.append(f"- **{game}: attacks switch the action in most states at every epsilon: "
-               f"{'holds' if most else 'does not hold'}.** Successful attacks: "
-               + ", ".join(f"{_fmt(v)}% at {e:g}" for e, v in s["ours"].items()) + ".")
-    for e in t1.index:
-        no_recovery = 100 - s.loc[e, "ours"]  # what Reversed-TOP-1 is if recovery changes nothing
-        helps = t1.loc[e, "ci_low"] > no_recovery
-        out.append(f"- **eps {e:g}: recovery restores more clean actions than no recovery does: "
-                   f"{'holds' if helps else 'does not hold'}.** Reversed-TOP-1 {_fmt(t1.loc[e, 'ours'])}% "
-                   f"[{_fmt(t1.loc[e, 'ci_low'])}, {_fmt(t1.loc[e, 'ci_high'])}] against {_fmt(no_recovery)}% "
-                   f"without recovery (the failed attacks); the paper reports {_fmt(t1.loc[e, 'paper'], 2)}%.")
+    out = [claim_line(c) for c in table3_claims(game, df, table3_gains(Path(results_dir or RESULTS_DIR), game))]
     same = ours[ours.metric == "successful_attacks"].set_index("eps")["recovered_is_attacked"]
     out.append("- **What decides it:** the recovered action is the attacked action in "
                + ", ".join(f"{_fmt(v)}% of states at eps {e:g}" for e, v in same.items())
@@ -637,7 +635,7 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
     s = ours[ours.metric == "successful_attacks"].set_index("eps")
     vs = [judge(x.ci_low, x.ci_high, MOST) for x in s.itertuples()]
     out = [Claim(c1, page, all_of(vs), "successful attacks: " + "; ".join(
-        f"eps {e:g} {_iv(x.ours, x.ci_low, x.ci_high)}% (paper {_fmt(x.paper, 2)}): {v.value}" for (e, x), v in zip(s.iterrows(), vs)),
+        f"eps {e:g} {_iv(x.ours, x.ci_low, x.ci_high)}% (paper {_paper(x.paper)}): {v.value}" for (e, x), v in zip(s.iterrows(), vs)),
         f"% successful attacks against {MOST:g}%, every epsilon")]
     t1 = ours[ours.metric == "reversed_top1"].set_index("eps")
     parts, vs = [], []
@@ -648,7 +646,7 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
         v = judge(lo, hi, 0.0)
         vs.append(v)
         paper_gain = t1.loc[e, "paper"] - (100 - s.loc[e, "paper"]) if e in s.index else float("nan")
-        parts.append(f"eps {e:g} {_iv(est, lo, hi)} points (paper {_fmt(paper_gain, 2)}): {v.value}")
+        parts.append(f"eps {e:g} {_iv(est, lo, hi)} points (paper {_paper(paper_gain)}): {v.value}")
     out.append(Claim(c2, page, any_of(vs) if vs else Verdict.NOT_COMPUTED,
                      "Reversed-TOP-1 minus no recovery's: " + "; ".join(parts) if parts else "state cells not in the results folder",
                      "Reversed-TOP-1 - (100 - % successful attacks), at some epsilon"))

@@ -87,7 +87,7 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     root, _, _ = built
     pages = root / "_build" / "html" / "pages"
     t3 = text(pages / "defense_MsPacman.html")
-    assert "Reversed-TOP-1" in t3 and "34.627" in t3 and re.search(r"(holds|does not hold)\.", t3)  # the paper's digits
+    assert "Reversed-TOP-1" in t3 and "34.627" in t3 and re.search(r"(reproduced|contradicted|inconclusive|not computed yet)\.", t3)  # the paper's digits
     t2 = text(pages / "reward_table.html")
     assert ("not trained yet" in t2) == bool(UNSHIPPED)
     assert all(names(t2, g, r) for g, r in UNSHIPPED)

@@ -59,7 +59,7 @@ def test_table3_recovery_claim_is_reproduced_where_some_epsilon_restores_and_the
                        for e in (0.01, 0.05)])
     most, gain = table3_claims("MsPacman", t3, {0.01: (9.7, 7.1, 13.4), 0.05: (0.0, 0.0, 0.0)})
     assert most.verdict == Verdict.REPRODUCED
-    assert gain.verdict == Verdict.REPRODUCED and "eps 0.05 0.0 [0.0, 0.0] points (paper 30.00): contradicted" in gain.evidence
+    assert gain.verdict == Verdict.REPRODUCED and "eps 0.05 0.0 [0.0, 0.0] points (paper 30): contradicted" in gain.evidence
     _, none = table3_claims("MsPacman", t3, {0.01: (0.0, 0.0, 0.0), 0.05: (0.0, 0.0, 0.0)})
     assert none.verdict == Verdict.CONTRADICTED
 
@@ -99,3 +99,9 @@ def test_the_intros_conclusion_groups_each_claim_by_the_papers_sections_and_game
     assert lines[2] == "**Table 3: attack and recovery on states.** Recovery restores: contradicted (Breakout); reproduced (MsPacman)."
     assert lines[0].endswith("BAM adds parameters: reproduced.")
     assert len(verdict_figure(df).axes[0].patches) == 4
+
+
+def test_the_papers_numbers_are_shown_as_it_prints_them():
+    from barrel_lib.verdicts import _paper
+
+    assert [_paper(x) for x in (0.045, 34.627, 100.0, 7.670000001)] == ["0.045", "34.627", "100", "7.67"]
