@@ -150,28 +150,18 @@ def _iv(est: float, lo: float, hi: float, d: int = 1) -> str:
 CLEAN_PAIRS = (("bam", "nature"), ("bam_adv", "nature_adv"), ("nature_adv", "nature"), ("bam_adv", "bam"))
 
 
-def clean_pairs(g: pd.DataFrame) -> list[tuple[str, str, bool, pd.Series, pd.Series]]:
-    """For each of ``CLEAN_PAIRS`` whose two default cells ``g`` (one game's computed rows, one kind of
-    actions) holds: (with, without, holds, its row, the other's), where it holds unless the one with BAM or
-    adversarial training is clearly worse (the top of its 95% interval below the other's bottom)."""
-    clean = g[g.env == "default"].set_index("regime")
-    return [(a, b, bool(clean.loc[a, "ci_high"] >= clean.loc[b, "ci_low"]), clean.loc[a], clean.loc[b])
-            for a, b in CLEAN_PAIRS if a in clean.index and b in clean.index]
-
-
 ADV_PAIRS = (("nature_adv", "nature"), ("bam_adv", "bam"))  # the paper: adversarial training "can improve" clean play
 
 
-def clearly_better(g: pd.DataFrame, pairs=ADV_PAIRS) -> list[tuple[str, str, bool, pd.Series, pd.Series]]:
-    """For each pair whose two default cells ``g`` holds: (with, without, better, its row, the other's),
-    better when the bottom of the first's 95% interval lies above the top of the second's."""
-    clean = g[g.env == "default"].set_index("regime")
-    return [(a, b, bool(clean.loc[a, "ci_low"] > clean.loc[b, "ci_high"]), clean.loc[a], clean.loc[b])
-            for a, b in pairs if a in clean.index and b in clean.index]
+def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None) -> list[str]:
+    """Table 2's page: its claims judged as the claims page judges them (``table2_claims``, differences of mean
+    scores from the cells in ``results_dir``), for one way of acting; an agent with one of its two cells missing
+    says which."""
+    from pathlib import Path
 
+    from barrel_lib import tables
+    from barrel_lib.results import RESULTS_DIR
 
-def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
-    """Table 2's claims: attacks hurt every regime; BAM and adversarial training cost nothing clean."""
     out = []
     ours = _ours(df)
     ours = ours[ours["actions"] == actions]
@@ -180,23 +170,10 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled") -> list[str]:
             if set(r.env) != {"default", "attacked"}:  # one of the two cells is not computed yet
                 out.append(f"- **{game} {REGIME_LABELS[regime]}: attacked play scores worse:** open, the "
                            f"{'attacked' if 'default' in set(r.env) else 'default'} cell ({actions} actions) is not computed yet.")
-                continue
-            d, a = r[r.env == "default"].iloc[0], r[r.env == "attacked"].iloc[0]
-            holds = a["ci_high"] < d["ci_low"]
-            out.append(f"- **{game} {REGIME_LABELS[regime]}: attacked play scores worse: "
-                       f"{'holds' if holds else 'does not hold'}.** Default {_fmt(d['mean'])} "
-                       f"[{_fmt(d['ci_low'])}, {_fmt(d['ci_high'])}], attacked {_fmt(a['mean'])} "
-                       f"[{_fmt(a['ci_low'])}, {_fmt(a['ci_high'])}] ({actions} actions).")
-        for better, base, holds, b, n in clean_pairs(g):
-            out.append(f"- **{game}: {REGIME_LABELS[better]} does not lose clean performance against "
-                       f"{REGIME_LABELS[base]}: {'holds' if holds else 'does not hold'}.** "
-                       f"{_fmt(b['mean'])} [{_fmt(b['ci_low'])}, {_fmt(b['ci_high'])}] against "
-                       f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
-        for adv, base, better, a, n in clearly_better(g):
-            out.append(f"- **{game}: {REGIME_LABELS[adv]} scores better clean than {REGIME_LABELS[base]} (the paper: "
-                       f"adversarial training \"can improve\" it): {'holds' if better else 'does not hold'}.** "
-                       f"{_fmt(a['mean'])} [{_fmt(a['ci_low'])}, {_fmt(a['ci_high'])}] against "
-                       f"{_fmt(n['mean'])} [{_fmt(n['ci_low'])}, {_fmt(n['ci_high'])}].")
+    games = sorted(set(ours.game))
+    if games:
+        scores = table2_scores(Path(results_dir or RESULTS_DIR))
+        out += [claim_line(c) for c in table2_claims(scores, games, actions, tables.shipped)]
     missing = df[df["status"] == "not trained yet"][["game", "regime"]].drop_duplicates()
     if len(missing):
         out.append(f"- **Pending:** {len(missing)} of {df[['game', 'regime']].drop_duplicates().shape[0]} agents are "
@@ -230,21 +207,19 @@ def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
     return out
 
 
-def summary_verdicts(df: pd.DataFrame) -> list[str]:
-    """Table 1's claim: BAM-CNN-Adv. + recovery beats the best baseline under attack."""
+def summary_verdicts(df: pd.DataFrame, episodes: int = 10) -> list[str]:
+    """Table 1's page: each row's claim judged as the claims page judges it (``table1_claim``: the ratio's interval
+    against 1; argmax rows are the control), with the floor of random play beside it."""
     out = []
     for _, r in df.iterrows():
         if not str(r.get("status", "")).startswith("ours"):
             out.append(f"- **{r['game']} ({r['actions']} actions): {'pending' if r['status'] == 'not trained yet' else r['status']}**"
                        f" (`{r['command']}`).")
             continue
-        holds = r["ratio_ci_low"] > 1
-        out.append(f"- **{r['game']} ({r['actions']} actions): recovery beats the best baseline under attack: "
-                   f"{'holds' if holds else 'does not hold'}.** {_fmt(r['recovery_mean'])} against "
-                   f"{_fmt(r['baseline_mean'])} ({REGIME_LABELS[r['best_baseline']]}), ratio {_fmt(r['ratio'], 2)} "
-                   f"[{_fmt(r['ratio_ci_low'], 2)}, {_fmt(r['ratio_ci_high'], 2)}]; the paper reports "
-                   f"x{_fmt(r['paper_ratio'], 2)}. Baselines compared: {r['regimes_compared']} of 4."
-                   + (f" {random_floor(r)}" if "random_mean" in r and not pd.isna(r["random_mean"]) else ""))
+        line = claim_line(table1_claim(r, episodes))
+        if isinstance(r.get("best_baseline"), str):
+            line += f" Recovered {_fmt(r['recovery_mean'])} against {_fmt(r['baseline_mean'])} ({REGIME_LABELS[r['best_baseline']]})."
+        out.append(line + (f" {random_floor(r)}" if "random_mean" in r and not pd.isna(r["random_mean"]) else ""))
     return out
 
 
