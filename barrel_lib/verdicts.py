@@ -1,8 +1,10 @@
-"""Verdicts on the paper's claims, computed from our tables: each returns Markdown lines.
+"""Every rule a claim of the paper is judged by, and the claims, computed from our tables and cells.
 
-A verdict is "holds", "does not hold" or "pending" (the agents it needs are not trained yet), and says
-which numbers decided it. Intervals are 95% bootstrap intervals over evaluation games; all of it is for
-one training seed.
+A claim is a quantity with a direction, judged on its 95% interval (bootstrap over evaluation games):
+reproduced where the interval lies on the claimed side of its bar, contradicted where it lies on the other,
+inconclusive where it spans the bar (``judge``; a claim of no cost: ``judge_no_cost``); not yet trained or
+not computed where its agents or cells are missing. The claims page and every page's verdict lines
+(``claim_line``) use the same rules; all of it is for one training seed.
 """
 
 from __future__ import annotations
