@@ -69,8 +69,14 @@ def for_the_book(path: Path, game: str | None = None) -> None:
     for meta in [nb.metadata.get("papermill", {})] + [c.metadata.get("papermill", {}) for c in nb.cells]:
         for k in ("start_time", "end_time", "duration"):  # when it ran is not what it shows: a re-render is the same bytes
             meta.pop(k, None)
+    pm = nb.metadata.get("papermill", {})
+    for k in ("input_path", "output_path"):  # where the clone lies neither: paths relative to the repository
+        if pm.get(k) and Path(pm[k]).is_absolute() and Path(pm[k]).is_relative_to(REPO_ROOT):
+            pm[k] = Path(pm[k]).relative_to(REPO_ROOT).as_posix()
     for cell in nb.cells:
         cell.metadata.pop("execution", None)
+        if "injected-parameters" in cell.metadata.get("tags", []):  # papermill gives it a new random id on every run
+            cell["id"] = "injected-parameters"
         if cell.cell_type == "code":
             cell.outputs = [o for o in cell.outputs if not (o.get("output_type") == "stream" and o.get("name") == "stderr")]
             tags = [t for t in cell.metadata.get("tags", []) if t != "hide-input"]

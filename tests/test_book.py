@@ -322,3 +322,22 @@ def test_every_page_that_saves_a_figure_shows_it(built):
         saves = sum(c.source.count("save_figure(") for c in cells)
         shown = sum("image/png" in o.get("data", {}) for c in cells for o in c.get("outputs", []))
         assert shown >= min(saves, 1), f"{page.name} saves {saves} figure(s) and shows {shown}"
+
+
+def test_a_page_names_no_absolute_path_and_its_injected_cell_keeps_one_id(tmp_path):
+    """What a fresh clone's `make book` would write differently: the clone's absolute paths and papermill's random
+    id of the injected-parameters cell (issue 37: a fresh-clone build leaves `git status` clean)."""
+    import nbformat
+
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("game = 'Pong'")])
+    nb.cells[0].metadata["tags"] = ["injected-parameters"]
+    nb.metadata["papermill"] = {"input_path": str(REPO_ROOT / "notebooks" / "x.ipynb"), "start_time": "now",
+                                "output_path": str(REPO_ROOT / "book" / "pages" / ".x.running.ipynb")}
+    path = tmp_path / "page.ipynb"
+    nbformat.write(nb, path)
+    book.for_the_book(path)
+    out = nbformat.read(path, as_version=4)
+    assert out.metadata.papermill == {"input_path": "notebooks/x.ipynb", "output_path": "book/pages/.x.running.ipynb"}
+    assert out.cells[0].id == "injected-parameters"
+    for page in (REPO_ROOT / "book" / "pages").glob("*.ipynb"):
+        assert str(REPO_ROOT) not in page.read_text(), f"{page.name} names the clone's path"
