@@ -22,6 +22,12 @@ COLOURS = {"reproduced": "#1b7837", "contradicted": "#b2182b", "inconclusive": "
 ALL = "all games"
 
 
+def section_of(claim: str) -> str:
+    """The section of the paper a claim's name starts with ("Table 3", "Figure 2", ...), or "Other"."""
+    m = _NAME.match(claim)
+    return m["section"] if m else "Other"
+
+
 def claim_grid(df: pd.DataFrame) -> pd.DataFrame:
     """The counted claims as (section, claim, game, verdict), in the paper's order: one row per claim and game
     (``ALL`` for a claim over the games together)."""

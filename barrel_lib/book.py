@@ -148,7 +148,7 @@ def page_title(pages: Path, name: str) -> str:
 def claims_page(path: Path, results_dir: Path) -> Path:
     """The claims, grouped as the paper makes them, each marked from our numbers; the findings beyond the paper
     on a page of their own (``findings.md`` beside it); the shipped agents the built pages do not include."""
-    from barrel_lib.answer import SECTIONS, _NAME
+    from barrel_lib.answer import SECTIONS, section_of
     from barrel_lib.verdicts import agents_line, beyond_findings, claims, tally
 
     df = claims(results_dir)
@@ -158,7 +158,7 @@ def claims_page(path: Path, results_dir: Path) -> Path:
                       ours=[("" if o != o else f"{o:.3g} [{lo:.3g}, {hi:.3g}]" if lo == lo else f"{o:.3g}")
                             for o, lo, hi in zip(df.ours, df.ci_low, df.ci_high)] if len(df) else [],
                       paper=[("" if p != p else f"{p:g}") for p in df.paper] if len(df) else [],
-                      section=[(m["section"] if (m := _NAME.match(c)) else "Other") for c in df.claim] if len(df) else [])
+                      section=[section_of(c) for c in df.claim] if len(df) else [])
     lines = ["# The paper's claims, checked", "",
              "Each claim is a quantity with a direction (a difference, a ratio, a rate against its no-recovery "
              "baseline), computed with its own 95% interval (bootstrap over evaluation games). **Reproduced**: the "

@@ -272,19 +272,6 @@ def table2_figure(wide: pd.DataFrame, actions: str = "sampled"):
 
 
 # ---------------------------------------------------------------- attention polarization
-def attention_values(policy, states: torch.Tensor, eps: float | None = None, batch: int = 64) -> np.ndarray:
-    """All attention values M of BAM-CNN on states (attacked at ``eps`` first if given), flattened."""
-    fx = policy.features_extractor
-    vals = []
-    torch.manual_seed(0)  # PGD's random start: the same values on every render
-    for i in range(0, len(states), batch):
-        obs = states[i:i + batch]
-        x = decide(policy, obs, Setting(eps)).adversarial if eps is not None else obs.float() / 255.0
-        with torch.no_grad():
-            vals.append(fx.bam.attention(fx.conv1_activations(x)).flatten().numpy())
-    return np.concatenate(vals)
-
-
 def polarization_row(values: np.ndarray) -> dict[str, float]:
     """The polarization measure and the share of values near 0 and near 1."""
     return {"polarization": polarization(values), "share_below_0.1": float((values < 0.1).mean()),
