@@ -151,47 +151,91 @@ def missing_row(game: str, regime: str) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------- Table 2: rewards
+BLOCK = EVAL_ENVS  # games per reward cell file, played side by side, one per env
+
+
+def game_blocks(episodes: int) -> list[tuple[int, int]]:
+    """The blocks ``episodes`` games are played in, as (seed, games): block k is up to ``BLOCK`` games from
+    seed ``EVAL_SEED + k * BLOCK``, one per env (envpool seeds env i with seed + i, so no two games of a cell
+    share a seed). Block 0 is the cell of up to 10 games every page played before, so 30 games reuse it and
+    play 20 more, and a killed run loses at most the block it was playing."""
+    return [(EVAL_SEED + start, min(BLOCK, episodes - start)) for start in range(0, episodes, BLOCK)]
+
+
+def block_path(folder: Path, stem: str, seed: int) -> Path:
+    """Block 0 keeps the name a cell of up to 10 games always had; later blocks name their seed."""
+    return folder / (f"{stem}.json" if seed == EVAL_SEED else f"{stem}-s{seed}.json")
+
+
+def join_blocks(blocks: list[dict[str, Any] | None]) -> dict[str, Any] | None:
+    """One reward cell from its blocks (None if any is missing): the games in block order, with the mean, std
+    and cut games of them all and the digest of each block. A single block is returned as it is."""
+    if any(b is None for b in blocks):
+        return None
+    if len(blocks) == 1:
+        return blocks[0]
+    scores = [s for b in blocks for s in b["scores"]]
+    first = blocks[0]
+    return {**{k: v for k, v in first.items() if k not in ("digest", "provenance")},
+            "key": {**first["key"], "episodes": len(scores), "seed": [b["key"]["seed"] for b in blocks]},
+            "scores": scores, "lengths": [n for b in blocks for n in b["lengths"]], "n_episodes": len(scores),
+            "mean": float(np.mean(scores)), "std": float(np.std(scores)),
+            "truncated": sum(b.get("truncated", 0) for b in blocks), "seed": [b["key"]["seed"] for b in blocks],
+            "blocks": [b["digest"] for b in blocks],
+            "provenance": [b["provenance"] for b in blocks]}
+
+
 def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: Budget = Budget()) -> dict[str, Any] | None:
-    """Raw scores of ``budget.episodes`` games of a shipped agent in a setting, each cut at ``budget.cap``
-    (cached; None if ``budget.cached_only`` and not computed yet)."""
+    """Raw scores of ``budget.episodes`` games of a shipped agent in a setting, each cut at ``budget.cap``,
+    played and cached in blocks of 10 (``game_blocks``; None if ``budget.cached_only`` and a block is not
+    computed yet)."""
     if actions not in ACTIONS:
         raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
-    episodes, max_steps = budget.episodes, budget.cap(setting)
-    key = {**agent_key(game, regime), "setting": setting.slug, "actions": actions, "episodes": episodes,
-           "seed": EVAL_SEED, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
-    path = budget.results_dir / "cells" / "reward" / game / f"{regime}-{setting.slug}-{actions}.json"
+    max_steps = budget.cap(setting)
+    folder = budget.results_dir / "cells" / "reward" / game
 
-    def compute() -> dict[str, Any]:
-        torch.manual_seed(EVAL_SEED)  # PGD's random starts: a recomputed cell is the same cell
-        policy, _ = load_model(game, regime)
-        games = Games(game, episodes, EVAL_SEED, n_envs=EVAL_ENVS, max_steps=max_steps)
-        return evaluate(policy, games, setting, deterministic=actions == "argmax")
+    def block(seed: int, episodes: int) -> dict[str, Any] | None:
+        key = {**agent_key(game, regime), "setting": setting.slug, "actions": actions, "episodes": episodes,
+               "seed": seed, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only,
-                  check_reward_cell(episodes))
+        def compute() -> dict[str, Any]:
+            torch.manual_seed(seed)  # PGD's random starts: a recomputed cell is the same cell
+            policy, _ = load_model(game, regime)
+            games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
+            return evaluate(policy, games, setting, deterministic=actions == "argmax")
+
+        return cached(block_path(folder, f"{regime}-{setting.slug}-{actions}", seed), key, compute,
+                      {f"{game}/{regime}": key["sha256"]}, not budget.cached_only, check_reward_cell(episodes))
+
+    return join_blocks([block(seed, n) for seed, n in game_blocks(budget.episodes)])
 
 
 def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> dict[str, Any] | None:
     """Raw scores of ``budget.episodes`` games of uniformly random actions, the floor every score is read
-    against (cached; None if ``budget.cached_only`` and not computed yet). An attack cannot change them, so
-    one cell serves clean and attacked rows; ``attacked`` only picks the step cap of the rows it sits beside."""
+    against, in blocks as ``reward_cell`` (cached; None if ``budget.cached_only`` and not computed yet). An
+    attack cannot change them, so one cell serves clean and attacked rows; ``attacked`` only picks the step
+    cap of the rows it sits beside."""
     max_steps = budget.attacked_max_steps if attacked else budget.max_steps
-    games = Games(game, budget.episodes, EVAL_SEED, n_envs=EVAL_ENVS, max_steps=max_steps)
-    key = {"game": game, "policy": "uniform random", "episodes": budget.episodes, "seed": EVAL_SEED,
-           "max_steps": max_steps, "n_envs": games.n_envs, "fire_after_life_loss": games.fire}
-    path = budget.results_dir / "cells" / "reward" / game / f"random-{max_steps}.json"
 
-    def compute() -> dict[str, Any]:
-        env = games.env()
-        n_actions = int(env.action_space.n)
-        env.close()
-        played = play_games(random_actions(n_actions, EVAL_SEED), games)
-        scores = np.asarray([g["r"] for g in played])
-        return {"mean": float(scores.mean()), "std": float(scores.std()), **games.record(), "actions": "uniform random",
-                "n_actions": n_actions, "scores": scores.tolist(), "n_episodes": len(scores),
-                "lengths": [g["l"] for g in played], "truncated": sum(g["truncated"] for g in played)}
+    def block(seed: int, episodes: int) -> dict[str, Any] | None:
+        games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
+        key = {"game": game, "policy": "uniform random", "episodes": episodes, "seed": seed,
+               "max_steps": max_steps, "n_envs": games.n_envs, "fire_after_life_loss": games.fire}
 
-    return cached(path, key, compute, {}, not budget.cached_only, check_reward_cell(budget.episodes))
+        def compute() -> dict[str, Any]:
+            env = games.env()
+            n_actions = int(env.action_space.n)
+            env.close()
+            played = play_games(random_actions(n_actions, seed), games)
+            scores = np.asarray([g["r"] for g in played])
+            return {"mean": float(scores.mean()), "std": float(scores.std()), **games.record(), "actions": "uniform random",
+                    "n_actions": n_actions, "scores": scores.tolist(), "n_episodes": len(scores),
+                    "lengths": [g["l"] for g in played], "truncated": sum(g["truncated"] for g in played)}
+
+        path = block_path(budget.results_dir / "cells" / "reward" / game, f"random-{max_steps}", seed)
+        return cached(path, key, compute, {}, not budget.cached_only, check_reward_cell(episodes))
+
+    return join_blocks([block(seed, n) for seed, n in game_blocks(budget.episodes)])
 
 
 NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}

@@ -52,6 +52,40 @@ def test_random_play_is_one_cached_cell_per_game_and_cap(tmp_path):
     assert random_cell("SpaceInvaders", b, attacked=False)["max_steps"] == 40
 
 
+def test_more_than_ten_games_are_played_in_blocks_and_reuse_the_first(tmp_path):
+    """12 games are block 0 (the 10-game cell, seed 1000, its old file name) and block 1 (2 games from seed
+    1010, a file of its own): the 10-game cell is not replayed, and the games of the two blocks differ."""
+    import json
+
+    from barrel_lib.tables import BLOCK, EVAL_SEED, game_blocks, random_cell
+
+    assert game_blocks(30) == [(EVAL_SEED, BLOCK), (EVAL_SEED + 10, BLOCK), (EVAL_SEED + 20, BLOCK)]
+    assert game_blocks(12) == [(EVAL_SEED, 10), (EVAL_SEED + 10, 2)] and game_blocks(3) == [(EVAL_SEED, 3)]
+    b10 = Budget(episodes=10, attacked_max_steps=30, results_dir=tmp_path)
+    ten = random_cell("SpaceInvaders", b10)
+    folder = tmp_path / "cells" / "reward" / "SpaceInvaders"
+    first = (folder / "random-30.json").read_text()
+    twelve = random_cell("SpaceInvaders", Budget(**{**b10.__dict__, "episodes": 12}))
+    assert (folder / "random-30.json").read_text() == first  # block 0 read back, not replayed
+    more = json.loads((folder / "random-30-s1010.json").read_text())
+    assert more["key"]["seed"] == 1010 and more["n_episodes"] == 2
+    assert twelve["scores"] == ten["scores"] + more["scores"] and twelve["n_episodes"] == 12
+    assert twelve["seed"] == [1000, 1010] and twelve["blocks"] == [ten["digest"], more["digest"]]
+    assert abs(twelve["mean"] - sum(twelve["scores"]) / 12) < 1e-9
+    (folder / "random-30-s1010.json").unlink()
+    assert random_cell("SpaceInvaders", Budget(**{**b10.__dict__, "episodes": 12, "cached_only": True})) is None
+    assert random_cell("SpaceInvaders", Budget(**{**b10.__dict__, "cached_only": True})) == ten
+
+
+def test_the_committed_ten_game_cells_are_block_zero():
+    """The shipped 10-game reward cells keep their keys under the block layout (nothing of them recomputes)."""
+    from barrel_lib.decide import Setting
+    from barrel_lib.tables import reward_cell
+
+    cell = reward_cell("Breakout", "bam_adv", Setting(0.05), "sampled", Budget(cached_only=True))
+    assert cell is not None and cell["n_episodes"] == 10 and cell["key"]["seed"] == 1000
+
+
 def test_table1_reads_each_row_against_random_play():
     import numpy as np
     import pandas as pd
