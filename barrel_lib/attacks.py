@@ -26,6 +26,8 @@ LogitsFn = Callable[[torch.Tensor], torch.Tensor]
 
 ATTACKS = ("linf_pgd", "fgsm", "l2_pgd", "noise")
 """Attack kinds: L-inf PGD (the paper's), FGSM (one signed-gradient step of size eps), L2 PGD, uniform noise."""
+ATTACK_LABELS = {"linf_pgd": "L-inf PGD (the paper's attack)", "fgsm": "FGSM (one signed step)",
+                 "l2_pgd": "L2 PGD (radius eps * sqrt(d))", "noise": "uniform noise in [-eps, eps]"}
 
 
 @dataclass

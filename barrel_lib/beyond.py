@@ -24,7 +24,7 @@ import pandas as pd
 import torch
 
 from barrel_lib import paper
-from barrel_lib.attacks import ATTACKS
+from barrel_lib.attacks import ATTACK_LABELS, ATTACKS
 from barrel_lib.checkpoints import REGIMES, regime_arch
 from barrel_lib.decide import PGD_STEPS, Setting
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
@@ -90,9 +90,10 @@ def sweep_table(game: str, budget: Budget = Budget(max_states=500), regimes=tupl
 
 
 def sweep_figure(df: pd.DataFrame):
-    """Attack success over epsilon (log axis), one panel per attack kind; dashed: with recovery (the share
-    of states whose recovered action is not the clean one). The paper's four epsilons are grey, the
-    robust-RL budgets 1/255 and 3/255 red."""
+    """Attack success over epsilon (log axis), one panel per attack kind in a 2-column grid a page shows at
+    reading size; dashed: with recovery (the share of states whose recovered action is not the clean one).
+    The paper's four epsilons are grey lines, with Table 3's successful-attack rates of BAM-CNN-Adv. as black
+    crosses on the L-inf PGD panel (the paper's attack); the robust-RL budgets 1/255 and 3/255 are red."""
     import matplotlib.pyplot as plt
 
     ours = _ours(df)
@@ -102,8 +103,15 @@ def sweep_figure(df: pd.DataFrame):
         ax.text(0.5, 0.5, "no shipped agent yet", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
         return fig
-    fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.4), sharey=True, squeeze=False)
-    for ax, kind in zip(axes[0], kinds):
+    game = ours.game.iloc[0]
+    ref = paper.table3()
+    ref = ref[(ref.game == game) & (ref.metric == "successful_attacks")]
+    cols = min(2, len(kinds))
+    rows_n = -(-len(kinds) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(5.2 * cols, 3.9 * rows_n), sharey=True, squeeze=False)
+    for ax in axes.flat[len(kinds):]:
+        ax.set_axis_off()
+    for ax, kind in zip(axes.flat, kinds):
         for e in paper.EPSILONS:
             ax.axvline(e, color="0.85", lw=1)
         for e in ROBUST_RL_EPS:
@@ -115,14 +123,37 @@ def sweep_figure(df: pd.DataFrame):
             if "kept_recovered" in g and g.kept_recovered.notna().any():
                 ax.plot(g.eps, 100 - g.kept_recovered, ls="--", color=line.get_color(),
                         label=f"{paper.REGIME_LABELS.get(regime, regime)} + recovery")
+        if kind == "linf_pgd" and len(ref):
+            ax.plot(ref.eps, ref.value, "kx", ms=8, mew=2, label="paper, BAM-CNN-Adv. (Table 3)")
         ax.set_xscale("log")
-        ax.set_title(kind)
-        ax.set_xlabel("epsilon (observations in [0, 1])")
+        ax.set_title(ATTACK_LABELS.get(kind, kind), fontsize=11)
+        ax.set_xlabel("epsilon (observations in [0, 1])", fontsize=10)
         ax.set_ylim(-2, 102)
-    axes[0][0].set_ylabel("% states whose action the attack changed")
-    axes[0][-1].legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    for ax in axes[:, 0]:
+        ax.set_ylabel("% states whose action\nthe attack changed", fontsize=10)
+    handles, labels = {}, {}
+    for ax in axes.flat:
+        for h, l in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(l, h)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=3, fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 + 0.02 * (len(handles) > 6), 1, 1))
     return fig
+
+
+def sweep_wide(df: pd.DataFrame) -> pd.DataFrame:
+    """The sweep for reading: one row per attack and epsilon, each agent's successful-attack rate with its
+    interval in its own columns (``<regime>``, ``<regime>_low``, ``<regime>_high``), and the share of
+    BAM-CNN-Adv.'s states whose recovered action is the clean one (``kept``), where it was measured."""
+    ours = _ours(df)
+    rows = []
+    for (kind, e), g in ours.groupby(["attack", "eps"], sort=False):
+        row: dict[str, Any] = {"attack": ATTACK_LABELS.get(kind, kind), "eps": e}
+        for _, r in g.iterrows():
+            row |= {r.regime: r.successful_attacks, f"{r.regime}_low": r.success_low, f"{r.regime}_high": r.success_high}
+            if r.regime == "bam_adv" and r.get("kept_recovered") == r.get("kept_recovered"):
+                row |= {"kept": r.kept_recovered, "kept_low": r.kept_low, "kept_high": r.kept_high}
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 # ---------------------------------------------------------------- attack strength

@@ -271,6 +271,29 @@ def table2_figure(wide: pd.DataFrame, actions: str = "sampled"):
     return fig
 
 
+def table1_figure(df: pd.DataFrame):
+    """Table 1 as intervals: per game and way of acting, the ratio of recovered play to the best attacked
+    baseline with its 95% interval (dots), the paper's ratio (crosses), and 1, where recovery gains nothing
+    (a game whose baseline scored 0 has no ratio and shows no dot; its row says so on the page)."""
+    rows = df[df.status.astype(str).str.startswith("ours")] if "status" in df else df
+    rows = rows.reset_index(drop=True)
+    fig, ax = plt.subplots(figsize=(7, 0.55 * len(rows) + 1.4))
+    y = np.arange(len(rows))
+    ok = rows.ratio.notna()
+    ax.errorbar(rows.ratio[ok], y[ok], xerr=[(rows.ratio - rows.ratio_ci_low)[ok], (rows.ratio_ci_high - rows.ratio)[ok]],
+                fmt="o", color="tab:blue", capsize=3, label="ours [95%]")
+    ax.plot(rows.paper_ratio, y, "x", color="k", markersize=8, mew=2, label="paper")
+    ax.axvline(1, color="0.5", ls="--", lw=1)
+    ax.set_yticks(y, [f"{g} ({a})" + ("" if k else ": no ratio, baseline 0") for g, a, k in zip(rows.game, rows.actions, ok)],
+                  fontsize=9)
+    ax.invert_yaxis()
+    ax.set_xlabel("recovered score / best attacked baseline (1: no gain)", fontsize=9)
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
 # ---------------------------------------------------------------- attention polarization
 def polarization_row(values: np.ndarray) -> dict[str, float]:
     """The polarization measure and the share of values near 0 and near 1."""

@@ -210,7 +210,11 @@ def page_table(df: pd.DataFrame, columns: list[str]) -> str:
 def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2) -> str:
     """A page's short table for reading: each header (the reader's words, with units) takes a column name, an
     ``(estimate, low, high)`` triple shown as ``x [low, high]``, or a ``(mean, std)`` pair shown as ``m ± s``; a
-    missing number shows as a dash. The full table is named below it (``csv``, under ``data/results/``)."""
+    missing number shows as a dash, ``regime`` shows as the paper's agent name and ``eps`` as ``eps_label``
+    writes it. Rows whose ``status`` is not ours follow under "Not yet" with the command that fills them in.
+    The full table is named below it (``csv``, under ``data/results/``)."""
+    from barrel_lib.paper import REGIME_LABELS
+
     def num(x: Any) -> str:
         if x is None or (isinstance(x, float) and x != x):
             return "–"
@@ -223,10 +227,23 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
         if isinstance(spec, tuple):
             m, sd = (row.get(c) for c in spec)
             return "–" if num(m) == "–" else f"{num(m)} ± {num(sd)}"
-        return num(row.get(spec))
+        if spec == "regime":
+            return REGIME_LABELS.get(row.get(spec), num(row.get(spec)))
+        if spec == "eps":
+            return eps_label(row.get(spec))
+        v = row.get(spec)
+        if spec in INTEGER_COLUMNS and isinstance(v, float) and v == v and v % 1 == 0:
+            return f"{int(v):,}"
+        return num(v)
 
-    out = pd.DataFrame([{h: cell(r, spec) for h, spec in columns.items()} for _, r in df.iterrows()], columns=list(columns))
-    return out.to_markdown(index=False) + f"\n\nEvery column of the table: `data/results/{csv}`."
+    ours = df[df.status.astype(str).str.startswith("ours")] if "status" in df and len(df) else df
+    out = pd.DataFrame([{h: cell(r, spec) for h, spec in columns.items()} for _, r in ours.iterrows()], columns=list(columns))
+    text = out.to_markdown(index=False) + f"\n\nEvery column of the table: `data/results/{csv}`."
+    todo = df[~df.index.isin(ours.index)]
+    if len(todo):
+        keep = [c for c in ("game", "regime", "eps", "reading", "actions", "status", "command") if c in todo]
+        text += "\n\nNot yet:\n\n" + todo[keep].drop_duplicates().to_markdown(index=False)
+    return text
 
 
 def eps_label(e: float) -> str:

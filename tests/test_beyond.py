@@ -12,6 +12,9 @@ from barrel_lib.checkpoints import REGIMES
 from barrel_lib.results import page_table
 from barrel_lib.tables import Budget, check_parameters
 
+# one pytest-xdist worker runs the whole file: its module fixture (the cells it computes) is made once
+pytestmark = pytest.mark.xdist_group("beyond")
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """A budget of one game, 16 of its states, PGD-2: every code path in seconds."""

@@ -14,6 +14,9 @@ from barrel_lib.checkpoints import REGIMES, REPO_ROOT, train_command
 from barrel_lib.envs import GAMES
 from barrel_lib.tables import shipped
 
+# one pytest-xdist worker runs the whole file: its module fixture (the cells it computes) is made once
+pytestmark = pytest.mark.xdist_group("book")
+
 # What the pages must say about missing agents follows what is shipped when the test runs: the training
 # queue ships agents between commits, so no assertion names a cell as "not trained" by hand.
 UNSHIPPED = [(g, r) for g in GAMES for r in REGIMES if not shipped(g, r)]
@@ -108,7 +111,8 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
     assert "adaptive (PGD through Algorithm 1)" in adaptive and "paper's attack (on the plain policy)" in adaptive
     assert "adaptive attack + recovery" in adaptive  # the whole-game scores
     sweep = text(pages / "beyond_sweep_MsPacman.html")
-    assert all(k in sweep for k in ("linf_pgd", "noise", "kept_recovered")) and re.search(r"\b0\.1\b", sweep)
+    assert all(k in sweep for k in ("L-inf PGD (the paper's attack)", "uniform noise", "clean action kept"))
+    assert re.search(r"\b0\.1\b", sweep) and "Every column of the table" in sweep
     for game in GAMES:
         none_yet = not any(shipped(game, r) for r in REGIMES)
         assert ("No shipped agent of this game yet" in text(pages / f"beyond_sweep_{game}.html")) == none_yet, game
@@ -322,6 +326,14 @@ def test_every_page_that_saves_a_figure_shows_it(built):
         saves = sum(c.source.count("save_figure(") for c in cells)
         shown = sum("image/png" in o.get("data", {}) for c in cells for o in c.get("outputs", []))
         assert shown >= min(saves, 1), f"{page.name} saves {saves} figure(s) and shows {shown}"
+        for c in cells:  # a reader who cannot see the figure gets its description (myst-nb's image alt)
+            if "save_figure(" in c.source:
+                alt = c.metadata.get("mystnb", {}).get("image", {}).get("alt", "")
+                assert len(alt) > 40, f"{page.name}: the figure of cell {c.get('id')} has no alt text"
+    html = root / "_build" / "html"
+    imgs = [m for f in [*html.glob("*.html"), *html.glob("pages/*.html")] for m in re.findall(r"<img [^>]*>", f.read_text())]
+    assert imgs and all(re.search(r'alt="[^"]{40,}"', m) for m in imgs if ".png" in m), \
+        [m[:160] for m in imgs if not re.search(r'alt="[^"]{40,}"', m)][:3]
 
 
 def test_a_page_names_no_absolute_path_and_its_injected_cell_keeps_one_id(tmp_path):

@@ -86,3 +86,49 @@ def test_table2_and_table3_figures_draw_ours_the_papers_and_the_no_recovery_bar(
     assert np.allclose(no_recovery.get_ydata(), 100 - ok.ours.to_numpy())
     wide = table2_wide(pd.read_csv(DATA_DIR / "results" / "table2_reward.csv"))
     assert len(table2_figure(wide).axes) == wide.game.nunique() and len(wide) == 12
+
+
+def test_table1_figure_draws_each_ratio_with_its_interval_and_names_a_row_without_one():
+    from barrel_lib.figures import table1_figure
+
+    df = pd.DataFrame([
+        {"game": "MsPacman", "actions": "sampled", "ratio": 1.4, "ratio_ci_low": 0.9, "ratio_ci_high": 2.0, "paper_ratio": 1.36, "status": "ours"},
+        {"game": "Breakout", "actions": "sampled", "ratio": float("nan"), "ratio_ci_low": float("nan"), "ratio_ci_high": float("nan"),
+         "paper_ratio": 4.2, "status": "ours"},
+        {"game": "SpaceInvaders", "actions": "sampled", "status": "not computed yet"}])
+    ax = table1_figure(df).axes[0]
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels == ["MsPacman (sampled)", "Breakout (sampled): no ratio, baseline 0"]  # the row not computed is left out
+    paper = next(l for l in ax.get_lines() if l.get_label() == "paper")
+    assert list(paper.get_xdata()) == [1.36, 4.2]
+    ours = [c for c in ax.containers if c.get_label() == "ours [95%]"][0]
+    assert list(ours.lines[0].get_xdata()) == [1.4]
+
+
+def test_the_sweep_for_reading_has_one_row_per_attack_and_epsilon_and_a_column_per_agent():
+    from barrel_lib.beyond import sweep_figure, sweep_wide
+
+    rows = [{"game": "MsPacman", "regime": r, "attack": a, "eps": e, "status": "ours", "successful_attacks": s,
+             "success_low": s - 5, "success_high": s + 5, "kept_recovered": k if r == "bam_adv" else float("nan"),
+             "kept_low": 1.0, "kept_high": 9.0}
+            for a in ("linf_pgd", "noise") for e in (0.01, 0.05) for r, s, k in (("nature", 80.0, 0), ("bam_adv", 60.0, 30.0))]
+    wide = sweep_wide(pd.DataFrame(rows))
+    assert len(wide) == 4 and list(wide.attack.unique()) == ["L-inf PGD (the paper's attack)", "uniform noise in [-eps, eps]"]
+    assert (wide.nature == 80).all() and (wide.bam_adv_low == 55).all() and (wide.kept == 30).all()
+    fig = sweep_figure(pd.DataFrame(rows))
+    crosses = [l for ax in fig.axes for l in ax.get_lines() if l.get_label() == "paper, BAM-CNN-Adv. (Table 3)"]
+    assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [0.01, 0.05, 0.1, 0.5]  # on the L-inf PGD panel only
+
+
+def test_a_reader_table_names_agents_and_epsilons_as_the_paper_does_and_lists_what_is_missing():
+    from barrel_lib.results import reader_table
+
+    df = pd.DataFrame([{"regime": "bam_adv", "eps": 1 / 255, "n_states": 500.0, "x": 20.44, "lo": 17.5, "hi": 24.6, "status": "ours"},
+                       {"regime": "nature", "eps": float("nan"), "n_states": 500.0, "x": float("nan"), "lo": 1.0, "hi": 2.0, "status": "ours"},
+                       {"regime": "bam", "eps": 0.05, "status": "not computed yet", "command": "make book"}])
+    text = reader_table(df, {"agent": "regime", "eps": "eps", "states": "n_states", "rate (%) [95%]": ("x", "lo", "hi")}, "t.csv", d=1)
+    lines = text.splitlines()
+    assert "| BAM-CNN-Adv. | 1/255 | 500 | 20.4 [17.5, 24.6] |" in [" ".join(l.split()) for l in lines]
+    assert "| Nature-CNN | clean | 500 | – |" in [" ".join(l.split()) for l in lines]
+    assert "Every column of the table: `data/results/t.csv`." in text
+    assert text.index("Not yet:") > text.index("t.csv") and "make book" in text.split("Not yet:")[1]
