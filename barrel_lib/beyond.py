@@ -2,7 +2,8 @@
 
 Every number here comes from ``tables.state_cell`` (states of an agent's own clean play, decided by
 ``decide`` in one ``Setting``) or ``tables.reward_cell`` (whole games), cached under the checkpoint's
-sha256 and the parameters: there is no second attack-and-recover loop.
+sha256 and the parameters: there is no second attack-and-recover loop. The state-level tables are one loop,
+``tables.state_rows``: each says which settings it asks of a regime and how a cell becomes its rows.
 
 - ``sweep_table``: attack success and the clean action kept, with and without recovery, over epsilon
   from 1/255 to 0.5, for every regime and attack kind (L-inf PGD, FGSM, L2 PGD, uniform noise).
@@ -29,8 +30,9 @@ from barrel_lib.checkpoints import REGIMES, regime_arch
 from barrel_lib.decide import PGD_STEPS, Setting
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.recovery import VARIANTS
+from barrel_lib.results import Status
 from barrel_lib.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row, reward_cell,
-                               score_row, share_rows, shipped, shipped_regimes, state_cell, state_source)
+                               score_row, share_rows, shipped, state_rows)
 from barrel_lib.uncertainty import rate_ci, ratio_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -40,6 +42,11 @@ OBS_VALUES = 4 * 84 * 84  # d, the number of values in one observation (L2 PGD's
 
 def is_bam(regime: str) -> bool:
     return regime_arch(regime)[0] == "bam"
+
+
+def _ours(df: pd.DataFrame) -> pd.DataFrame:
+    """The computed rows of a table (an empty frame with the table's columns if none)."""
+    return df[df["status"] == Status.OURS] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
 
 
 def rates(d: Decisions, games: np.ndarray) -> dict[str, float]:
@@ -54,7 +61,7 @@ def rates(d: Decisions, games: np.ndarray) -> dict[str, float]:
 def success_row(d: Decisions, games: np.ndarray) -> dict[str, Any]:
     """% successful attacks over all states with its interval over games, and the state count."""
     lo, hi = rate_ci(METRICS["successful_attacks"](d), games)
-    return {"status": "ours", "successful_attacks": 100 * float(np.mean(METRICS["successful_attacks"](d))),
+    return {"status": Status.OURS, "successful_attacks": 100 * float(np.mean(METRICS["successful_attacks"](d))),
             "success_low": lo, "success_high": hi, "n_states": len(d.clean)}
 
 
@@ -68,25 +75,23 @@ def sweep_table(game: str, budget: Budget = Budget(max_states=500), regimes=tupl
                 attacks=ATTACKS, variant: str = "mask") -> pd.DataFrame:
     """Per regime, attack and epsilon: % successful attacks and % of states that keep the clean action
     without and (BAM regimes) with recovery, each with its interval over games, on the regime's own states."""
-    rows: list[dict[str, Any]] = []
-    for regime, states in shipped_regimes(game, regimes, rows, budget):
+    def settings(regime):
         for kind in attacks:
             for e in eps:
-                setting = Setting(e, variant if is_bam(regime) else None, budget.pgd_steps, attack=kind)
-                base = {"game": game, "regime": regime, "attack": kind, "eps": e}
-                cell = state_cell(game, regime, setting, budget, states)
-                if cell is None:
-                    rows.append({**base, **NOT_COMPUTED})
-                    continue
-                d, games = cell_decisions(cell), np.asarray(cell["game"])
-                row = {**base, **success_row(d, games)}
-                if is_bam(regime):
-                    lo, hi = rate_ci(kept_clean(d), games)
-                    row.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
-                if "l2" in cell:  # how much of the box the perturbation fills, in units of eps * sqrt(d)
-                    row["l2_of_box"] = float(np.mean(cell["l2"]) / (e * np.sqrt(OBS_VALUES)))
-                rows.append(row)
-    return pd.DataFrame(rows)
+                yield ([{"game": game, "regime": regime, "attack": kind, "eps": e}],
+                       Setting(e, variant if is_bam(regime) else None, budget.pgd_steps, attack=kind))
+
+    def row(cell, base):
+        d, games = cell_decisions(cell), np.asarray(cell["game"])
+        out = {**base, **success_row(d, games)}
+        if is_bam(base["regime"]):
+            lo, hi = rate_ci(kept_clean(d), games)
+            out.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
+        if "l2" in cell:  # how much of the box the perturbation fills, in units of eps * sqrt(d)
+            out["l2_of_box"] = float(np.mean(cell["l2"]) / (base["eps"] * np.sqrt(OBS_VALUES)))
+        return out
+
+    return state_rows(game, regimes, budget, settings, row)
 
 
 def sweep_figure(df: pd.DataFrame):
@@ -170,20 +175,14 @@ def strength_table(game: str, budget: Budget = Budget(max_states=500), regime: s
                    grid=STRENGTH_GRID, variant: str = "mask") -> pd.DataFrame:
     """% successful L-inf PGD attacks per epsilon for each (steps, restarts) of ``grid`` (which sets the
     PGD steps itself: ``budget.pgd_steps`` is not used)."""
-    if not shipped(game, regime):
-        return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
-    states = state_source(game, regime, budget)
-    rows = []
-    for e in eps:
-        for n, r in grid:
-            setting = Setting(e, variant if is_bam(regime) else None, n, restarts=r)
-            base = {"game": game, "regime": regime, "eps": e, "steps": n, "restarts": r}
-            cell = state_cell(game, regime, setting, budget, states)
-            if cell is None:
-                rows.append({**base, **NOT_COMPUTED})
-                continue
-            rows.append({**base, **success_row(cell_decisions(cell), np.asarray(cell["game"]))})
-    return pd.DataFrame(rows)
+    def settings(regime):
+        for e in eps:
+            for n, r in grid:
+                yield ([{"game": game, "regime": regime, "eps": e, "steps": n, "restarts": r}],
+                       Setting(e, variant if is_bam(regime) else None, n, restarts=r))
+
+    return state_rows(game, (regime,), budget, settings,
+                      lambda cell, base: {**base, **success_row(cell_decisions(cell), np.asarray(cell["game"]))})
 
 
 # ---------------------------------------------------------------- adaptive attack
@@ -194,24 +193,20 @@ def adaptive_table(game: str, budget: Budget = Budget(max_states=1000), eps=pape
                    variant: str = "mask") -> pd.DataFrame:
     """Per epsilon, the paper's attack against the adaptive one on the same states of BAM-CNN-Adv.: how
     often each changes the plain policy's action and how often the recovered action is still the clean one."""
-    if not shipped(game, "bam_adv"):
-        return pd.DataFrame([{"game": game, **missing_row(game, "bam_adv")}])
-    states = state_source(game, "bam_adv", budget)
-    rows = []
-    for e in eps:
-        for adaptive in (False, True):
-            base = {"game": game, "eps": e, "attack": ADAPTIVE_LABELS[adaptive]}
-            cell = state_cell(game, "bam_adv", Setting(e, variant, budget.pgd_steps, adaptive=adaptive), budget, states)
-            if cell is None:
-                rows.append({**base, **NOT_COMPUTED})
-                continue
-            d, games = cell_decisions(cell), np.asarray(cell["game"])
-            r = rates(d, games)
-            rows.append({**base, "status": "ours", "plain_fooled": r["successful_attacks"],
-                         "plain_fooled_low": r["successful_attacks_low"], "plain_fooled_high": r["successful_attacks_high"],
-                         "recovered_fooled": 100 - r["reversed_top1"], "recovered_fooled_low": 100 - r["reversed_top1_high"],
-                         "recovered_fooled_high": 100 - r["reversed_top1_low"], "n_states": int(r["n_states"])})
-    return pd.DataFrame(rows)
+    def settings(regime):
+        for e in eps:
+            for adaptive in (False, True):
+                yield ([{"game": game, "eps": e, "attack": ADAPTIVE_LABELS[adaptive]}],
+                       Setting(e, variant, budget.pgd_steps, adaptive=adaptive))
+
+    def row(cell, base):
+        r = rates(cell_decisions(cell), np.asarray(cell["game"]))
+        return {**base, "status": Status.OURS, "plain_fooled": r["successful_attacks"],
+                "plain_fooled_low": r["successful_attacks_low"], "plain_fooled_high": r["successful_attacks_high"],
+                "recovered_fooled": 100 - r["reversed_top1"], "recovered_fooled_low": 100 - r["reversed_top1_high"],
+                "recovered_fooled_high": 100 - r["reversed_top1_low"], "n_states": int(r["n_states"])}
+
+    return state_rows(game, ("bam_adv",), budget, settings, row)
 
 
 def adaptive_scores(game: str, budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON, variant: str = "mask",
@@ -228,7 +223,7 @@ def adaptive_scores(game: str, budget: Budget = Budget(), eps: float = paper.TAB
     for label, setting in settings.items():
         cell = reward_cell(game, "bam_adv", setting, actions, budget)
         base = {"game": game, "setting": label, "actions": actions}
-        rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": "ours"})
+        rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": Status.OURS})
     return pd.DataFrame(rows)
 
 
@@ -240,24 +235,23 @@ def ablation_table(game: str, budget: Budget = Budget(max_states=1000), regimes=
     mean entropy of the plain and the recovered action distributions beside uniform play's (log n)."""
     from barrel_lib.envs import action_meanings
 
-    rows: list[dict[str, Any]] = []
     uniform = float(np.log(len(action_meanings(game))))
-    for regime, states in shipped_regimes(game, regimes, rows, budget):
+
+    def settings(regime):
         for e in (None, *eps):
-            cell = state_cell(game, regime, Setting(e, readings[0], budget.pgd_steps), budget, states, tuple(readings))
-            for reading in readings:
-                base = {"game": game, "regime": regime, "eps": np.nan if e is None else e, "reading": reading}
-                if cell is None:
-                    rows.append({**base, **NOT_COMPUTED})
-                    continue
-                d, games = cell_decisions(cell, reading), np.asarray(cell["game"])
-                probs = {"p_clean_plain": float(np.mean(cell["p_clean_plain"])),
-                         "p_clean_recovered": float(np.mean(cell[f"p_clean_recovered_by/{reading}"])),
-                         "entropy_plain": float(np.mean(cell["entropy_plain"])),
-                         "entropy_recovered": float(np.mean(cell[f"entropy_recovered_by/{reading}"])),
-                         "entropy_uniform": uniform}
-                rows.append({**base, **rates(d, games), **probs, "status": "ours"})
-    return pd.DataFrame(rows)
+            yield ([{"game": game, "regime": regime, "eps": np.nan if e is None else e, "reading": r} for r in readings],
+                   Setting(e, readings[0], budget.pgd_steps))
+
+    def row(cell, base):
+        reading = base["reading"]
+        probs = {"p_clean_plain": float(np.mean(cell["p_clean_plain"])),
+                 "p_clean_recovered": float(np.mean(cell[f"p_clean_recovered_by/{reading}"])),
+                 "entropy_plain": float(np.mean(cell["entropy_plain"])),
+                 "entropy_recovered": float(np.mean(cell[f"entropy_recovered_by/{reading}"])),
+                 "entropy_uniform": uniform}
+        return {**base, **rates(cell_decisions(cell, reading), np.asarray(cell["game"])), **probs, "status": Status.OURS}
+
+    return state_rows(game, regimes, budget, settings, row, tuple(readings))
 
 
 def clean_action_shares(game: str, budget: Budget = Budget(max_states=1000), regimes=("bam_adv", "bam"),
@@ -266,18 +260,18 @@ def clean_action_shares(game: str, budget: Budget = Budget(max_states=1000), reg
     of states (%) on which each action is the argmax of the plain policy and of each reading's recovery."""
     from barrel_lib.envs import action_meanings
 
-    rows: list[dict[str, Any]] = []
-    names = None
-    for regime, states in shipped_regimes(game, regimes, rows, budget):
-        cell = state_cell(game, regime, Setting(None, readings[0], budget.pgd_steps), budget, states, tuple(readings))
-        if cell is None:
-            rows.append({"game": game, "regime": regime, **NOT_COMPUTED})
-            continue
-        names = names or action_meanings(game)
-        rows += share_rows(cell["clean"], names, game=game, regime=regime, decision="plain")
+    names: list[str] = []  # the game's actions, read once
+
+    def row(cell, base):
+        names[:] = names or action_meanings(game)
+        out = share_rows(cell["clean"], names, **base, decision="plain")
         for r in readings:
-            rows += share_rows(cell[f"recovered_by/{r}"], names, game=game, regime=regime, decision=r)
-    return pd.DataFrame(rows)
+            out += share_rows(cell[f"recovered_by/{r}"], names, **base, decision=r)
+        return out
+
+    return state_rows(game, regimes, budget,
+                      lambda regime: [([{"game": game, "regime": regime}], Setting(None, readings[0], budget.pgd_steps))],
+                      row, tuple(readings))
 
 
 def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv", readings=VARIANTS,
@@ -297,7 +291,7 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
             rows.append({**base, **NOT_COMPUTED})
             continue
         plain = cell if reading is None else plain
-        row = {**base, **score_row(cell), "status": "ours"}
+        row = {**base, **score_row(cell), "status": Status.OURS}
         if reading is not None and plain is not None and "lengths" in cell and "lengths" in plain:
             # the same games to the step: recovery changed no action that mattered (cells before lengths were kept: n/a)
             row["same_games_as_plain"] = "yes" if (cell["scores"], cell["lengths"]) == (plain["scores"], plain["lengths"]) else "no"
@@ -315,25 +309,24 @@ def polarization_bins(game: str, budget: Budget = Budget(max_states=1000), eps: 
                       reading: str = "mask", bins: int = 5, readings=VARIANTS) -> pd.DataFrame:
     """Attacked states in ``bins`` quantile bins of their attention map's polarization: per bin, the share of
     successful attacks and of successfully attacked states whose clean action recovery restores."""
-    if not shipped(game, regime):
-        return pd.DataFrame([{"game": game, **missing_row(game, regime)}])
-    cell = state_cell(game, regime, Setting(eps, readings[0], budget.pgd_steps), budget,
-                      state_source(game, regime, budget), tuple(readings))
-    if cell is None:
-        return pd.DataFrame([{"game": game, "regime": regime, **NOT_COMPUTED}])
-    d, pol = cell_decisions(cell, reading), np.asarray(cell["polarization"])
-    edges = np.unique(np.quantile(pol, np.linspace(0, 1, bins + 1)))
-    which = np.clip(np.searchsorted(edges, pol, side="right") - 1, 0, len(edges) - 2)
-    hit = d.attacked != d.clean
-    rows = []
-    for b in range(len(edges) - 1):
-        sel = which == b
-        rows.append({"game": game, "regime": regime, "eps": eps, "reading": reading, "bin": b + 1,
-                     "polarization_from": edges[b], "polarization_to": edges[b + 1], "n_states": int(sel.sum()),
-                     "successful_attacks": 100 * float(hit[sel].mean()) if sel.any() else np.nan,
-                     "reversed_top1_of_successful": 100 * float((d.recovered == d.clean)[sel & hit].mean())
-                     if (sel & hit).any() else np.nan, "status": "ours"})
-    return pd.DataFrame(rows)
+    def row(cell, base):
+        d, pol = cell_decisions(cell, reading), np.asarray(cell["polarization"])
+        edges = np.unique(np.quantile(pol, np.linspace(0, 1, bins + 1)))
+        which = np.clip(np.searchsorted(edges, pol, side="right") - 1, 0, len(edges) - 2)
+        hit = d.attacked != d.clean
+        out = []
+        for b in range(len(edges) - 1):
+            sel = which == b
+            out.append({**base, "eps": eps, "reading": reading, "bin": b + 1,
+                        "polarization_from": edges[b], "polarization_to": edges[b + 1], "n_states": int(sel.sum()),
+                        "successful_attacks": 100 * float(hit[sel].mean()) if sel.any() else np.nan,
+                        "reversed_top1_of_successful": 100 * float((d.recovered == d.clean)[sel & hit].mean())
+                        if (sel & hit).any() else np.nan, "status": Status.OURS})
+        return out
+
+    return state_rows(game, (regime,), budget,
+                      lambda r: [([{"game": game, "regime": r}], Setting(eps, readings[0], budget.pgd_steps))],
+                      row, tuple(readings))
 
 
 # ---------------------------------------------------------------- BAM's gate: sum or product
@@ -354,21 +347,16 @@ def bam_form_table(game: str = "MsPacman", budget: Budget = Budget(max_states=50
                    eps=paper.EPSILONS, variant: str = "mask") -> pd.DataFrame:
     """Per BAM form: the attention maps' polarization on clean and attacked states and the defense metrics,
     each on the model's own states (``eps`` NaN: clean states)."""
-    rows = []
-    for model in models:
-        if not shipped(game, model):
-            rows.append({"game": game, "form": BAM_FORM_MODELS.get(model, "?"), **missing_row(game, model)})
-            continue
-        states = state_source(game, model, budget)
+    def settings(model):
         for e in (None, *eps):
-            base = {"game": game, "regime": model, "form": BAM_FORM_MODELS.get(model, "?"), "eps": np.nan if e is None else e}
-            cell = state_cell(game, model, Setting(e, variant, budget.pgd_steps), budget, states)
-            if cell is None:
-                rows.append({**base, **NOT_COMPUTED})
-                continue
-            d, games = cell_decisions(cell), np.asarray(cell["game"])
-            rows.append({**base, **rates(d, games), "polarization": float(np.mean(cell["polarization"])), "status": "ours"})
-    return pd.DataFrame(rows)
+            yield ([{"game": game, "regime": model, "form": BAM_FORM_MODELS.get(model, "?"), "eps": np.nan if e is None else e}],
+                   Setting(e, variant, budget.pgd_steps))
+
+    def row(cell, base):
+        d, games = cell_decisions(cell), np.asarray(cell["game"])
+        return {**base, **rates(d, games), "polarization": float(np.mean(cell["polarization"])), "status": Status.OURS}
+
+    return state_rows(game, models, budget, settings, row, missing=lambda m: {"form": BAM_FORM_MODELS.get(m, "?")})
 
 
 # ---------------------------------------------------------------- inference cost
@@ -440,159 +428,3 @@ def inference_by_cpu(df: pd.DataFrame, previous: pd.DataFrame | None, cpu: str, 
     kept = previous[previous.cpu != cpu]
     return pd.concat([kept, new], ignore_index=True).sort_values(["cpu", "batch"], kind="stable").reset_index(drop=True)
 
-
-# ---------------------------------------------------------------- findings, computed from the tables
-def _ci(v: float, lo: float, hi: float) -> str:
-    return f"{v:.1f}% [{lo:.1f}, {hi:.1f}]"
-
-
-def _ours(df: pd.DataFrame) -> pd.DataFrame:
-    """The computed rows of a table (an empty frame with the table's columns if none)."""
-    return df[df["status"] == "ours"] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
-
-
-def _groups(df: pd.DataFrame, keys: list[str]):
-    """``df.groupby(keys)`` over the computed rows, nothing when there are none."""
-    ours = _ours(df)
-    return [] if ours.empty or any(k not in ours for k in keys) else ours.groupby(keys, sort=False)
-
-
-def sweep_findings(df: pd.DataFrame) -> list[str]:
-    """Per regime: the smallest epsilon at which L-inf PGD changes at least half the actions, the robust-RL
-    budgets, the noise control; for BAM regimes what recovery keeps, under PGD and under noise."""
-    from barrel_lib.results import eps_label
-
-    ours, out = _ours(df), []
-    if ours.empty:
-        return ["No shipped agent of this game yet: the sweep fills in when one ships."]
-    for regime, g in ours[ours.attack == "linf_pgd"].groupby("regime", sort=False):
-        half = g[g.successful_attacks >= 50].eps
-        label = paper.REGIME_LABELS[regime]
-        line = (f"- **{label}**: L-inf PGD-40 changes half the actions or more from eps = {eps_label(half.min())} on"
-                if len(half) else f"- **{label}**: L-inf PGD-40 changes fewer than half the actions at every epsilon")
-        at = g.set_index("eps")
-        small = [e for e in ROBUST_RL_EPS if e in at.index]
-        if small:
-            line += "; at the robust-RL budgets " + ", ".join(
-                f"{eps_label(e)}: {_ci(at.loc[e, 'successful_attacks'], at.loc[e, 'success_low'], at.loc[e, 'success_high'])}"
-                for e in small)
-        noise = ours[(ours.regime == regime) & (ours.attack == "noise")].set_index("eps")
-        if 0.05 in noise.index and 0.05 in at.index:
-            line += (f". Uniform noise of the same size changes {noise.loc[0.05, 'successful_attacks']:.1f}% at eps 0.05 "
-                     f"(PGD: {at.loc[0.05, 'successful_attacks']:.1f}%) and {noise.loc[0.5, 'successful_attacks']:.1f}% at 0.5"
-                     if 0.5 in noise.index else "")
-        out.append(line + ".")
-        if "kept_recovered" in at and at["kept_recovered"].notna().any():
-            for kind, h in (("PGD", at), ("noise", noise)):
-                pts = [e for e in (*ROBUST_RL_EPS, 0.01, 0.05) if e in h.index]
-                if pts:
-                    out.append(f"  - With recovery, under {kind}, the clean action is kept on " + ", ".join(
-                        f"{h.loc[e, 'kept_recovered']:.1f}% (without: {100 - h.loc[e, 'successful_attacks']:.1f}%) at "
-                        f"{eps_label(e)}" for e in pts) + ".")
-    return out
-
-
-def strength_findings(df: pd.DataFrame) -> list[str]:
-    """Whether more steps or restarts still add successes (an unconverged attack), per agent and epsilon."""
-    from barrel_lib.results import eps_label
-
-    out = []
-    for (game, regime, e), g in _groups(df, ["game", "regime", "eps"]):
-        one = g[g.restarts == 1].set_index("steps").successful_attacks
-        best = g.successful_attacks.max()
-        ref = one.get(PGD_STEPS, one.iloc[len(one) // 2])
-        gain = best - ref
-        out.append(f"- {game} {paper.REGIME_LABELS[regime]}, eps {eps_label(e)}: PGD-{PGD_STEPS} succeeds on {ref:.1f}%; the strongest "
-                   f"attack in the grid on {best:.1f}% ({'converged: ' if gain < 1 else ''}{gain:+.1f} points).")
-    for (game, regime), g in _groups(df[df["restarts"] == 1] if "restarts" in df else df.iloc[0:0], ["game", "regime"]):
-        at = g[g.steps == PGD_STEPS].set_index("eps").successful_attacks
-        if len(at) > 1 and at.is_monotonic_increasing is False:
-            out.append(f"- {game} {paper.REGIME_LABELS[regime]}: success falls as epsilon grows, as in the paper's Breakout column.")
-    return out or ["No shipped agent to attack yet."]
-
-
-def adaptive_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
-    """How much of recovery's effect survives an attacker who knows about it."""
-    out = []
-    for (game, e), g in _groups(states, ["game", "eps"]):
-        p, a = g.set_index("attack").loc[ADAPTIVE_LABELS[False]], g.set_index("attack").loc[ADAPTIVE_LABELS[True]]
-        out.append(f"- {game}, eps {e:g}: the recovered action is not the clean one on "
-                   f"{_ci(p.recovered_fooled, p.recovered_fooled_low, p.recovered_fooled_high)} of states under the paper's attack, "
-                   f"{_ci(a.recovered_fooled, a.recovered_fooled_low, a.recovered_fooled_high)} under the adaptive attack.")
-    for (game,), g in _groups(scores, ["game"]):
-        s = g.set_index("setting")["mean"]
-        if "adaptive attack + recovery" in s and "attacked + recovery (Table 1)" in s:
-            out.append(f"- {game} game score with recovery: {s['attacked + recovery (Table 1)']:.1f} under the paper's attack, "
-                       f"{s['adaptive attack + recovery']:.1f} under the adaptive one (clean {s.get('clean', np.nan):.1f}).")
-    return out or ["No BAM-CNN-Adv. shipped for these games yet."]
-
-
-def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
-    """Per regime: which reading reverses most at each epsilon and what each costs on clean states."""
-    out = []
-    ours = _ours(df)
-    for (game, regime), g in _groups(df, ["game", "regime"]):
-        label = paper.REGIME_LABELS[regime]
-        clean = g[g.eps.isna()].set_index("reading")
-        out.append(f"- {game} {label}, clean states: the recovered action equals the plain policy's on "
-                   + ", ".join(f"{r}: {clean.loc[r, 'reversed_top1']:.1f}%" for r in clean.index) + ".")
-        for e, h in g[g.eps.notna()].groupby("eps"):
-            h = h.set_index("reading")
-            bar = 100 - h.successful_attacks.iloc[0]
-            best = h.reversed_top1.idxmax()
-            out.append(f"- {game} {label}, eps {e:g}: Reversed-TOP-1 " + ", ".join(
-                f"{r}: {h.loc[r, 'reversed_top1']:.1f}" for r in h.index) +
-                f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery."
-                + (f" Probability of the clean action: attacked {h.p_clean_plain.iloc[0]:.3f}, recovered ({best}) "
-                   f"{h.loc[best, 'p_clean_recovered']:.3f}." if "p_clean_plain" in h else "")
-                + (f" Entropy (nats): attacked {h.entropy_plain.iloc[0]:.2f}, recovered " + ", ".join(
-                    f"{r} {h.loc[r, 'entropy_recovered']:.2f}" for r in h.index) + f" (uniform {h.entropy_uniform.iloc[0]:.2f})."
-                   if "entropy_plain" in h and not np.isnan(h.entropy_plain.iloc[0]) else ""))
-    for (game, regime), g in _groups(scores, ["game", "regime"]):
-        s = g.set_index("reading")
-        out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +
-                   ", ".join(f"{r}: {s.loc[r, 'mean']:.1f} [{s.loc[r, 'ci_low']:.0f}, {s.loc[r, 'ci_high']:.0f}]" for r in s.index) + ".")
-    return out or ["No BAM agent shipped for these games yet."]
-
-
-def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
-    """``b`` against ``a`` from their 95% intervals: 'higher' / 'lower' when they do not overlap, else
-    'not distinguishable'."""
-    return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
-
-
-def _sum_versus_product(s: pd.Series, p: pd.Series, m: str) -> str:
-    """Metric ``m`` of the sum-form row ``s`` and the product-form row ``p`` with their intervals and a verdict."""
-    verdict = compare_intervals((s[f"{m}_low"], s[f"{m}_high"]), (p[f"{m}_low"], p[f"{m}_high"]))
-    return f"sum {_ci(s[m], s[f'{m}_low'], s[f'{m}_high'])}, product {_ci(p[m], p[f'{m}_low'], p[f'{m}_high'])} (product {verdict})"
-
-
-def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] | None = None,
-                      metric: str = "reversed_top1") -> list[str]:
-    """The product form against the sum form: their export evaluations (``evaluations``: form -> a sidecar's
-    ``evaluation``), clean polarization, and per epsilon ``metric`` and the attack's success with intervals
-    over games, each with a verdict (non-overlapping intervals or not)."""
-    from barrel_lib.results import eps_label
-
-    ours = _ours(df)
-    if set(ours.get("form", [])) != {"sum", "product"}:
-        return []
-    out = []
-    if evaluations and {"sum", "product"} <= set(evaluations):
-        out.append("- Export evaluation (" + ", ".join(
-            f"{f} {v['mean']:.1f} +- {v['std']:.1f}" for f, v in ((f, evaluations[f]) for f in ("sum", "product")))
-            + f"; {evaluations['sum']['n_episodes']} games, {evaluations['sum']['actions']} actions).")
-    clean = ours[ours.eps.isna()].set_index("form")
-    if {"sum", "product"} <= set(clean.index):
-        s, p = clean.loc["sum"], clean.loc["product"]
-        out.append(f"- Clean states: polarization (mean |2M - 1|) sum {s.polarization:.3f}, product {p.polarization:.3f}; "
-                   f"recovery keeps the plain policy's action on {_sum_versus_product(s, p, metric)}.")
-    for e, g in ours[ours.eps.notna()].groupby("eps"):
-        g = g.set_index("form")
-        if not {"sum", "product"} <= set(g.index):
-            continue
-        label = "Reversed-TOP-1" if metric == "reversed_top1" else metric
-        out.append(f"- eps {eps_label(e)}: " + "; ".join(
-            f"{name} {_sum_versus_product(g.loc['sum'], g.loc['product'], m)}"
-            for name, m in ((label, metric), ("successful attacks", "successful_attacks"))) + ".")
-    return out

@@ -21,6 +21,7 @@ from barrel_lib import paper  # noqa: E402
 from barrel_lib.checkpoints import REGIMES, REPO_ROOT, checkpoint_path, load_model  # noqa: E402
 from barrel_lib.decide import Setting, decide  # noqa: E402
 from barrel_lib.envs import GAMES  # noqa: E402
+from barrel_lib.results import Status  # noqa: E402
 from barrel_lib.metrics import polarization  # noqa: E402
 from barrel_lib.models import build_policy, count_parameters, parameter_counts  # noqa: E402
 from barrel_lib.recovery import recovered_activations  # noqa: E402
@@ -223,7 +224,7 @@ def table3_figure(df: pd.DataFrame, game: str):
     """Table 3 of one game as its four metrics against epsilon: ours with the 95% interval over games, the
     paper's values as crosses, and for Reversed-TOP-1 the share of states whose attacked action already is the
     clean one (no recovery: the bar recovery must clear)."""
-    ours = df[df.status == "ours"] if "status" in df else df
+    ours = df[df.status == Status.OURS] if "status" in df else df
     fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
     for ax, (metric, title) in zip(axes.flat, TABLE3_TITLES.items()):
         m = ours[ours.metric == metric].sort_values("eps")
@@ -275,7 +276,7 @@ def table1_figure(df: pd.DataFrame):
     """Table 1 as intervals: per game and way of acting, the ratio of recovered play to the best attacked
     baseline with its 95% interval (dots), the paper's ratio (crosses), and 1, where recovery gains nothing
     (a game whose baseline scored 0 has no ratio and shows no dot; its row says so on the page)."""
-    rows = df[df.status.astype(str).str.startswith("ours")] if "status" in df else df
+    rows = df[df.status == Status.OURS] if "status" in df else df
     rows = rows.reset_index(drop=True)
     fig, ax = plt.subplots(figsize=(7, 0.55 * len(rows) + 1.4))
     y = np.arange(len(rows))

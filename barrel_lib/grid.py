@@ -1,6 +1,7 @@
-"""The experiment grid on Ray: training cells and their evaluation cells, declared once in ``grid.toml``.
+"""The experiment grid on Ray: the registry's training cells (or a grid of your own in ``grid.toml``) and their
+evaluation cells.
 
-    python -m barrel_lib.grid train                  # every unfinished training cell, on this machine's cores
+    python -m barrel_lib.grid train                  # every unfinished cell of the queue, on this machine's cores
     python -m barrel_lib.grid evaluate               # the book's cells for every finished checkpoint
     python -m barrel_lib.grid train --profile zoo    # the RL Zoo budget: 10M steps, seeds 0-2
     python -m barrel_lib.grid train --address auto   # on a running Ray cluster (see the README)
@@ -24,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from barrel_lib.checkpoints import REGIMES, REPO_ROOT
-from barrel_lib.envs import check_game
+from barrel_lib.envs import GAMES, check_game
 from barrel_lib.training import TrainConfig
 
 GRID_FILE = REPO_ROOT / "grid.toml"
@@ -32,30 +33,35 @@ GRID_FILE = REPO_ROOT / "grid.toml"
 
 @dataclass
 class Grid:
-    """The grid as ``grid.toml`` declares it (``[train]``, ``[evaluate]``, and ``[profiles.<name>]`` overrides)."""
+    """The grid as ``grid.toml`` declares it (``[train]``, ``[evaluate]``, and ``[profiles.<name>]`` overrides).
 
-    games: list[str] = field(default_factory=lambda: ["MsPacman", "Breakout", "SpaceInvaders"])
-    regimes: list[str] = field(default_factory=lambda: list(REGIMES))
-    seeds: list[int] = field(default_factory=lambda: [0])
-    timesteps: int = 2_000_000
+    Training cells: the registry's (``registry.TRAINING``, the local queue's cells in its order) unless the
+    file names ``games``, ``regimes``, ``seeds`` or ``timesteps``, which make the grid their product instead
+    (the paper's games and regimes, seed 0 and 2M steps for the ones it leaves out). Evaluation settings left
+    out are the book's (``tables.Budget``, ``tables.ACTIONS``, the paper's epsilons)."""
+
+    games: list[str] | None = None
+    regimes: list[str] | None = None
+    seeds: list[int] | None = None
+    timesteps: int | None = None
     options: dict[str, Any] = field(default_factory=dict)  # any other TrainConfig field, for every cell
     cpus_per_task: int = 2
     gpus_per_task: float = 0
     max_retries: int = 3
-    # evaluation: the book's cells per finished checkpoint
-    episodes: int = 10
-    actions: list[str] = field(default_factory=lambda: ["sampled", "argmax"])
-    table2_eps: float = 0.05
-    defense_eps: list[float] = field(default_factory=lambda: [0.01, 0.05, 0.1, 0.5])
-    max_states: int = 2000
-    max_steps: int = 27_000  # clean games' cap (agent steps), as the book's
-    attacked_max_steps: int = 4_500  # attacked games' cap, as the book's (tables.ATTACKED_MAX_STEPS)
+    # evaluation: the book's cells per finished checkpoint (None: the book's own setting)
+    episodes: int | None = None
+    actions: list[str] | None = None
+    table2_eps: float | None = None
+    defense_eps: list[float] | None = None
+    max_states: int | None = None
+    max_steps: int | None = None  # clean games' cap (agent steps)
+    attacked_max_steps: int | None = None  # attacked games' cap
     results_dir: str = ""  # where the cells go; empty: data/results (where the notebooks look)
 
     def __post_init__(self) -> None:
-        for g in self.games:
+        for g in self.games or ():
             check_game(g)
-        for r in self.regimes:
+        for r in self.regimes or ():
             if r not in REGIMES:
                 raise ValueError(f"grid: unknown regime {r!r}; valid: {', '.join(REGIMES)}")
         if self.cpus_per_task < 1 or self.max_retries < 0:
@@ -65,17 +71,38 @@ class Grid:
         if unknown:
             raise ValueError(f"grid: unknown training options {sorted(unknown)}; valid: {', '.join(sorted(known))}")
 
+    @property
+    def product(self) -> bool:
+        """Whether the file declares its own grid (a product) rather than training the registry's cells."""
+        return any(v is not None for v in (self.games, self.regimes, self.seeds, self.timesteps))
+
     def budget(self):
         """The book's ``tables.Budget`` for this grid's evaluation cells (its results folder, caps, counts)."""
         from barrel_lib.tables import Budget
 
-        return Budget(episodes=self.episodes, max_states=self.max_states, max_steps=self.max_steps,
-                      attacked_max_steps=self.attacked_max_steps, results_dir=self.results_dir or None)
+        given = {k: getattr(self, k) for k in ("episodes", "max_states", "max_steps", "attacked_max_steps")
+                 if getattr(self, k) is not None}
+        return Budget(**given, results_dir=self.results_dir or None)
+
+    def evaluation(self) -> tuple[list[str], float, list[float]]:
+        """Actions, Table 2's epsilon and Table 3's epsilons of the evaluation cells (the book's where not given)."""
+        from barrel_lib import paper
+        from barrel_lib.tables import ACTIONS
+
+        return (list(self.actions or ACTIONS), self.table2_eps if self.table2_eps is not None else paper.TABLE2_EPSILON,
+                list(self.defense_eps or paper.EPSILONS))
 
     def train_cells(self) -> list[TrainConfig]:
-        """Every (game, regime, seed) as the queue's config; ``TrainConfig`` validates each."""
-        return [TrainConfig(game=g, arch=REGIMES[r][0], adversarial=REGIMES[r][1], seed=s, timesteps=self.timesteps,
-                            **self.options) for g in self.games for r in self.regimes for s in self.seeds]
+        """The registry's cells with the file's options, or the file's product of (game, regime, seed); ``TrainConfig``
+        validates each."""
+        if not self.product:
+            from barrel_lib.queue import cells
+
+            return cells(**self.options)
+        games, regimes = self.games or list(GAMES), self.regimes or list(REGIMES)
+        return [TrainConfig(game=g, arch=REGIMES[r][0], adversarial=REGIMES[r][1], seed=s,
+                            timesteps=self.timesteps or 2_000_000, **self.options)
+                for g in games for r in regimes for s in self.seeds or [0]]
 
 
 def load_grid(path: Path = GRID_FILE, profile: str | None = None) -> Grid:
@@ -122,14 +149,15 @@ def evaluation_cells(grid: Grid, cfg: TrainConfig) -> list[tuple[str, dict[str, 
     action mode), Table 1's recovered scores and Table 3's states (BAM-CNN-Adv.)."""
     from barrel_lib.decide import Setting
 
+    actions, table2_eps, defense_eps = grid.evaluation()
     out = []
-    for act in grid.actions:
+    for act in actions:
         out.append(("reward", dict(setting=Setting(), actions=act)))
-        out.append(("reward", dict(setting=Setting(grid.table2_eps), actions=act)))
+        out.append(("reward", dict(setting=Setting(table2_eps), actions=act)))
         if cfg.regime == "bam_adv":
-            out.append(("reward", dict(setting=Setting(grid.table2_eps, "mask"), actions=act)))
+            out.append(("reward", dict(setting=Setting(table2_eps, "mask"), actions=act)))
     if cfg.regime == "bam_adv":
-        out += [("defense", dict(setting=Setting(e, "mask"))) for e in grid.defense_eps]
+        out += [("defense", dict(setting=Setting(e, "mask"))) for e in defense_eps]
     return out
 
 

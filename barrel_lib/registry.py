@@ -1,4 +1,5 @@
-"""The book's one registry: every notebook (the shipped cells it is computed from, its quick profile, whether it
+"""The project's one registry: every training cell in the order the queue trains it (``TRAINING``, read by the
+queue and the Ray grid), every notebook (the shipped cells it is computed from, its quick profile, whether it
 renders from the cache alone, the command that runs it) and every page (which notebook, with which parameters,
 where in the table of contents). ``book.py`` executes the pages from it, the quick profile and the parameter
 checks read it, and the table of contents (``book/_toc.yml``) and the intro's table of commands are generated
@@ -15,6 +16,43 @@ from barrel_lib.envs import GAMES
 
 _FOUR = tuple(REGIMES)  # the paper's grid
 BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # the BAM-form experiment: model -> BAM form
+
+# ---------------------------------------------------------------- training cells
+# The priority order; a later experiment is one more line (any TrainConfig identity field may be set).
+TRAINING: list[dict[str, Any]] = [
+    dict(game="MsPacman", arch="bam", adversarial=True),
+    dict(game="MsPacman", arch="nature", adversarial=True),
+    dict(game="MsPacman", arch="nature", adversarial=False),
+    dict(game="MsPacman", arch="bam", adversarial=False),
+    # Table 3 on every game next. Breakout's cells press FIRE after a life loss (envs.FIRE_STALLED): the
+    # learning-parity benchmark found stock SB3 learning Breakout about twice as fast as our adapter
+    # without it (docs/lab-notes.md, "Breakout and the RL Zoo"); the handed-over Breakout nature, trained without it,
+    # stays shipped until its cell is trained again under the same protocol as the other three
+    dict(game="SpaceInvaders", arch="bam", adversarial=True),
+    dict(game="Breakout", arch="bam", adversarial=True),
+    dict(game="Breakout", arch="nature", adversarial=False),
+    dict(game="Breakout", arch="bam", adversarial=False),
+    dict(game="Breakout", arch="nature", adversarial=True),
+    dict(game="SpaceInvaders", arch="nature", adversarial=False),
+    dict(game="SpaceInvaders", arch="bam", adversarial=False),
+    dict(game="SpaceInvaders", arch="nature", adversarial=True),
+    # beyond the paper: BAM as its public code computes the gate (issue 12), same budget
+    dict(game="MsPacman", arch="bam", adversarial=True, bam_form="product"),
+    # paper strength (issue 35): the RL Zoo's 10M-step budget, its schedules annealed over 10M, and more seeds.
+    # The first run keeps its state at 2M, 4M, 6M and 8M steps as snapshot agents (the budget chapter).
+    dict(game="MsPacman", arch="bam", adversarial=True, timesteps=10_000_000,
+         snapshots=(2_000_000, 4_000_000, 6_000_000, 8_000_000)),
+    dict(game="MsPacman", arch="nature", adversarial=True, timesteps=10_000_000),
+    dict(game="MsPacman", arch="bam", adversarial=True, seed=1),
+    dict(game="MsPacman", arch="bam", adversarial=True, seed=2),
+    dict(game="SpaceInvaders", arch="bam", adversarial=True, timesteps=10_000_000),
+    dict(game="MsPacman", arch="nature", adversarial=False, timesteps=10_000_000),
+    dict(game="MsPacman", arch="bam", adversarial=False, timesteps=10_000_000),
+    dict(game="Breakout", arch="bam", adversarial=True, timesteps=10_000_000),
+]
+
+
+
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ failed or killed run leaves the last good result in place.
 from __future__ import annotations
 
 import datetime as dt
+import enum
 import hashlib
 import json
 import os
@@ -21,6 +22,15 @@ from barrel_lib.paths import REPO_ROOT
 from barrel_lib.provenance import cpu_name, git_commit, package_versions
 
 RESULTS_DIR = Path(os.environ.get("BARREL_RESULTS_DIR", REPO_ROOT / "data" / "results"))
+
+
+class Status(enum.StrEnum):
+    """What a table row holds: computed numbers, or why not and (in its ``command`` column) what fills it in.
+    A ``StrEnum``, so a row read back from a table's CSV compares equal to it."""
+
+    OURS = "ours"  # computed from the cells
+    NOT_COMPUTED = "not computed yet"  # its cells are not in the results folder (a cached-only build)
+    NOT_TRAINED = "not trained yet"  # an agent it needs is not shipped
 
 
 def provenance(parameters: dict[str, Any], checkpoints: dict[str, str] | None = None) -> dict[str, Any]:
@@ -192,7 +202,7 @@ def page_table(df: pd.DataFrame, columns: list[str]) -> str:
     """Markdown of a page's table: the rows computed (``status`` "ours") in ``columns``, whole numbers shown
     as such, then the rows not computed or not trained yet, with the command that fills them in."""
     has = "status" in df
-    ours = df[df.status == "ours"] if has else df.iloc[0:0]
+    ours = df[df.status == Status.OURS] if has else df.iloc[0:0]
     ours = ours[[c for c in columns if c in ours]].copy()
     if "eps" in ours:
         ours["eps"] = ours["eps"].map(eps_label)
@@ -200,7 +210,7 @@ def page_table(df: pd.DataFrame, columns: list[str]) -> str:
         if ours[c].dtype.kind == "f" and ours[c].notna().all() and (ours[c] % 1 == 0).all() and c in INTEGER_COLUMNS:
             ours[c] = ours[c].astype(int)
     text = ours.to_markdown(index=False, floatfmt=".2f") if len(ours) else "Nothing computed yet."
-    todo = df[df.status != "ours"] if has else df.iloc[0:0]
+    todo = df[df.status != Status.OURS] if has else df.iloc[0:0]
     if len(todo):
         cols = [c for c in ("game", "regime", "status", "command") if c in todo]
         text += "\n\nNot yet:\n\n" + todo[cols].drop_duplicates().to_markdown(index=False)
@@ -236,7 +246,7 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
             return f"{int(v):,}"
         return num(v)
 
-    ours = df[df.status.astype(str).str.startswith("ours")] if "status" in df and len(df) else df
+    ours = df[df.status == Status.OURS] if "status" in df and len(df) else df
     out = pd.DataFrame([{h: cell(r, spec) for h, spec in columns.items()} for _, r in ours.iterrows()], columns=list(columns))
     text = out.to_markdown(index=False) + f"\n\nEvery column of the table: `data/results/{csv}`."
     todo = df[~df.index.isin(ours.index)]

@@ -32,7 +32,7 @@ from barrel_lib.decide import PGD_STEPS, Setting, decide
 from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
 from barrel_lib.evaluation import Games, evaluate, play_games, policy_actions, random_actions
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
-from barrel_lib.results import RESULTS_DIR, cached
+from barrel_lib.results import RESULTS_DIR, Status, cached
 from barrel_lib.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
 
 EVAL_SEED = 1000
@@ -147,7 +147,7 @@ def check_reward_cell(episodes: int) -> Callable[[dict[str, Any]], None]:
 
 
 def missing_row(game: str, regime: str) -> dict[str, Any]:
-    return {"game": game, "regime": regime, "status": "not trained yet", "command": train_command(game, regime)}
+    return {"game": game, "regime": regime, "status": Status.NOT_TRAINED, "command": train_command(game, regime)}
 
 
 # ---------------------------------------------------------------- Table 2: rewards
@@ -238,7 +238,7 @@ def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> 
     return join_blocks([block(seed, n) for seed, n in game_blocks(budget.episodes)])
 
 
-NOT_COMPUTED = {"status": "not computed yet", "command": "make book (computes the missing cells)"}
+NOT_COMPUTED = {"status": Status.NOT_COMPUTED, "command": "make book (computes the missing cells)"}
 
 
 def random_table(games=tuple(GAMES), budget: Budget = Budget()) -> pd.DataFrame:
@@ -247,7 +247,7 @@ def random_table(games=tuple(GAMES), budget: Budget = Budget()) -> pd.DataFrame:
     rows = []
     for game in games:
         cell = random_cell(game, budget)
-        rows.append({"game": game, **NOT_COMPUTED} if cell is None else {"game": game, **score_row(cell), "status": "ours"})
+        rows.append({"game": game, **NOT_COMPUTED} if cell is None else {"game": game, **score_row(cell), "status": Status.OURS})
     return pd.DataFrame(rows)
 
 
@@ -280,7 +280,7 @@ def reward_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pap
                     if cell is None:
                         rows.append({**base, "actions": act, **NOT_COMPUTED})
                         continue
-                    row = {**base, "actions": act, **score_row(cell), "status": "ours"}
+                    row = {**base, "actions": act, **score_row(cell), "status": Status.OURS}
                     row["diff"] = row["mean"] - p["mean"]
                     rows.append(row)
     return pd.DataFrame(rows)
@@ -289,7 +289,7 @@ def reward_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pap
 def table2_wide(df: pd.DataFrame, actions: str = "sampled") -> pd.DataFrame:
     """Table 2 as the paper lays it out, one row per game and agent: the default and the attacked env's mean
     score with its interval, each beside the paper's, for one way of acting (computed rows only)."""
-    ours = df[(df.status == "ours") & (df.actions == actions)] if "status" in df and len(df) else df.iloc[0:0]
+    ours = df[(df.status == Status.OURS) & (df.actions == actions)] if "status" in df and len(df) else df.iloc[0:0]
     rows = []
     for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
         row = {"game": game, "agent": paper.REGIME_LABELS.get(regime, regime)}
@@ -379,13 +379,28 @@ def state_source(game: str, regime: str, budget: Budget):
     return states
 
 
-def shipped_regimes(game: str, regimes, rows: list[dict[str, Any]], budget: Budget):
-    """For each shipped regime, (regime, its state source); each regime not trained yet adds its row to ``rows``."""
+def state_rows(game: str, regimes, budget: Budget, settings: Callable, row: Callable, readings: tuple[str, ...] = (),
+               missing: Callable[[str], dict[str, Any]] | None = None) -> pd.DataFrame:
+    """The one loop of every state-level table beyond Table 3: for each regime, the cells of ``settings(regime)``
+    on the regime's own states (one collection shared by all its cells, ``state_source``), turned into rows.
+
+    - ``settings(regime)`` yields ``(bases, setting)``: a cell's ``Setting`` and the columns naming each row it
+      gives (a list: one cell can give a row per reading);
+    - ``row(cell, base)``: the row (a dict) or rows (a list) of a computed cell for one of its ``bases``;
+    - a regime not shipped is one row saying so (with ``missing(regime)``'s columns), a cell not computed yet
+      (cached-only) a row per base saying so."""
+    rows: list[dict[str, Any]] = []
     for regime in regimes:
         if not shipped(game, regime):
-            rows.append({"game": game, **missing_row(game, regime)})
+            rows.append({"game": game, **(missing(regime) if missing else {}), **missing_row(game, regime)})
             continue
-        yield regime, state_source(game, regime, budget)
+        states = state_source(game, regime, budget)
+        for bases, setting in settings(regime):
+            cell = state_cell(game, regime, setting, budget, states, tuple(readings))
+            for base in bases:
+                out = {**base, **NOT_COMPUTED} if cell is None else row(cell, base)
+                rows += out if isinstance(out, list) else [out]
+    return pd.DataFrame(rows)
 
 
 def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
@@ -508,7 +523,7 @@ def defense_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
             rows.append({"game": game, "regime": regime, "metric": name, "eps": e, "ours": rates[name],
                          "ci_low": lo, "ci_high": hi, "of_successful": rates.get(f"{name}_of_successful", np.nan),
                          "paper": ref.loc[(game, name, e), "value"] if (game, name, e) in ref.index else np.nan,
-                         "n_states": int(rates["n_states"]), "n_games": len(np.unique(games)), "status": "ours",
+                         "n_states": int(rates["n_states"]), "n_games": len(np.unique(games)), "status": Status.OURS,
                          "recovered_is_attacked": 100.0 * float(np.mean(d.recovered == d.attacked))})
     df = pd.DataFrame(rows)
     df["diff"] = df["ours"] - df["paper"]
@@ -540,12 +555,12 @@ def action_shares(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
 def share_rows(actions, names: list[str], **label: Any) -> list[dict[str, Any]]:
     """One row per action: the share (%) of ``actions`` (argmax actions, one per state) that are it."""
     share = 100.0 * np.bincount(np.asarray(actions), minlength=len(names)) / len(actions)
-    return [{**label, "action": a, "share": s, "status": "ours"} for a, s in zip(names, share)]
+    return [{**label, "action": a, "share": s, "status": Status.OURS} for a, s in zip(names, share)]
 
 
 def shares_wide(df: pd.DataFrame) -> pd.DataFrame:
     """``action_shares`` as one row per epsilon and decision, one column per action (the clean row once)."""
-    ours = df[df.status == "ours"]
+    ours = df[df.status == Status.OURS]
     wide = ours.pivot_table(index=["eps", "decision"], columns="action", values="share", sort=False)
     clean = wide.xs("clean", level="decision").iloc[[0]].assign(decision="clean (every eps)")
     rest = wide.drop(index="clean", level="decision").reset_index(level="decision")
@@ -579,7 +594,7 @@ def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pa
                      "recovery_mean": r["mean"], "recovery_std": r["std"],
                      "ratio": r["mean"] / b["mean"] if b["mean"] > 0 else np.nan, "ratio_ci_low": lo, "ratio_ci_high": hi,
                      **random_columns(r["scores"], b["scores"], rand),
-                     "status": "ours" if len(attacked) == len(REGIMES) else f"ours ({len(attacked)} of 4 baselines shipped)"})
+                     "status": Status.OURS})  # regimes_compared: how many of the four baselines were shipped
     return pd.DataFrame(rows)
 
 

@@ -5,6 +5,9 @@ reproduced where the interval lies on the claimed side of its bar, contradicted 
 inconclusive where it spans the bar (``judge``; a claim of no cost: ``judge_no_cost``); not yet trained or
 not computed where its agents or cells are missing. The claims page and every page's verdict lines
 (``claim_line``) use the same rules; all of it is for one training seed.
+
+The findings of the chapters beyond the paper live here too (``*_findings``, ``beyond_findings``): what each
+chapter's table shows, in words, from the same rows the page shows.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ import pandas as pd
 
 from barrel_lib import paper
 from barrel_lib.paper import REGIME_LABELS, METRIC_LABELS
+from barrel_lib.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
+from barrel_lib.results import Status
 
 
 def _ours(df: pd.DataFrame) -> pd.DataFrame:
-    return df[df["status"].astype(str).str.startswith("ours")]
+    return df[df["status"] == Status.OURS]
 
 
 def _fmt(x: float, d: int = 1) -> str:
@@ -176,7 +181,7 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None
     if games:
         scores = table2_scores(Path(results_dir or RESULTS_DIR))
         out += [claim_line(c) for c in table2_claims(scores, games, actions, tables.shipped)]
-    missing = df[df["status"] == "not trained yet"][["game", "regime"]].drop_duplicates()
+    missing = df[df["status"] == Status.NOT_TRAINED][["game", "regime"]].drop_duplicates()
     if len(missing):
         out.append(f"- **Pending:** {len(missing)} of {df[['game', 'regime']].drop_duplicates().shape[0]} agents are "
                    "not trained yet; their claims are open.")
@@ -188,7 +193,7 @@ def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
     gain per epsilon from the cells in ``results_dir``), then what decides recovery and how many of the paper's
     cells lie in our intervals."""
     ours = _ours(df)
-    if ours.empty and (df["status"] == "not computed yet").any():
+    if ours.empty and (df["status"] == Status.NOT_COMPUTED).any():
         return ["- **Not computed yet:** `make book` computes these cells (the page was rendered with `cached_only`)."]
     if ours.empty:
         return [f"- **Pending:** {df['game'].iloc[0]} BAM-CNN-Adv. is not trained yet (`{df['command'].iloc[0]}`)."]
@@ -214,8 +219,8 @@ def summary_verdicts(df: pd.DataFrame, episodes: int = 10) -> list[str]:
     against 1; argmax rows are the control), with the floor of random play beside it."""
     out = []
     for _, r in df.iterrows():
-        if not str(r.get("status", "")).startswith("ours"):
-            out.append(f"- **{r['game']} ({r['actions']} actions): {'pending' if r['status'] == 'not trained yet' else r['status']}**"
+        if not r.get("status") == Status.OURS:
+            out.append(f"- **{r['game']} ({r['actions']} actions): {'pending' if r['status'] == Status.NOT_TRAINED else r['status']}**"
                        f" (`{r['command']}`).")
             continue
         line = claim_line(table1_claim(r, episodes))
@@ -279,7 +284,7 @@ def gone_actions(s: pd.DataFrame, before: str, after: str) -> list[str]:
 def reading_dropped_actions(shares: pd.DataFrame) -> list[str]:
     """On clean states, per agent and reading of Algorithm 1, the actions the plain policy uses that the
     recovered policy gives up (from ``beyond.clean_action_shares``)."""
-    ours = shares[shares.status == "ours"] if "status" in shares else shares.iloc[:0]
+    ours = shares[shares.status == Status.OURS] if "status" in shares else shares.iloc[:0]
     out = []
     for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
         s = g.pivot(index="action", columns="decision", values="share")
@@ -295,7 +300,7 @@ def dropped_actions(shares: pd.DataFrame) -> list[str]:
     """What recovery takes away: per epsilon, the actions the clean agent picks on at least ``DROPPED_FROM``
     % of the states that the recovered decisions pick on fewer than ``DROPPED_TO`` % (from ``action_shares``),
     split into those the attacked decisions still pick (recovery removed them) and those the attack removed."""
-    ours = shares[shares.status == "ours"] if "status" in shares else shares.iloc[:0]
+    ours = shares[shares.status == Status.OURS] if "status" in shares else shares.iloc[:0]
     if ours.empty:
         return []
     out = []
@@ -329,7 +334,7 @@ def beyond_findings(results_dir) -> pd.DataFrame:
     rows = []
     a = read("beyond_adaptive_states.csv")
     if a is not None and "plain_fooled" in a:
-        for (game, e), g in a[a.status == "ours"].groupby(["game", "eps"]):
+        for (game, e), g in a[a.status == Status.OURS].groupby(["game", "eps"]):
             paper_attack, adaptive = (g[g.attack.str.startswith(p)].iloc[0] for p in ("paper", "adaptive"))
             rows.append({"question": f"Adaptive attack, {game}, eps {e:g}: is the recovered action still the clean one?",
                          "page": "beyond_adaptive",
@@ -337,7 +342,7 @@ def beyond_findings(results_dir) -> pd.DataFrame:
                                     f"{adaptive.recovered_fooled_high:.1f}] of states (paper's attack: {paper_attack.recovered_fooled:.1f}%)"})
     ab = read("beyond_ablation.csv")
     if ab is not None and "reading" in ab:
-        clean = ab[(ab.status == "ours") & ab.eps.isna()]
+        clean = ab[(ab.status == Status.OURS) & ab.eps.isna()]
         for (game, regime), g in clean.groupby(["game", "regime"]):
             rows.append({"question": f"Recovery on clean states, {game} {regime}: does it keep the agent's actions?",
                          "page": "beyond_ablation",
@@ -347,7 +352,7 @@ def beyond_findings(results_dir) -> pd.DataFrame:
         sw = read(f"beyond_sweep_{game}.csv")
         if sw is None or "attack" not in sw:
             continue
-        pgd = sw[(sw.status == "ours") & (sw.attack == "linf_pgd")]
+        pgd = sw[(sw.status == Status.OURS) & (sw.attack == "linf_pgd")]
         for regime, g in pgd.groupby("regime"):
             e = g.eps.min()
             x = g[g.eps == e].iloc[0]
@@ -361,11 +366,10 @@ def beyond_findings(results_dir) -> pd.DataFrame:
 def bam_form_rows(bf: pd.DataFrame | None) -> list[dict[str, str]]:
     """The BAM-form experiment in one row: per epsilon, the product form's Reversed-TOP-1 against the sum form's
     (non-overlapping 95% intervals or not)."""
-    from barrel_lib.beyond import compare_intervals
 
     if bf is None or "form" not in bf:
         return []
-    ours = bf[(bf.status == "ours") & bf.eps.notna()]
+    ours = bf[(bf.status == Status.OURS) & bf.eps.notna()]
     if set(ours.form) != {"sum", "product"}:
         return []
     parts = []
@@ -386,7 +390,7 @@ def readings_table1_findings(sc: pd.DataFrame | None) -> list[dict[str, str]]:
     if "actions" not in sc:
         sc = sc.assign(actions="sampled")
     rows = []
-    for (game, e, acts), g in sc[(sc.status == "ours") & sc.over_baseline.notna()].groupby(["game", "eps", "actions"], sort=False):
+    for (game, e, acts), g in sc[(sc.status == Status.OURS) & sc.over_baseline.notna()].groupby(["game", "eps", "actions"], sort=False):
         b = g.iloc[0]
         rows.append({"question": f"Table 1 under every reading, {game}, eps {e:g}, {acts} actions: does recovered play beat "
                                  f"the best attacked baseline ({b.best_baseline}, {b.baseline_mean:.1f}) under each reading?",
@@ -415,13 +419,13 @@ def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[Claim]:
     out = []
     for game in GAMES:
         claim = f"Training, {game}: only adversarial training gives attention maps that support recovery"
-        g = ab[(ab.game == game) & (ab.reading == reading) & (ab.status == "ours")] if ab is not None and "reading" in ab else pd.DataFrame()
+        g = ab[(ab.game == game) & (ab.reading == reading) & (ab.status == Status.OURS)] if ab is not None and "reading" in ab else pd.DataFrame()
         if "regime" not in g or set(g.regime) != {"bam", "bam_adv"}:
             out.append(Claim(claim, "beyond_ablation", Verdict.NOT_TRAINED, "needs BAM-CNN and BAM-CNN-Adv. in the ablation"))
             continue
         adv, plain = recovers_at(g[g.regime == "bam_adv"]), recovers_at(g[g.regime == "bam"])
         fmt = lambda es: ", ".join(f"{e:g}" for e in es) or "none"  # noqa: E731
-        others = ab[(ab.game == game) & (ab.reading != reading) & (ab.status == "ours") & (ab.regime == "bam")]
+        others = ab[(ab.game == game) & (ab.reading != reading) & (ab.status == Status.OURS) & (ab.regime == "bam")]
         also = [f"`{r}` at {fmt(recovers_at(x))}" for r, x in others.groupby("reading", sort=False) if recovers_at(x)]
         verdict = Verdict.REPRODUCED if adv and not plain and not also else Verdict.CONTRADICTED
         out.append(Claim(claim, "beyond_ablation", verdict,
@@ -444,8 +448,8 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
     have: dict[str, tuple] = {}
     for game, t in t3.items():
         r1 = t1[(t1.game == game) & (t1.actions == "sampled")] if t1 is not None and "actions" in t1 else pd.DataFrame()
-        r3 = t[(t.metric == "reversed_top1") & (t.eps == eps) & (t.status == "ours")] if t is not None and "status" in t else pd.DataFrame()
-        if len(r1) and str(r1.status.iloc[0]).startswith("ours") and len(r3) and np.isfinite(r1.ratio.iloc[0]):
+        r3 = t[(t.metric == "reversed_top1") & (t.eps == eps) & (t.status == Status.OURS)] if t is not None and "status" in t else pd.DataFrame()
+        if len(r1) and r1.status.iloc[0] == Status.OURS and len(r3) and np.isfinite(r1.ratio.iloc[0]):
             a, b = r1.iloc[0], r3.iloc[0]
             have[game] = ((a.ratio, a.ratio_ci_low, a.ratio_ci_high), (b.ours, b.ci_low, b.ci_high))
     claim = f"Results: Table 1's gain scales with the defense's success rate (Reversed-TOP-1 at eps {eps:g})"
@@ -453,7 +457,7 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
         # Every game judged (an "ours" row in Table 1 and a Table 3 cell) but too few finite ratios: inconclusive;
         # a game not judged yet: not trained.
         ours = set() if t1 is None or "status" not in t1 or "actions" not in t1 else \
-            set(t1[(t1.actions == "sampled") & t1.status.astype(str).str.startswith("ours")].game)
+            set(t1[(t1.actions == "sampled") & t1.status == Status.OURS].game)
         judged = all(g in ours and t is not None for g, t in t3.items())
         return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged else Verdict.NOT_TRAINED,
                      f"needs two games with a finite ratio in Table 1 (a best baseline above 0) and Table 3; have {len(have)}")
@@ -503,7 +507,7 @@ def table1_readings(ev: str, scores: pd.DataFrame | None, game: str, reading: st
     sampled actions): shown beside the verdict, which is the page's reading's."""
     if scores is None or "over_baseline" not in scores:
         return ev
-    g = scores[(scores.game == game) & (scores.status == "ours") & scores.over_baseline.notna() & (scores.reading != reading)
+    g = scores[(scores.game == game) & (scores.status == Status.OURS) & scores.over_baseline.notna() & (scores.reading != reading)
                & ((scores.actions == "sampled") if "actions" in scores else True)]
     if not len(g):
         return ev
@@ -601,12 +605,12 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
     adversarial training alone gives only marginal robustness), and recovery "can decrease the impact of attacks up to
     a certain level": it restores clearly more clean actions than no recovery at some epsilon (``gains``:
     ``recovery_gain`` per epsilon; the paper's own gain is about 0 at eps 0.5)."""
-    ours = t3[t3.status == "ours"] if t3 is not None and "status" in t3 else pd.DataFrame()
+    ours = t3[t3.status == Status.OURS] if t3 is not None and "status" in t3 else pd.DataFrame()
     page = f"defense_{game}"
     c1 = f"Table 3, {game}: attacks switch the selected action in most cases, even at small eps (adversarial training alone gives only marginal robustness)"
     c2 = f"Table 3, {game}: recovery restores clean actions the attack switched, up to a certain level (at some eps)"
     if ours.empty:
-        computed = t3 is not None and (t3.status == "not computed yet").any()
+        computed = t3 is not None and (t3.status == Status.NOT_COMPUTED).any()
         v = Verdict.NOT_COMPUTED if computed else Verdict.NOT_TRAINED
         return [Claim(c, page, v, "run `make book`" if computed else "BAM-CNN-Adv. not shipped") for c in (c1, c2)]
     s = ours[ours.metric == "successful_attacks"].set_index("eps")
@@ -704,7 +708,7 @@ def figure2_claims(game: str, f2: pd.DataFrame | None, ab: pd.DataFrame | None) 
                          verdict, f"median share of the relative perturbation kept {x.kept_median:.3f} (10th-90th percentile "
                          f"{_fmt(p10, 3)}-{_fmt(p90, 3)}) at eps {x.eps:g} (`{x.variant}`, {int(x.n_states)} states; our bar {KEPT_BAR:g})",
                          "median share of the perturbation kept", x.kept_median, p10, p90))
-    g = ab[(ab.game == game) & (ab.regime == "bam_adv") & (ab.reading == "mask") & ab.eps.isna() & (ab.status == "ours")] \
+    g = ab[(ab.game == game) & (ab.regime == "bam_adv") & (ab.reading == "mask") & ab.eps.isna() & (ab.status == Status.OURS)] \
         if ab is not None and "reading" in ab else pd.DataFrame()
     if len(g):
         x = g.iloc[0]
@@ -814,9 +818,9 @@ def claims(results_dir) -> pd.DataFrame:
             claim = f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack"
             if row is None and actions == "argmax":
                 continue
-            if row is not None and row.get("status") == "not computed yet":
+            if row is not None and row.get("status") == Status.NOT_COMPUTED:
                 rows.append(Claim(claim, "summary_table", Verdict.NOT_COMPUTED, "run `make book`", counted=actions == "sampled"))
-            elif row is None or not str(row.get("status", "")).startswith("ours"):
+            elif row is None or not row.get("status") == Status.OURS:
                 rows.append(Claim(claim, "summary_table", Verdict.NOT_TRAINED, "BAM-CNN-Adv. not shipped", counted=actions == "sampled"))
             else:
                 c = table1_claim(row, int(t1_params.get("episodes", 10)))
@@ -867,7 +871,7 @@ def agents_line(results_dir) -> str:
     if not path.exists():
         return "The agents: Table 2 is not computed yet."
     t2 = pd.read_csv(path)
-    clean = t2[(t2.status == "ours") & (t2.env == "default") & (t2.actions == "sampled")]
+    clean = t2[(t2.status == Status.OURS) & (t2.env == "default") & (t2.actions == "sampled")]
     if clean.empty:
         return "The agents: none of Table 2's cells is computed yet."
     frac = clean["mean"] / clean["paper_mean"]
@@ -903,3 +907,162 @@ def attention_lines(df: pd.DataFrame) -> list[str]:
 def claim_line(c: Claim) -> str:
     """One claim as a page's verdict line, worded as the claims page judges it."""
     return f"- **{c.claim}: {c.verdict.value}.** {c.evidence}."
+
+
+# ---------------------------------------------------------------- findings beyond the paper, computed from the tables
+def _computed(df: pd.DataFrame) -> pd.DataFrame:
+    """The computed rows of a beyond-the-paper table (an empty frame with its columns if it has none)."""
+    return df[df["status"] == Status.OURS] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
+
+
+def _ci(v: float, lo: float, hi: float) -> str:
+    return f"{v:.1f}% [{lo:.1f}, {hi:.1f}]"
+
+
+
+
+def _groups(df: pd.DataFrame, keys: list[str]):
+    """``df.groupby(keys)`` over the computed rows, nothing when there are none."""
+    ours = _computed(df)
+    return [] if ours.empty or any(k not in ours for k in keys) else ours.groupby(keys, sort=False)
+
+
+def sweep_findings(df: pd.DataFrame) -> list[str]:
+    """Per regime: the smallest epsilon at which L-inf PGD changes at least half the actions, the robust-RL
+    budgets, the noise control; for BAM regimes what recovery keeps, under PGD and under noise."""
+    from barrel_lib.results import eps_label
+
+    ours, out = _computed(df), []
+    if ours.empty:
+        return ["No shipped agent of this game yet: the sweep fills in when one ships."]
+    for regime, g in ours[ours.attack == "linf_pgd"].groupby("regime", sort=False):
+        half = g[g.successful_attacks >= 50].eps
+        label = paper.REGIME_LABELS[regime]
+        line = (f"- **{label}**: L-inf PGD-40 changes half the actions or more from eps = {eps_label(half.min())} on"
+                if len(half) else f"- **{label}**: L-inf PGD-40 changes fewer than half the actions at every epsilon")
+        at = g.set_index("eps")
+        small = [e for e in ROBUST_RL_EPS if e in at.index]
+        if small:
+            line += "; at the robust-RL budgets " + ", ".join(
+                f"{eps_label(e)}: {_ci(at.loc[e, 'successful_attacks'], at.loc[e, 'success_low'], at.loc[e, 'success_high'])}"
+                for e in small)
+        noise = ours[(ours.regime == regime) & (ours.attack == "noise")].set_index("eps")
+        if 0.05 in noise.index and 0.05 in at.index:
+            line += (f". Uniform noise of the same size changes {noise.loc[0.05, 'successful_attacks']:.1f}% at eps 0.05 "
+                     f"(PGD: {at.loc[0.05, 'successful_attacks']:.1f}%) and {noise.loc[0.5, 'successful_attacks']:.1f}% at 0.5"
+                     if 0.5 in noise.index else "")
+        out.append(line + ".")
+        if "kept_recovered" in at and at["kept_recovered"].notna().any():
+            for kind, h in (("PGD", at), ("noise", noise)):
+                pts = [e for e in (*ROBUST_RL_EPS, 0.01, 0.05) if e in h.index]
+                if pts:
+                    out.append(f"  - With recovery, under {kind}, the clean action is kept on " + ", ".join(
+                        f"{h.loc[e, 'kept_recovered']:.1f}% (without: {100 - h.loc[e, 'successful_attacks']:.1f}%) at "
+                        f"{eps_label(e)}" for e in pts) + ".")
+    return out
+
+
+def strength_findings(df: pd.DataFrame) -> list[str]:
+    """Whether more steps or restarts still add successes (an unconverged attack), per agent and epsilon."""
+    from barrel_lib.results import eps_label
+
+    out = []
+    for (game, regime, e), g in _groups(df, ["game", "regime", "eps"]):
+        one = g[g.restarts == 1].set_index("steps").successful_attacks
+        best = g.successful_attacks.max()
+        ref = one.get(PGD_STEPS, one.iloc[len(one) // 2])
+        gain = best - ref
+        out.append(f"- {game} {paper.REGIME_LABELS[regime]}, eps {eps_label(e)}: PGD-{PGD_STEPS} succeeds on {ref:.1f}%; the strongest "
+                   f"attack in the grid on {best:.1f}% ({'converged: ' if gain < 1 else ''}{gain:+.1f} points).")
+    for (game, regime), g in _groups(df[df["restarts"] == 1] if "restarts" in df else df.iloc[0:0], ["game", "regime"]):
+        at = g[g.steps == PGD_STEPS].set_index("eps").successful_attacks
+        if len(at) > 1 and at.is_monotonic_increasing is False:
+            out.append(f"- {game} {paper.REGIME_LABELS[regime]}: success falls as epsilon grows, as in the paper's Breakout column.")
+    return out or ["No shipped agent to attack yet."]
+
+
+def adaptive_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
+    """How much of recovery's effect survives an attacker who knows about it."""
+    out = []
+    for (game, e), g in _groups(states, ["game", "eps"]):
+        p, a = g.set_index("attack").loc[ADAPTIVE_LABELS[False]], g.set_index("attack").loc[ADAPTIVE_LABELS[True]]
+        out.append(f"- {game}, eps {e:g}: the recovered action is not the clean one on "
+                   f"{_ci(p.recovered_fooled, p.recovered_fooled_low, p.recovered_fooled_high)} of states under the paper's attack, "
+                   f"{_ci(a.recovered_fooled, a.recovered_fooled_low, a.recovered_fooled_high)} under the adaptive attack.")
+    for (game,), g in _groups(scores, ["game"]):
+        s = g.set_index("setting")["mean"]
+        if "adaptive attack + recovery" in s and "attacked + recovery (Table 1)" in s:
+            out.append(f"- {game} game score with recovery: {s['attacked + recovery (Table 1)']:.1f} under the paper's attack, "
+                       f"{s['adaptive attack + recovery']:.1f} under the adaptive one (clean {s.get('clean', np.nan):.1f}).")
+    return out or ["No BAM-CNN-Adv. shipped for these games yet."]
+
+
+def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
+    """Per regime: which reading reverses most at each epsilon and what each costs on clean states."""
+    out = []
+    ours = _computed(df)
+    for (game, regime), g in _groups(df, ["game", "regime"]):
+        label = paper.REGIME_LABELS[regime]
+        clean = g[g.eps.isna()].set_index("reading")
+        out.append(f"- {game} {label}, clean states: the recovered action equals the plain policy's on "
+                   + ", ".join(f"{r}: {clean.loc[r, 'reversed_top1']:.1f}%" for r in clean.index) + ".")
+        for e, h in g[g.eps.notna()].groupby("eps"):
+            h = h.set_index("reading")
+            bar = 100 - h.successful_attacks.iloc[0]
+            best = h.reversed_top1.idxmax()
+            out.append(f"- {game} {label}, eps {e:g}: Reversed-TOP-1 " + ", ".join(
+                f"{r}: {h.loc[r, 'reversed_top1']:.1f}" for r in h.index) +
+                f" (no recovery: {bar:.1f}); best: {best}, {h.loc[best, 'reversed_top1'] - bar:+.1f} points over no recovery."
+                + (f" Probability of the clean action: attacked {h.p_clean_plain.iloc[0]:.3f}, recovered ({best}) "
+                   f"{h.loc[best, 'p_clean_recovered']:.3f}." if "p_clean_plain" in h else "")
+                + (f" Entropy (nats): attacked {h.entropy_plain.iloc[0]:.2f}, recovered " + ", ".join(
+                    f"{r} {h.loc[r, 'entropy_recovered']:.2f}" for r in h.index) + f" (uniform {h.entropy_uniform.iloc[0]:.2f})."
+                   if "entropy_plain" in h and not np.isnan(h.entropy_plain.iloc[0]) else ""))
+    for (game, regime), g in _groups(scores, ["game", "regime"]):
+        s = g.set_index("reading")
+        out.append(f"- {game} {paper.REGIME_LABELS[regime]} clean game score: " +
+                   ", ".join(f"{r}: {s.loc[r, 'mean']:.1f} [{s.loc[r, 'ci_low']:.0f}, {s.loc[r, 'ci_high']:.0f}]" for r in s.index) + ".")
+    return out or ["No BAM agent shipped for these games yet."]
+
+
+def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
+    """``b`` against ``a`` from their 95% intervals: 'higher' / 'lower' when they do not overlap, else
+    'not distinguishable'."""
+    return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
+
+
+def _sum_versus_product(s: pd.Series, p: pd.Series, m: str) -> str:
+    """Metric ``m`` of the sum-form row ``s`` and the product-form row ``p`` with their intervals and a verdict."""
+    verdict = compare_intervals((s[f"{m}_low"], s[f"{m}_high"]), (p[f"{m}_low"], p[f"{m}_high"]))
+    return f"sum {_ci(s[m], s[f'{m}_low'], s[f'{m}_high'])}, product {_ci(p[m], p[f'{m}_low'], p[f'{m}_high'])} (product {verdict})"
+
+
+def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] | None = None,
+                      metric: str = "reversed_top1") -> list[str]:
+    """The product form against the sum form: their export evaluations (``evaluations``: form -> a sidecar's
+    ``evaluation``), clean polarization, and per epsilon ``metric`` and the attack's success with intervals
+    over games, each with a verdict (non-overlapping intervals or not)."""
+    from barrel_lib.results import eps_label
+
+    ours = _computed(df)
+    if set(ours.get("form", [])) != {"sum", "product"}:
+        return []
+    out = []
+    if evaluations and {"sum", "product"} <= set(evaluations):
+        out.append("- Export evaluation (" + ", ".join(
+            f"{f} {v['mean']:.1f} +- {v['std']:.1f}" for f, v in ((f, evaluations[f]) for f in ("sum", "product")))
+            + f"; {evaluations['sum']['n_episodes']} games, {evaluations['sum']['actions']} actions).")
+    clean = ours[ours.eps.isna()].set_index("form")
+    if {"sum", "product"} <= set(clean.index):
+        s, p = clean.loc["sum"], clean.loc["product"]
+        out.append(f"- Clean states: polarization (mean |2M - 1|) sum {s.polarization:.3f}, product {p.polarization:.3f}; "
+                   f"recovery keeps the plain policy's action on {_sum_versus_product(s, p, metric)}.")
+    for e, g in ours[ours.eps.notna()].groupby("eps"):
+        g = g.set_index("form")
+        if not {"sum", "product"} <= set(g.index):
+            continue
+        label = "Reversed-TOP-1" if metric == "reversed_top1" else metric
+        out.append(f"- eps {eps_label(e)}: " + "; ".join(
+            f"{name} {_sum_versus_product(g.loc['sum'], g.loc['product'], m)}"
+            for name, m in ((label, metric), ("successful attacks", "successful_attacks"))) + ".")
+    return out

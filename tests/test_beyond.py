@@ -7,15 +7,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from barrel_lib import beyond, tables
+from barrel_lib import beyond, tables, verdicts
 from barrel_lib.checkpoints import REGIMES
 from barrel_lib.results import page_table
 from barrel_lib.tables import Budget, check_parameters
 
-# one pytest-xdist worker runs the whole file: its module fixture (the cells it computes) is made once
+# one pytest-xdist worker runs the whole file, so its fixture (what it computes) is made once
 pytestmark = pytest.mark.xdist_group("beyond")
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")  # session: a pytest-xdist worker that runs other files between this file's tests keeps it
 def tiny(tmp_path_factory):
     """A budget of one game, 16 of its states, PGD-2: every code path in seconds."""
     return Budget(episodes=1, max_states=16, pgd_steps=2, results_dir=tmp_path_factory.mktemp("beyond-results"))
@@ -56,7 +56,7 @@ def test_adaptive_table_compares_both_attacks_on_the_same_states(tiny):
     df = beyond.adaptive_table("MsPacman", tiny, eps=(0.1,))
     assert list(df.attack) == [beyond.ADAPTIVE_LABELS[False], beyond.ADAPTIVE_LABELS[True]]
     assert df.n_states.eq(16).all() and df.recovered_fooled.between(0, 100).all()
-    assert beyond.adaptive_findings(df, pd.DataFrame({"status": []}))[0].startswith("- MsPacman, eps 0.1")
+    assert verdicts.adaptive_findings(df, pd.DataFrame({"status": []}))[0].startswith("- MsPacman, eps 0.1")
 
 
 def test_inference_cost_times_every_model_at_every_batch():
@@ -310,7 +310,7 @@ def _form_row(form, eps, r, lo, hi, s=50.0):
 
 
 def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_path):
-    from barrel_lib.beyond import bam_form_findings, compare_intervals
+    from barrel_lib.verdicts import bam_form_findings, compare_intervals
     from barrel_lib.verdicts import beyond_findings
 
     assert compare_intervals((10, 20), (21, 30)) == "higher" and compare_intervals((10, 20), (1, 9.9)) == "lower"

@@ -14,7 +14,7 @@ from barrel_lib.checkpoints import REGIMES, REPO_ROOT, train_command
 from barrel_lib.envs import GAMES
 from barrel_lib.tables import shipped
 
-# one pytest-xdist worker runs the whole file: its module fixture (the cells it computes) is made once
+# one pytest-xdist worker runs the whole file, so its fixture (what it computes) is made once
 pytestmark = pytest.mark.xdist_group("book")
 
 # What the pages must say about missing agents follows what is shipped when the test runs: the training
@@ -42,7 +42,7 @@ def tree_state() -> tuple[str, dict[str, str]]:
     return status, {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in paths if p.is_file()}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")  # session: a pytest-xdist worker that runs other files between this file's tests keeps it
 def built(tmp_path_factory):
     """The README's quick command (``python -m barrel_lib.book --quick``, results in a temporary folder), run
     in-process; it writes its pages to a temporary copy of the book, and nothing into the work tree."""

@@ -37,12 +37,18 @@ seeds = [0, 1]
     return path
 
 
-def test_the_repository_grid_is_the_queue_of_the_paper_and_the_zoo_profile_scales_it():
+def test_the_repository_grid_trains_the_registrys_cells_in_the_queues_order_and_the_zoo_profile_is_a_product():
+    from barrel_lib.registry import TRAINING
+
     grid = load_grid()
-    queue = {(c.game, c.name) for c in cells() if c.bam_form == "sum" and c.name == c.regime}  # the paper's grid at 2M
-    assert {(c.game, c.name) for c in grid.train_cells()} == queue
+    assert not grid.product and len(grid.train_cells()) == len(TRAINING)
+    assert [(c.game, c.name) for c in grid.train_cells()] == [(c.game, c.name) for c in cells()]  # one list, one order
+    assert {c.save_every for c in grid.train_cells()} == {20_000}  # the file's options on every cell
     zoo = load_grid(profile="zoo").train_cells()
     assert len(zoo) == 36 and {c.timesteps for c in zoo} == {10_000_000} and {c.seed for c in zoo} == {0, 1, 2}
+    from barrel_lib.tables import Budget
+
+    assert grid.budget() == Budget() and grid.evaluation() == (["sampled", "argmax"], 0.05, [0.01, 0.05, 0.1, 0.5])
 
 
 @pytest.mark.parametrize("extra,match", [("[evaluate]\nepisode = 3", "unknown keys"),

@@ -27,7 +27,7 @@ def test_shipped_model_was_trained_as_its_queue_cell(path):
         assert meta["snapshot_of"] == cell.name and meta["timesteps"] >= meta["snapshot_step"] == int(path.stem.rsplit("-at")[1])
         assert [d.split(":")[0] for d in sidecar_mismatches(cell, meta)] == ["timesteps"]
         return
-    assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.queue.QUEUE)"
+    assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.registry.TRAINING)"
     _, meta = load_model(path.parent.name, path.stem)
     differs = sidecar_mismatches(CELLS[path], meta)
     assert all(d.startswith("fire_after_life_loss:") for d in differs), differs
