@@ -27,7 +27,7 @@ import torch
 from barrel_lib import paper
 from barrel_lib.attacks import ATTACK_LABELS, ATTACKS
 from barrel_lib.checkpoints import REGIMES, regime_arch
-from barrel_lib.decide import PGD_STEPS, Setting
+from barrel_lib.decide import Setting
 from barrel_lib.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.recovery import VARIANTS
 from barrel_lib.results import Status
@@ -136,7 +136,7 @@ def sweep_figure(df: pd.DataFrame):
         ax.set_ylim(-2, 102)
     for ax in axes[:, 0]:
         ax.set_ylabel("% states whose action\nthe attack changed", fontsize=10)
-    handles, labels = {}, {}
+    handles: dict[str, Any] = {}
     for ax in axes.flat:
         for h, l in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(l, h)

@@ -23,6 +23,7 @@ import pandas as pd
 from barrel_lib import paper
 from barrel_lib.paper import REGIME_LABELS, METRIC_LABELS
 from barrel_lib.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
+from barrel_lib.decide import PGD_STEPS
 from barrel_lib.results import Status
 
 
@@ -457,7 +458,7 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
         # Every game judged (an "ours" row in Table 1 and a Table 3 cell) but too few finite ratios: inconclusive;
         # a game not judged yet: not trained.
         ours = set() if t1 is None or "status" not in t1 or "actions" not in t1 else \
-            set(t1[(t1.actions == "sampled") & t1.status == Status.OURS].game)
+            set(t1[(t1.actions == "sampled") & (t1.status == Status.OURS)].game)
         judged = all(g in ours and t is not None for g, t in t3.items())
         return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged else Verdict.NOT_TRAINED,
                      f"needs two games with a finite ratio in Table 1 (a best baseline above 0) and Table 3; have {len(have)}")
@@ -1000,7 +1001,6 @@ def adaptive_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
 def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
     """Per regime: which reading reverses most at each epsilon and what each costs on clean states."""
     out = []
-    ours = _computed(df)
     for (game, regime), g in _groups(df, ["game", "regime"]):
         label = paper.REGIME_LABELS[regime]
         clean = g[g.eps.isna()].set_index("reading")
