@@ -22,7 +22,7 @@ $(CHROMIUM):
 	command -v chromium >/dev/null || { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; }
 
 test: $(STAMP) $(CHROMIUM)
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n $(shell nproc) --dist loadgroup --durations=15 tests
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n $(shell nproc) --dist loadfile --durations=15 tests
 
 # Execute every notebook (papermill, reusing data/results/ for the shipped checkpoints) and build the site.
 # QUICK=1: every notebook with tiny parameters into a temporary folder (minutes; data/results untouched).

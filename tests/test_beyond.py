@@ -12,10 +12,7 @@ from barrel_lib.checkpoints import REGIMES
 from barrel_lib.results import page_table
 from barrel_lib.tables import Budget, check_parameters
 
-# one pytest-xdist worker runs the whole file, so its fixture (what it computes) is made once
-pytestmark = pytest.mark.xdist_group("beyond")
-
-@pytest.fixture(scope="session")  # session: a pytest-xdist worker that runs other files between this file's tests keeps it
+@pytest.fixture(scope="session")  # session: made once per pytest-xdist worker (`--dist loadfile` keeps a file on one worker)
 def tiny(tmp_path_factory):
     """A budget of one game, 16 of its states, PGD-2: every code path in seconds."""
     return Budget(episodes=1, max_states=16, pgd_steps=2, results_dir=tmp_path_factory.mktemp("beyond-results"))

@@ -14,9 +14,6 @@ from barrel_lib.checkpoints import REGIMES, REPO_ROOT, train_command
 from barrel_lib.envs import GAMES
 from barrel_lib.tables import shipped
 
-# one pytest-xdist worker runs the whole file, so its fixture (what it computes) is made once
-pytestmark = pytest.mark.xdist_group("book")
-
 # What the pages must say about missing agents follows what is shipped when the test runs: the training
 # queue ships agents between commits, so no assertion names a cell as "not trained" by hand.
 UNSHIPPED = [(g, r) for g in GAMES for r in REGIMES if not shipped(g, r)]
@@ -42,7 +39,7 @@ def tree_state() -> tuple[str, dict[str, str]]:
     return status, {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in paths if p.is_file()}
 
 
-@pytest.fixture(scope="session")  # session: a pytest-xdist worker that runs other files between this file's tests keeps it
+@pytest.fixture(scope="session")  # session: made once per pytest-xdist worker (`--dist loadfile` keeps a file on one worker)
 def built(tmp_path_factory):
     """The README's quick command (``python -m barrel_lib.book --quick``, results in a temporary folder), run
     in-process; it writes its pages to a temporary copy of the book, and nothing into the work tree."""
