@@ -411,6 +411,23 @@ def measured_here(previous: pd.DataFrame | None, cpu: str, threads: int, batches
     return mine[columns].reset_index(drop=True)
 
 
+def kept_times(previous: pd.DataFrame | None, cpu: str, threads: int, batches, readings) -> tuple[pd.DataFrame | None, str | None]:
+    """The times a render shows without timing anything: this CPU's rows at the protocol (``measured_here``), else
+    those of the CPU timed at it most recently, and which CPU that is; (None, None) where none was timed at it
+    (then the page times this CPU). Timing is a benchmark, run on purpose with nothing else on the cores
+    (``-p remeasure True``): a build never writes new times, so a fresh clone's build leaves them as committed."""
+    mine = measured_here(previous, cpu, threads, batches, readings)
+    if mine is not None:
+        return mine, cpu
+    if previous is None or previous.empty or "date" not in previous:
+        return None, None
+    for other in previous.sort_values("date", ascending=False).cpu.drop_duplicates():
+        theirs = measured_here(previous, other, threads, batches, readings)
+        if theirs is not None:
+            return theirs, other
+    return None, None
+
+
 def inference_by_cpu(df: pd.DataFrame, previous: pd.DataFrame | None, cpu: str, bf16: bool, threads: int,
                      date: str) -> pd.DataFrame:
     """The latest ``inference_cost`` table of every CPU the book has run on: ``previous`` without ``cpu``'s rows,

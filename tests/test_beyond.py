@@ -339,3 +339,16 @@ def test_the_inference_page_reuses_this_cpus_times_at_its_protocol_and_times_ane
     assert beyond.measured_here(table, "AMD EPYC", 1, (1, 4), ("mask",)) is None  # another CPU
     assert beyond.measured_here(table, "Intel Xeon", 1, (1, 64), ("mask",)) is None  # another batch
     assert beyond.measured_here(table, "Intel Xeon", 1, (1, 4), ("mask", "literal")) is None  # another reading
+
+
+def test_a_build_on_a_cpu_never_timed_shows_the_latest_times_kept_and_times_nothing():
+    """A fresh clone's build on another CPU leaves the committed times as they are (issue 37: git status clean);
+    only a table with nothing at the protocol makes the page time this CPU."""
+    df = beyond.inference_cost(batches=(1, 4), repeats=3, readings=("mask",))
+    table = beyond.inference_by_cpu(df, None, "Intel Xeon", False, 1, "2026-01-01")
+    table = beyond.inference_by_cpu(df, table, "AMD EPYC", False, 1, "2026-02-01")
+    shown, cpu = beyond.kept_times(table, "Some New CPU", 1, (1, 4), ("mask",))
+    assert cpu == "AMD EPYC" and shown.equals(beyond.measured_here(table, "AMD EPYC", 1, (1, 4), ("mask",)))
+    assert beyond.kept_times(table, "Intel Xeon", 1, (1, 4), ("mask",))[1] == "Intel Xeon"  # this CPU's own, when kept
+    assert beyond.kept_times(table, "Some New CPU", 2, (1, 4), ("mask",)) == (None, None)  # none at this protocol: time it
+    assert beyond.kept_times(None, "Some New CPU", 1, (1, 4), ("mask",)) == (None, None)
