@@ -661,7 +661,7 @@ def inference_claim(cost: pd.DataFrame, counts: pd.DataFrame | None = None) -> C
     ev = (f"batch {batch}, float32, {INFERENCE_THREADS} torch thread, Nature-CNN = 1: " + ("; ".join(parts) or "no CPU timed at this protocol yet")
           + f" (our bar for marginal: {MARGINAL}x)")
     if other:
-        ev += f"; timed at another thread count or before the intervals, not judged: {', '.join(other)} (rerun the page there)"
+        ev += f"; timed at another thread count or before the intervals, not judged: {', '.join(other)} (time it there: `-p remeasure True`)"
     if counts is not None and len(counts):
         added = counts.pivot_table(index="game", columns="architecture", values="features_extractor")
         ev += f"; parameters added by BAM: {int((added['bam'] - added['nature']).iloc[0]):,}"
