@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import pandas as pd
 
 from barrel_lib.paths import REPO_ROOT
@@ -228,7 +229,11 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
     def num(x: Any) -> str:
         if x is None or (isinstance(x, float) and x != x):
             return "–"
-        return f"{x:,.{d}f}" if isinstance(x, float) else str(x)
+        if isinstance(x, (bool, np.bool_)):
+            return "yes" if x else "no"
+        if isinstance(x, (int, np.integer)):
+            return f"{x:,}"
+        return f"{x:,.{d}f}" if isinstance(x, (float, np.floating)) else str(x)
 
     def cell(row: pd.Series, spec: Any) -> str:
         if isinstance(spec, tuple) and len(spec) == 3:
@@ -247,8 +252,11 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
         return num(v)
 
     ours = df[df.status == Status.OURS] if "status" in df and len(df) else df
-    out = pd.DataFrame([{h: cell(r, spec) for h, spec in columns.items()} for _, r in ours.iterrows()], columns=list(columns))
-    text = out.to_markdown(index=False) + f"\n\nEvery column of the table: `data/results/{csv}`."
+    bar = lambda t: str(t).replace("|", "\\|")  # a | inside a header or cell would end it  # noqa: E731
+    out = pd.DataFrame([{bar(h): bar(cell(r, spec)) for h, spec in columns.items()} for _, r in ours.iterrows()],
+                       columns=[bar(h) for h in columns])
+    # the cells are formatted here (digits, thousands, dashes): tabulate must not parse them back into numbers
+    text = out.to_markdown(index=False, disable_numparse=True) + f"\n\nEvery column of the table: `data/results/{csv}`."
     todo = df[~df.index.isin(ours.index)]
     if len(todo):
         keep = [c for c in ("game", "regime", "eps", "reading", "actions", "status", "command") if c in todo]
