@@ -242,7 +242,7 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
         if isinstance(spec, tuple):
             m, sd = (row.get(c) for c in spec)
             return "–" if num(m) == "–" else f"{num(m)} ± {num(sd)}"
-        if spec == "regime":
+        if spec in ("regime", "best_baseline"):  # an agent, as the paper names it
             return REGIME_LABELS.get(row.get(spec), num(row.get(spec)))
         if spec == "eps":
             return eps_label(row.get(spec))
