@@ -174,6 +174,7 @@ def save_figure(fig, name: str, results_dir: Path = RESULTS_DIR, show: bool = Tr
         from IPython.display import Image, display
 
         display(Image(filename=str(paths[0])))
+    plt.close(fig)  # shown once: an open figure would be drawn again by a notebook's inline backend at the cell's end
     return paths
 
 

@@ -323,6 +323,9 @@ def test_every_page_that_saves_a_figure_shows_it(built):
         saves = sum(c.source.count("save_figure(") for c in cells)
         shown = sum("image/png" in o.get("data", {}) for c in cells for o in c.get("outputs", []))
         assert shown >= min(saves, 1), f"{page.name} saves {saves} figure(s) and shows {shown}"
+        drawn = [sum("image/png" in o.get("data", {}) for o in c.get("outputs", [])) for c in cells if "save_figure(" in c.source]
+        assert all(n <= c.source.count("save_figure(") for n, c in zip(drawn, [c for c in cells if "save_figure(" in c.source])), \
+            f"{page.name}: a figure is shown twice"
         for c in cells:  # a reader who cannot see the figure gets its description (myst-nb's image alt)
             if "save_figure(" in c.source:
                 alt = c.metadata.get("mystnb", {}).get("image", {}).get("alt", "")
