@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from barrel_lib.checkpoints import REGIMES, REPO_ROOT
-from barrel_lib.envs import GAMES, check_game
-from barrel_lib.training import TrainConfig
+from barrel_lib.training.checkpoints import REGIMES, REPO_ROOT
+from barrel_lib.method.envs import GAMES, check_game
+from barrel_lib.training.config import TrainConfig
 
 GRID_FILE = REPO_ROOT / "grid.toml"
 
@@ -78,7 +78,7 @@ class Grid:
 
     def budget(self):
         """The book's ``tables.Budget`` for this grid's evaluation cells (its results folder, caps, counts)."""
-        from barrel_lib.tables import Budget
+        from barrel_lib.analysis.tables import Budget
 
         given = {k: getattr(self, k) for k in ("episodes", "max_states", "max_steps", "attacked_max_steps")
                  if getattr(self, k) is not None}
@@ -86,8 +86,8 @@ class Grid:
 
     def evaluation(self) -> tuple[list[str], float, list[float]]:
         """Actions, Table 2's epsilon and Table 3's epsilons of the evaluation cells (the book's where not given)."""
-        from barrel_lib import paper
-        from barrel_lib.tables import ACTIONS
+        from barrel_lib.core import paper
+        from barrel_lib.analysis.tables import ACTIONS
 
         return (list(self.actions or ACTIONS), self.table2_eps if self.table2_eps is not None else paper.TABLE2_EPSILON,
                 list(self.defense_eps or paper.EPSILONS))
@@ -96,7 +96,7 @@ class Grid:
         """The registry's cells with the file's options, or the file's product of (game, regime, seed); ``TrainConfig``
         validates each."""
         if not self.product:
-            from barrel_lib.queue import cells
+            from barrel_lib.training.queue import cells
 
             return cells(**self.options)
         games, regimes = self.games or list(GAMES), self.regimes or list(REGIMES)
@@ -135,7 +135,7 @@ def _train_task(cfg_fields: dict[str, Any], threads: int) -> str:
     """One training cell in a Ray worker: the queue's ``train_cell``. Leaves the worker's pid in the run folder."""
     import torch
 
-    from barrel_lib.queue import train_cell
+    from barrel_lib.training.queue import train_cell
 
     torch.set_num_threads(threads)
     cfg = TrainConfig(**cfg_fields)
@@ -147,7 +147,7 @@ def _train_task(cfg_fields: dict[str, Any], threads: int) -> str:
 def evaluation_cells(grid: Grid, cfg: TrainConfig) -> list[tuple[str, dict[str, Any]]]:
     """The book's cached cells of one finished checkpoint: Table 2's scores (default and attacked env, every
     action mode), Table 1's recovered scores and Table 3's states (BAM-CNN-Adv.)."""
-    from barrel_lib.decide import Setting
+    from barrel_lib.method.decide import Setting
 
     actions, table2_eps, defense_eps = grid.evaluation()
     out = []
@@ -166,7 +166,7 @@ def _evaluate_task(kind: str, game: str, regime: str, spec: dict[str, Any], grid
     """One cached evaluation cell in a Ray worker (computed only if ``data/results/cells`` lacks it)."""
     import torch
 
-    from barrel_lib.tables import reward_cell, state_cell
+    from barrel_lib.analysis.tables import reward_cell, state_cell
 
     torch.set_num_threads(threads)
     budget = Grid(**grid_fields).budget()
@@ -208,7 +208,7 @@ def run_train(grid: Grid, address: str | None = None, num_cpus: int | None = Non
 
 def run_evaluate(grid: Grid, address: str | None = None, num_cpus: int | None = None) -> list[str]:
     """Compute the evaluation cells of every finished checkpoint of the grid as Ray tasks."""
-    from barrel_lib.checkpoints import MODELS_DIR
+    from barrel_lib.training.checkpoints import MODELS_DIR
 
     if Path(grid.options.get("models_dir", MODELS_DIR)).resolve() != MODELS_DIR.resolve():
         raise ValueError(f"grid evaluate reads the shipped checkpoints in {MODELS_DIR} (the book's); this grid trains "
@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         grid = load_grid(a.config, a.profile)
         if a.what == "evaluate":
-            from barrel_lib.checkpoints import MODELS_DIR
+            from barrel_lib.training.checkpoints import MODELS_DIR
 
             if Path(grid.options.get("models_dir", MODELS_DIR)).resolve() != MODELS_DIR.resolve():
                 raise ValueError("grid evaluate reads the shipped checkpoints in data/models; drop models_dir from "

@@ -1,6 +1,6 @@
 """Command line: ``python -m barrel_lib.train --game MsPacman --arch bam --adv [--resume]``, or the queue.
 
-``--all`` trains every unfinished cell of the queue (``barrel_lib.queue``), ``--status`` prints it.
+``--all`` trains every unfinished cell of the queue (``barrel_lib.training.queue``), ``--status`` prints it.
 Every other option is a field of ``TrainConfig``, with its default from there.
 """
 
@@ -10,12 +10,14 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from barrel_lib.alloc import keep_freed_memory
-from barrel_lib.envs import GAMES
-from barrel_lib.models import ARCHITECTURES
-from barrel_lib.precision import CHOICES
-from barrel_lib.queue import run_queue, status
-from barrel_lib.training import TrainConfig, park, train
+from barrel_lib.core.alloc import keep_freed_memory
+from barrel_lib.method.envs import GAMES
+from barrel_lib.method.models import ARCHITECTURES
+from barrel_lib.core.precision import CHOICES
+from barrel_lib.training.queue import run_queue, status
+from barrel_lib.training.config import TrainConfig
+from barrel_lib.training.resume import park
+from barrel_lib.training.run import train
 
 CELL = ("game", "arch", "adversarial")
 MODEL_OPTIONS = ("bam_form",)  # pick one cell's model: no setting for every cell of the queue (each cell has its own)
@@ -65,11 +67,11 @@ def main(argv: list[str] | None = None) -> None:
     """Parse arguments; train one cell, park it, run the queue or print it."""
     a = parser().parse_args(argv)
     if a.convert_zip is not None:
-        from barrel_lib.training import convert_zip
+        from barrel_lib.training.resume import convert_zip
 
         print(f"wrote {convert_zip(a.convert_zip)}")
         return
-    if not a.status and not keep_freed_memory():  # the update reuses mapped pages (barrel_lib.alloc)
+    if not a.status and not keep_freed_memory():  # the update reuses mapped pages (barrel_lib.core.alloc)
         print("train: glibc's mallopt not available here; memory is allocated as the C library does by default")
     overrides = {f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)
                  if f.name not in CELL and getattr(a, f.name) is not None}
@@ -99,7 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
     print(f"wrote {out}")
     if a.park:  # the models table says what git now holds of the cell
-        from barrel_lib.queue import write_models_readme
+        from barrel_lib.training.queue import write_models_readme
 
         print(f"wrote {write_models_readme(**queue_overrides)}")
 

@@ -21,11 +21,11 @@ import torch
 
 from benchmarks.park_precision import compare, log_probs
 from benchmarks.resume_fidelity import probe_states
-from barrel_lib.attacks import pgd_policy
-from barrel_lib.checkpoints import load_model
-from barrel_lib.precision import cpu_name
-from barrel_lib.results import RESULTS_DIR, write_table
-from barrel_lib.training import ADV_EPSILON, ADV_STEPS, ChannelsLastRolloutBuffer, PPO_HYPERPARAMS
+from barrel_lib.method.attacks import pgd_policy
+from barrel_lib.training.checkpoints import load_model
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.analysis.results import RESULTS_DIR, write_table
+from barrel_lib.training.ppo import ADV_EPSILON, ADV_STEPS, ChannelsLastRolloutBuffer, PPO_HYPERPARAMS
 
 
 def stored(policy, attacked: np.ndarray) -> torch.Tensor:

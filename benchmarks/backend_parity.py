@@ -15,9 +15,9 @@ import argparse
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.checkpoints import load_model
-from barrel_lib.envs import BACKENDS
-from barrel_lib.evaluation import Games, evaluate, standard_errors_apart
+from barrel_lib.training.checkpoints import load_model
+from barrel_lib.method.envs import BACKENDS
+from barrel_lib.method.evaluation import Games, evaluate, standard_errors_apart
 
 
 def policy_from(game: str, regime: str, zip_path: str | None) -> ActorCriticPolicy:

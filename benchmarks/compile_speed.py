@@ -15,10 +15,10 @@ import torch
 
 from benchmarks import timing_args
 
-from barrel_lib.attacks import frozen
-from barrel_lib.models import build_policy
-from barrel_lib.precision import cpu_name
-from barrel_lib.training import ADV_STEPS, N_ENVS, PPO_HYPERPARAMS
+from barrel_lib.method.attacks import frozen
+from barrel_lib.method.models import build_policy
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.training.ppo import ADV_STEPS, N_ENVS, PPO_HYPERPARAMS
 
 
 def update_pass(policy, extract, x: torch.Tensor) -> None:

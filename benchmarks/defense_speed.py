@@ -13,11 +13,11 @@ import time
 
 import torch
 
-from barrel_lib.checkpoints import load_model
-from barrel_lib.decide import PGD_STEPS, Setting
-from barrel_lib.models import obs_logits
-from barrel_lib.precision import cpu_name
-from barrel_lib.tables import decisions_on, defense_states
+from barrel_lib.training.checkpoints import load_model
+from barrel_lib.method.decide import PGD_STEPS, Setting
+from barrel_lib.method.models import obs_logits
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.analysis.tables import decisions_on, defense_states
 
 
 def bare_pgd(policy, states: torch.Tensor, eps: float, batch: int, steps: int = PGD_STEPS) -> None:

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from barrel_lib.metrics import Decisions, reversed_top1, successful
-from barrel_lib.results import RESULTS_DIR, write_table
+from barrel_lib.method.metrics import Decisions, reversed_top1, successful
+from barrel_lib.analysis.results import RESULTS_DIR, write_table
 
 
 def rates(cell: dict) -> tuple[float, float]:

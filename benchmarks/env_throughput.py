@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from barrel_lib.envs import GAMES, fire_after_life_loss, make_vec_env
-from barrel_lib.precision import cpu_name
+from barrel_lib.method.envs import GAMES, fire_after_life_loss, make_vec_env
+from barrel_lib.core.precision import cpu_name
 from benchmarks.train_throughput import stock_env
 
 N_ENVS = 8

@@ -16,8 +16,8 @@ import gymnasium as gym
 import torch
 
 from benchmarks import timing_args
-from barrel_lib.models import NatureCNN
-from barrel_lib.precision import PRECISIONS, cpu_has_bf16, cpu_name
+from barrel_lib.method.models import NatureCNN
+from barrel_lib.core.precision import PRECISIONS, cpu_has_bf16, cpu_name
 
 OBS = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
 

@@ -25,10 +25,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from benchmarks.train_throughput import stock_model
-from barrel_lib.envs import fire_after_life_loss
-from barrel_lib.precision import cpu_name
-from barrel_lib.results import RESULTS_DIR, git_commit, write_table
-from barrel_lib.training import make_ppo, make_train_env
+from barrel_lib.method.envs import fire_after_life_loss
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.analysis.results import RESULTS_DIR, git_commit, write_table
+from barrel_lib.training.ppo import make_ppo, make_train_env
 
 
 class Scores(BaseCallback):

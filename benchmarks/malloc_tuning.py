@@ -25,7 +25,7 @@ import time
 TUNED = {"MALLOC_MMAP_THRESHOLD_": str(32 * 2**20),  # glibc's largest: blocks up to 32 MB come from the heap
          "MALLOC_TRIM_THRESHOLD_": str(4 * 2**30),  # and freed heap is not given back to the kernel
          "MALLOC_TOP_PAD_": str(256 * 2**20)}
-# "mallopt": the same settings made from inside the process (``barrel_lib.alloc.keep_freed_memory``, what
+# "mallopt": the same settings made from inside the process (``barrel_lib.core.alloc.keep_freed_memory``, what
 # training calls), to show they are the environment variables' equal.
 ARMS = {"glibc default": {}, "tuned": TUNED, "mallopt": {"BARREL_KEEP_FREED_MEMORY": "1"}}
 
@@ -35,11 +35,11 @@ def child(arch: str, repeats: int, threads: int) -> dict:
     batch 256, uint8 observations with channels-last strides as the rollout buffer hands them."""
     import torch
 
-    from barrel_lib.models import build_policy
-    from barrel_lib.training import PPO_HYPERPARAMS
+    from barrel_lib.method.models import build_policy
+    from barrel_lib.training.ppo import PPO_HYPERPARAMS
 
     if os.environ.get("BARREL_KEEP_FREED_MEMORY") == "1":
-        from barrel_lib.alloc import keep_freed_memory
+        from barrel_lib.core.alloc import keep_freed_memory
 
         if not keep_freed_memory():
             raise SystemExit("mallopt was refused: not glibc?")
@@ -82,7 +82,7 @@ def main() -> None:
     if args.child:
         print(json.dumps(child(args.arch, args.repeats, args.threads)))
         return
-    from barrel_lib.precision import cpu_name
+    from barrel_lib.core.precision import cpu_name
 
     print(f"machine: {cpu_name()}, {args.threads} thread(s), float32, {args.arch}, batch 256 PPO minibatch steps")
     results: dict[str, list[dict]] = {arm: [] for arm in ARMS}

@@ -21,11 +21,13 @@ import pandas as pd
 import torch
 
 from benchmarks.resume_fidelity import probe_states
-from barrel_lib.models import obs_logits
-from barrel_lib.precision import cpu_name
-from barrel_lib.results import RESULTS_DIR, write_table
-from barrel_lib.training import (PARK_WEIGHTS, RESUME_FILE, TrainConfig, compact_resume_point, load_resume_point,
-                                 make_train_env)
+from barrel_lib.method.models import obs_logits
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.analysis.results import RESULTS_DIR, write_table
+from barrel_lib.training.config import RESUME_FILE
+from barrel_lib.training.resume import PARK_WEIGHTS, compact_resume_point, load_resume_point
+from barrel_lib.training.config import TrainConfig
+from barrel_lib.training.ppo import make_train_env
 
 
 def log_probs(policy, states: torch.Tensor) -> torch.Tensor:

@@ -14,10 +14,10 @@ import torch
 
 from benchmarks import timing_args
 
-from barrel_lib.attacks import frozen, linf_pgd_examples, pgd_policy
-from barrel_lib.models import obs_logits
-from barrel_lib.precision import cpu_name
-from barrel_lib.training import ADV_EPSILON, ADV_STEPS, N_ENVS, make_ppo, make_train_env
+from barrel_lib.method.attacks import frozen, linf_pgd_examples, pgd_policy
+from barrel_lib.method.models import obs_logits
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.training.ppo import ADV_EPSILON, ADV_STEPS, N_ENVS, make_ppo, make_train_env
 
 
 def floor(policy, obs: torch.Tensor, labels: torch.Tensor, steps: int) -> None:

@@ -25,14 +25,14 @@ import pandas as pd
 import torch
 import torch.nn.functional as F
 
-from barrel_lib.attacks import pgd_policy
-from barrel_lib.checkpoints import checkpoint_path, load_model, sha256
-from barrel_lib.evaluation import policy_actions
-from barrel_lib.models import obs_logits
-from barrel_lib.precision import cpu_has_bf16, cpu_name, pgd_verdict
-from barrel_lib.queue import cells
-from barrel_lib.results import RESULTS_DIR, write_table
-from barrel_lib.training import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, make_train_env
+from barrel_lib.method.attacks import pgd_policy
+from barrel_lib.training.checkpoints import checkpoint_path, load_model, sha256
+from barrel_lib.method.evaluation import policy_actions
+from barrel_lib.method.models import obs_logits
+from barrel_lib.core.precision import cpu_has_bf16, cpu_name, pgd_verdict
+from barrel_lib.training.queue import cells
+from barrel_lib.analysis.results import RESULTS_DIR, write_table
+from barrel_lib.training.ppo import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, make_train_env
 
 ARMS = ("float32", "float32_restart", "bfloat16")
 

@@ -22,9 +22,9 @@ import torch.nn.functional as F
 from stable_baselines3 import PPO
 
 from benchmarks.learning_parity import arms_parser, run_arms
-from barrel_lib.precision import PRECISIONS, cpu_has_bf16, cpu_name, parity_verdict
-from barrel_lib.reference import arm_fifths, parity_summary
-from barrel_lib.training import PPO_HYPERPARAMS, make_ppo, make_train_env
+from barrel_lib.core.precision import PRECISIONS, cpu_has_bf16, cpu_name, parity_verdict
+from barrel_lib.training.reference import arm_fifths, parity_summary
+from barrel_lib.training.ppo import PPO_HYPERPARAMS, make_ppo, make_train_env
 
 BATCH = PPO_HYPERPARAMS["batch_size"]
 

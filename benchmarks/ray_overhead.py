@@ -13,7 +13,7 @@ import re
 import time
 from pathlib import Path
 
-from barrel_lib.precision import cpu_name
+from barrel_lib.core.precision import cpu_name
 
 PROGRESS = re.compile(rb"(\d+)/\d+ \[(\d+):(\d+)(?::(\d+))?<")
 

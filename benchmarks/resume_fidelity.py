@@ -24,11 +24,11 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from benchmarks.learning_parity import arms_parser, train_scores
-from barrel_lib.models import obs_logits
-from barrel_lib.precision import cpu_name
-from barrel_lib.reference import parity_summary
-from barrel_lib.results import write_table
-from barrel_lib.training import make_ppo, make_train_env
+from barrel_lib.method.models import obs_logits
+from barrel_lib.core.precision import cpu_name
+from barrel_lib.training.reference import parity_summary
+from barrel_lib.analysis.results import write_table
+from barrel_lib.training.ppo import make_ppo, make_train_env
 
 
 class StopAt(BaseCallback):

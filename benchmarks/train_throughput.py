@@ -15,9 +15,9 @@ from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecFrameStack
 
-from barrel_lib.envs import gym_env_id
-from barrel_lib.precision import choose_precision, cpu_name
-from barrel_lib.training import N_ENVS, PPO_HYPERPARAMS, make_ppo, make_train_env
+from barrel_lib.method.envs import gym_env_id
+from barrel_lib.core.precision import choose_precision, cpu_name
+from barrel_lib.training.ppo import N_ENVS, PPO_HYPERPARAMS, make_ppo, make_train_env
 
 
 def stock_env(game: str, seed: int) -> VecFrameStack:

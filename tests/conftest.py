@@ -7,7 +7,7 @@ from collections import defaultdict
 import pytest
 import torch
 
-from barrel_lib.models import build_policy
+from barrel_lib.method.models import build_policy
 
 
 @pytest.fixture(autouse=True)

@@ -3,8 +3,8 @@ import torch
 
 import math
 
-from barrel_lib.attacks import ATTACKS, Attack, check_epsilon, frozen, linf_pgd_examples
-from barrel_lib.models import obs_logits
+from barrel_lib.method.attacks import ATTACKS, Attack, check_epsilon, frozen, linf_pgd_examples
+from barrel_lib.method.models import obs_logits
 
 
 def test_pgd_flips_decisions_within_epsilon(nature_policy):

@@ -7,7 +7,7 @@ import pandas as pd
 
 from benchmarks.env_throughput import rate
 from benchmarks.learning_parity import kept_rows, parity_arms
-from barrel_lib.envs import make_vec_env
+from barrel_lib.method.envs import make_vec_env
 
 
 def test_learning_parity_has_a_no_fire_arm_only_where_the_adapter_presses_fire():
@@ -40,7 +40,7 @@ def test_park_precision_measures_rounding_against_an_unrounded_policy():
     import torch
 
     from benchmarks.park_precision import compare, log_probs, rounded
-    from barrel_lib.models import build_policy
+    from barrel_lib.method.models import build_policy
 
     torch.manual_seed(0)
     policy = build_policy("nature", 4)
@@ -60,8 +60,8 @@ def test_precision_parity_compares_one_batchs_gradient_in_both_precisions():
     import torch
 
     from benchmarks.precision_parity import gradient_check, late_scores
-    from barrel_lib.reference import arm_fifths
-    from barrel_lib.training import make_ppo, make_train_env
+    from barrel_lib.training.reference import arm_fifths
+    from barrel_lib.training.ppo import make_ppo, make_train_env
 
     model = make_ppo(make_train_env("MsPacman", 0, False), "nature", 0, device="cpu")
     model.learn(1024)  # one rollout and its update: the buffer holds the batches
@@ -79,7 +79,7 @@ def test_compile_speed_times_an_update_to_the_parameters_and_a_pgd_step_to_the_i
     import torch
 
     from benchmarks.compile_speed import input_pass, update_pass
-    from barrel_lib.models import build_policy
+    from barrel_lib.method.models import build_policy
 
     policy = build_policy("bam", 6)
     x = torch.rand(4, 4, 84, 84) * 255
@@ -93,8 +93,8 @@ def test_compile_speed_times_an_update_to_the_parameters_and_a_pgd_step_to_the_i
 
 def test_pgd_precision_judges_every_arms_examples_in_float32_from_the_same_start_for_bf16():
     from benchmarks.pgd_precision import ARMS, attack_batches, summarize, training_states
-    from barrel_lib.precision import pgd_verdict
-    from barrel_lib.training import make_ppo, make_train_env
+    from barrel_lib.core.precision import pgd_verdict
+    from barrel_lib.training.ppo import make_ppo, make_train_env
 
     policy = make_ppo(make_train_env("MsPacman", 0, False), "nature", 0, device="cpu").policy
     batches = training_states(policy, "MsPacman", 2, seed=0)
@@ -116,7 +116,7 @@ def test_adv_buffer_rounding_compares_attacked_states_as_acted_on_and_as_stored(
     import torch
 
     from benchmarks.adv_buffer_rounding import rounding_effect, stored
-    from barrel_lib.models import build_policy
+    from barrel_lib.method.models import build_policy
 
     policy = build_policy("nature", 4)
     attacked = np.tile(np.array([0.5, 254.99, 7.0], dtype=np.float32), (2, 4, 84, 28))  # (2, 4, 84, 84)
@@ -135,7 +135,7 @@ def test_keeping_freed_memory_stops_the_update_faulting_its_pages_in():
     import subprocess
     import sys
 
-    from barrel_lib.alloc import keep_freed_memory
+    from barrel_lib.core.alloc import keep_freed_memory
 
     def faults(extra: dict) -> dict:
         code = "import json; from benchmarks.malloc_tuning import child; print(json.dumps(child('nature', 4, 1)))"

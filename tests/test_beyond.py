@@ -7,10 +7,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from barrel_lib import beyond, tables, verdicts
-from barrel_lib.checkpoints import REGIMES
-from barrel_lib.results import page_table
-from barrel_lib.tables import Budget, check_parameters
+from barrel_lib.analysis import beyond, tables
+from barrel_lib.report import verdicts
+from barrel_lib.training.checkpoints import REGIMES
+from barrel_lib.analysis.results import page_table
+from barrel_lib.analysis.tables import Budget, check_parameters
 
 @pytest.fixture(scope="session")  # session: made once per pytest-xdist worker (`--dist loadfile` keeps a file on one worker)
 def tiny(tmp_path_factory):
@@ -82,7 +83,7 @@ def test_the_per_cpu_inference_table_replaces_this_cpus_rows_and_keeps_the_other
 
 
 def test_marginal_inference_is_judged_on_every_cpu_at_one_thread_on_its_interval():
-    from barrel_lib.verdicts import Verdict, inference_claim
+    from barrel_lib.report.verdicts import Verdict, inference_claim
     fast = beyond.inference_by_cpu(_cost(1.05, 1.15), None, "Intel Xeon", True, 1, "d")
     slow = beyond.inference_by_cpu(_cost(1.4, 1.8), None, "AMD EPYC", False, 1, "d")
     assert inference_claim(fast).verdict == Verdict.REPRODUCED
@@ -124,13 +125,13 @@ def test_bad_beyond_parameters_stop_with_what_is_valid(bad, match):
 
 
 def test_epsilons_print_as_readers_know_them():
-    from barrel_lib.results import eps_label
+    from barrel_lib.analysis.results import eps_label
 
     assert [eps_label(e) for e in (1 / 255, 3 / 255, 0.01, 0.05, float("nan"))] == ["1/255", "3/255", "0.01", "0.05", "clean"]
 
 
 def test_reward_verdicts_say_which_cell_is_missing_when_only_one_is_computed():
-    from barrel_lib.verdicts import reward_verdicts
+    from barrel_lib.report.verdicts import reward_verdicts
 
     df = pd.DataFrame([{"game": "Breakout", "regime": "nature", "env": "default", "actions": "argmax", "mean": 5.3,
                         "ci_low": 4.6, "ci_high": 6.0, "status": "ours"},
@@ -147,7 +148,7 @@ def scores(mean, n=10, spread=10.0):
 
 def table2_claim(cells, claim, game="MsPacman"):
     """The claim ``claim`` (its start) judged from Table 2 scores ``cells[(regime, env)]``."""
-    from barrel_lib.verdicts import table2_claims
+    from barrel_lib.report.verdicts import table2_claims
 
     found = [c for c in table2_claims({(game, r, e, "sampled"): v for (r, e), v in cells.items()}, [game]) if c.claim.startswith(claim)]
     assert len(found) == 1, [c.claim for c in found]
@@ -155,7 +156,7 @@ def table2_claim(cells, claim, game="MsPacman"):
 
 
 def test_the_no_drop_claim_is_judged_on_the_difference_with_a_margin(tmp_path):
-    from barrel_lib.verdicts import Verdict
+    from barrel_lib.report.verdicts import Verdict
 
     claim = lambda cells: table2_claim(cells, "Inference, MsPacman: the BAM layer does not drop")  # noqa: E731
     assert claim({("nature", "default"): scores(700)}).verdict == Verdict.NOT_TRAINED  # nothing to compare it with
@@ -168,7 +169,7 @@ def test_the_no_drop_claim_is_judged_on_the_difference_with_a_margin(tmp_path):
 
 
 def test_the_attack_claim_needs_every_agent_clearly_worse_attacked():
-    from barrel_lib.verdicts import Verdict
+    from barrel_lib.report.verdicts import Verdict
 
     claim = lambda cells: table2_claim(cells, "Table 2 and Results, MsPacman: every agent scores noticeably worse")  # noqa: E731
     clear = {("nature", "default"): scores(700), ("nature", "attacked"): scores(100)}
@@ -180,7 +181,7 @@ def test_the_attack_claim_needs_every_agent_clearly_worse_attacked():
 
 
 def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
-    from barrel_lib.verdicts import reading_dropped_actions
+    from barrel_lib.report.verdicts import reading_dropped_actions
 
     df = beyond.clean_action_shares("MsPacman", tiny, regimes=("bam_adv",), readings=("mask", "literal"))
     ours = df[df.status == "ours"]
@@ -195,7 +196,7 @@ def test_clean_action_shares_name_what_each_reading_gives_up(tiny):
 
 
 def test_the_adversarial_improvement_claim_is_reproduced_by_either_pair():
-    from barrel_lib.verdicts import Verdict
+    from barrel_lib.report.verdicts import Verdict
 
     claim = lambda cells: table2_claim(cells, "Results, MsPacman: adversarial training can improve")  # noqa: E731
     base = {("nature", "default"): scores(700), ("bam", "default"): scores(700)}
@@ -207,7 +208,7 @@ def test_the_adversarial_improvement_claim_is_reproduced_by_either_pair():
 
 
 def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
-    from barrel_lib.verdicts import scaling_claim
+    from barrel_lib.report.verdicts import scaling_claim
 
     def t1(rows):
         return pd.DataFrame([{"game": g, "actions": "sampled", "status": "ours", "ratio": r, "ratio_ci_low": r - 0.2,
@@ -231,7 +232,7 @@ def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
 
 
 def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_do_not():
-    from barrel_lib.verdicts import maps_claims
+    from barrel_lib.report.verdicts import maps_claims
 
     def rows(regime, top1_low):  # at eps 0.01 no recovery keeps 100 - 90 = 10%
         return [{"game": "MsPacman", "regime": regime, "reading": "mask", "status": "ours", "eps": e, "successful_attacks": s,
@@ -249,7 +250,7 @@ def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_
 
 
 def test_the_figure2_claim_reads_the_median_share_of_perturbation_kept(tmp_path):
-    from barrel_lib.verdicts import claims
+    from barrel_lib.report.verdicts import claims
 
     def claim(kept, p10, p90):
         pd.DataFrame([{"game": "MsPacman", "eps": 0.1, "variant": "mask", "n_states": 64, "kept_median": kept,
@@ -262,7 +263,7 @@ def test_the_figure2_claim_reads_the_median_share_of_perturbation_kept(tmp_path)
 
 
 def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_path):
-    from barrel_lib.decide import Setting
+    from barrel_lib.method.decide import Setting
 
     b = Budget(episodes=1, max_steps=50, attacked_max_steps=20, pgd_steps=2, results_dir=tmp_path)
     df = beyond.ablation_scores("MsPacman", b, "bam_adv", ("mask",), "sampled", eps=0.1)
@@ -288,7 +289,7 @@ def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_pa
 
 
 def test_the_findings_give_table1s_ratio_under_every_reading(tmp_path):
-    from barrel_lib.verdicts import beyond_findings
+    from barrel_lib.report.verdicts import beyond_findings
 
     row = lambda reading, r, lo, hi: {"game": "MsPacman", "eps": 0.05, "reading": reading, "status": "ours", "best_baseline": "bam_adv",
                                       "baseline_mean": 456.0, "over_baseline": r, "over_baseline_low": lo, "over_baseline_high": hi}
@@ -307,8 +308,8 @@ def _form_row(form, eps, r, lo, hi, s=50.0):
 
 
 def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_path):
-    from barrel_lib.verdicts import bam_form_findings, compare_intervals
-    from barrel_lib.verdicts import beyond_findings
+    from barrel_lib.report.verdicts import bam_form_findings, compare_intervals
+    from barrel_lib.report.verdicts import beyond_findings
 
     assert compare_intervals((10, 20), (21, 30)) == "higher" and compare_intervals((10, 20), (1, 9.9)) == "lower"
     assert compare_intervals((10, 20), (20, 30)) == "not distinguishable"

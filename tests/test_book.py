@@ -9,10 +9,10 @@ from html import unescape
 
 import pytest
 
-from barrel_lib import book
-from barrel_lib.checkpoints import REGIMES, REPO_ROOT, train_command
-from barrel_lib.envs import GAMES
-from barrel_lib.tables import shipped
+from barrel_lib.report import book
+from barrel_lib.training.checkpoints import REGIMES, REPO_ROOT, train_command
+from barrel_lib.method.envs import GAMES
+from barrel_lib.analysis.tables import shipped
 
 # What the pages must say about missing agents follows what is shipped when the test runs: the training
 # queue ships agents between commits, so no assertion names a cell as "not trained" by hand.
@@ -138,7 +138,7 @@ def test_the_intro_opens_with_the_answer_from_the_claims_pages_numbers(built):
 
 
 def book_answer():
-    from barrel_lib import answer
+    from barrel_lib.report import answer
 
     return answer
 
@@ -263,7 +263,7 @@ def test_a_figure_saved_twice_is_the_same_bytes_so_a_rerender_adds_nothing_to_gi
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from barrel_lib.results import save_figure
+    from barrel_lib.analysis.results import save_figure
 
     digests = []
     for _ in range(2):

@@ -5,9 +5,9 @@ import json
 
 import pytest
 
-from barrel_lib.figures import check_attention_cell, check_figure2_cell
-from barrel_lib.results import CellError, cached, cell_digest, read_cell, seal_cells, write_cell
-from barrel_lib.tables import RESULTS_DIR, check_reward_cell, check_state_cell
+from barrel_lib.report.figures import check_attention_cell, check_figure2_cell
+from barrel_lib.analysis.results import CellError, cached, cell_digest, read_cell, seal_cells, write_cell
+from barrel_lib.analysis.tables import RESULTS_DIR, check_reward_cell, check_state_cell
 
 KEY = {"game": "MsPacman", "what": "test"}
 
@@ -85,7 +85,7 @@ def test_every_committed_cell_is_sealed_and_in_shape():
 def test_a_table_rendered_again_with_the_same_numbers_keeps_its_provenance(tmp_path):
     import pandas as pd
 
-    from barrel_lib.results import write_table
+    from barrel_lib.analysis.results import write_table
 
     df = pd.DataFrame({"a": [1.5, 2.0]})
     out = write_table(df, "t", {"eps": [0.1]}, {"MsPacman/bam_adv": "ab"}, tmp_path)
@@ -102,7 +102,7 @@ def test_a_table_rendered_again_with_the_same_numbers_keeps_its_provenance(tmp_p
 def test_a_reader_table_joins_estimates_with_their_intervals_and_shows_a_dash_for_what_is_missing():
     import pandas as pd
 
-    from barrel_lib.results import reader_table
+    from barrel_lib.analysis.results import reader_table
 
     df = pd.DataFrame([{"game": "MsPacman", "m": 568.0, "s": 220.9, "r": 1.39, "lo": 0.95, "hi": 1.95},
                        {"game": "Breakout", "m": 0.0, "s": 0.0, "r": float("nan"), "lo": float("nan"), "hi": float("nan")}])

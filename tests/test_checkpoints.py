@@ -4,8 +4,8 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from barrel_lib.models import build_policy
-from barrel_lib.checkpoints import CheckpointError, checkpoint_path, load_checkpoint, load_model, read_sidecar, save_checkpoint
+from barrel_lib.method.models import build_policy
+from barrel_lib.training.checkpoints import CheckpointError, checkpoint_path, load_checkpoint, load_model, read_sidecar, save_checkpoint
 
 META = {"game": "Breakout", "architecture": "bam", "regime": "bam", "env_id": "BreakoutNoFrameskip-v4",
         "timesteps": 0, "seed": 0, "hyperparameters": {}}
@@ -28,7 +28,7 @@ def test_round_trip_is_bit_for_bit(tmp_path, bam_policy):
 def test_a_float16_checkpoint_loads_as_exactly_the_rounded_policy_an_export_evaluates(tmp_path):
     import copy
 
-    from barrel_lib.checkpoints import SHIP_WEIGHTS, round_weights
+    from barrel_lib.training.checkpoints import SHIP_WEIGHTS, round_weights
 
     policy = build_policy("bam", 9)
     rounded = round_weights(copy.deepcopy(policy))
@@ -83,9 +83,9 @@ def test_build_policy_matches_sb3_cnn_policy_layout():
 
 
 def test_every_cell_name_maps_back_to_its_checkpoint_and_training_command():
-    from barrel_lib.checkpoints import checkpoint_path, train_command
-    from barrel_lib.queue import cells
-    from barrel_lib.training import TrainConfig
+    from barrel_lib.training.checkpoints import checkpoint_path, train_command
+    from barrel_lib.training.queue import cells
+    from barrel_lib.training.config import TrainConfig
 
     extra = [TrainConfig(game="Breakout", arch="nature", seed=2, timesteps=10_000_000)]
     for cfg in cells() + extra:
@@ -96,7 +96,7 @@ def test_every_cell_name_maps_back_to_its_checkpoint_and_training_command():
 def test_unknown_regime_suffix_is_refused_with_the_valid_ones():
     import pytest as _pytest
 
-    from barrel_lib.checkpoints import check_regime
+    from barrel_lib.training.checkpoints import check_regime
 
     with _pytest.raises(ValueError, match="-bamproduct"):
         check_regime("bam_adv-bamsum")
@@ -142,7 +142,7 @@ def test_weights_and_sidecar_are_renamed_into_place_sidecar_last(tmp_path, bam_p
 
 
 def test_every_shipped_sidecar_is_sealed():
-    from barrel_lib.checkpoints import MODELS_DIR, verify_checkpoint
+    from barrel_lib.training.checkpoints import MODELS_DIR, verify_checkpoint
 
     for path in sorted(MODELS_DIR.glob("*/*.safetensors")):
         assert "digest" in verify_checkpoint(path)

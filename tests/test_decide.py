@@ -3,9 +3,9 @@
 import pytest
 import torch
 
-from barrel_lib.decide import Setting, decide
-from barrel_lib.models import obs_logits
-from barrel_lib.recovery import recover
+from barrel_lib.method.decide import Setting, decide
+from barrel_lib.method.models import obs_logits
+from barrel_lib.method.recovery import recover
 
 
 @pytest.fixture
@@ -64,7 +64,7 @@ def test_without_recovery_the_recovered_action_is_the_attacked_one(nature_policy
 
 
 def test_all_readings_share_one_attack_and_report_polarization(bam_policy, obs):
-    from barrel_lib.recovery import VARIANTS
+    from barrel_lib.method.recovery import VARIANTS
 
     out = decide(bam_policy, obs, Setting(0.05, "mask", pgd_steps=2), readings=VARIANTS)
     assert set(out.recovered_by) == set(VARIANTS)

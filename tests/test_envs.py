@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from barrel_lib.envs import FIRE_STALLED, GAMES, fire_after_life_loss, make_vec_env
+from barrel_lib.method.envs import FIRE_STALLED, GAMES, fire_after_life_loss, make_vec_env
 
 
 @pytest.mark.parametrize("backend", ["envpool", "gymnasium"])

@@ -2,9 +2,9 @@ import pytest
 import numpy as np
 import torch
 
-from barrel_lib.decide import Setting
-from barrel_lib.evaluation import Games, evaluate, play, policy_actions, random_actions, standard_errors_apart
-from barrel_lib.models import obs_logits
+from barrel_lib.method.decide import Setting
+from barrel_lib.method.evaluation import Games, evaluate, play, policy_actions, random_actions, standard_errors_apart
+from barrel_lib.method.models import obs_logits
 
 
 def test_play_gives_each_env_its_quota_of_whole_games():

@@ -8,8 +8,8 @@ import torch
 
 
 def test_contrast_tells_a_map_near_zero_everywhere_from_a_polarized_one():
-    from barrel_lib.figures import contrast_per_state
-    from barrel_lib.metrics import polarization_per_state
+    from barrel_lib.report.figures import contrast_per_state
+    from barrel_lib.method.metrics import polarization_per_state
 
     binary = torch.zeros(1, 4, 10, 10)
     binary[:, :, :5] = 1.0
@@ -31,9 +31,9 @@ def _never():
 
 
 def test_the_attention_and_figure2_cells_are_computed_once_and_read_back(tmp_path):
-    from barrel_lib.figures import (attention_cell, attention_row, figure2_arrays, figure2_cell, kept_cell, kept_frame,
-                                    perturbation_kept, qualitative)
-    from barrel_lib.tables import defense_states
+    from barrel_lib.report.figures import (attention_cell, attention_row, figure2_arrays, figure2_cell, kept_cell,
+                                           kept_frame, perturbation_kept, qualitative)
+    from barrel_lib.analysis.tables import defense_states
 
     states = defense_states("MsPacman", episodes=1, max_states=4)
     got = attention_cell("MsPacman", "bam_adv", 0.1, 1, 4, lambda: states, tmp_path)
@@ -65,7 +65,7 @@ def _attention(contrast, low, high):
 @pytest.mark.parametrize("contrast, low, high, want", [(0.7, 0.6, 0.8, "reproduced"), (0.5, 0.3, 0.7, "inconclusive"),
                                                        (0.1, 0.05, 0.2, "contradicted")])
 def test_the_attention_claim_reads_the_contrasts_interval_against_its_bar(contrast, low, high, want):
-    from barrel_lib.verdicts import attention_claims, attention_lines
+    from barrel_lib.report.verdicts import attention_claims, attention_lines
 
     (c,) = attention_claims("MsPacman", _attention(contrast, low, high))
     assert c.verdict.value == want and c.counted and "mean |2M - 1| 0.9 [0.8" in c.evidence.replace("0.900", "0.9")
@@ -73,9 +73,9 @@ def test_the_attention_claim_reads_the_contrasts_interval_against_its_bar(contra
 
 
 def test_table2_and_table3_figures_draw_ours_the_papers_and_the_no_recovery_bar():
-    from barrel_lib.figures import table2_figure, table3_figure
-    from barrel_lib.paths import DATA_DIR
-    from barrel_lib.tables import table2_wide
+    from barrel_lib.report.figures import table2_figure, table3_figure
+    from barrel_lib.core.paths import DATA_DIR
+    from barrel_lib.analysis.tables import table2_wide
 
     t3 = pd.read_csv(DATA_DIR / "results" / "table3_defense_MsPacman.csv")
     fig = table3_figure(t3, "MsPacman")
@@ -89,7 +89,7 @@ def test_table2_and_table3_figures_draw_ours_the_papers_and_the_no_recovery_bar(
 
 
 def test_table1_figure_draws_each_ratio_with_its_interval_and_names_a_row_without_one():
-    from barrel_lib.figures import table1_figure
+    from barrel_lib.report.figures import table1_figure
 
     df = pd.DataFrame([
         {"game": "MsPacman", "actions": "sampled", "ratio": 1.4, "ratio_ci_low": 0.9, "ratio_ci_high": 2.0, "paper_ratio": 1.36, "status": "ours"},
@@ -106,7 +106,7 @@ def test_table1_figure_draws_each_ratio_with_its_interval_and_names_a_row_withou
 
 
 def test_the_sweep_for_reading_has_one_row_per_attack_and_epsilon_and_a_column_per_agent():
-    from barrel_lib.beyond import sweep_figure, sweep_wide
+    from barrel_lib.analysis.beyond import sweep_figure, sweep_wide
 
     rows = [{"game": "MsPacman", "regime": r, "attack": a, "eps": e, "status": "ours", "successful_attacks": s,
              "success_low": s - 5, "success_high": s + 5, "kept_recovered": k if r == "bam_adv" else float("nan"),
@@ -121,7 +121,7 @@ def test_the_sweep_for_reading_has_one_row_per_attack_and_epsilon_and_a_column_p
 
 
 def test_a_reader_table_names_agents_and_epsilons_as_the_paper_does_and_lists_what_is_missing():
-    from barrel_lib.results import reader_table
+    from barrel_lib.analysis.results import reader_table
 
     df = pd.DataFrame([{"regime": "bam_adv", "eps": 1 / 255, "n_states": 500.0, "x": 20.44, "lo": 17.5, "hi": 24.6, "status": "ours"},
                        {"regime": "nature", "eps": float("nan"), "n_states": 500.0, "x": float("nan"), "lo": 1.0, "hi": 2.0, "status": "ours"},

@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from barrel_lib.checkpoints import load_checkpoint
+from barrel_lib.training.checkpoints import load_checkpoint
 from barrel_lib.grid import load_grid
-from barrel_lib.queue import cells
+from barrel_lib.training.queue import cells
 
 
 def write_grid(tmp_path, extra=""):
@@ -38,7 +38,7 @@ seeds = [0, 1]
 
 
 def test_the_repository_grid_trains_the_registrys_cells_in_the_queues_order_and_the_zoo_profile_is_a_product():
-    from barrel_lib.registry import TRAINING
+    from barrel_lib.core.registry import TRAINING
 
     grid = load_grid()
     assert not grid.product and len(grid.train_cells()) == len(TRAINING)
@@ -46,7 +46,7 @@ def test_the_repository_grid_trains_the_registrys_cells_in_the_queues_order_and_
     assert {c.save_every for c in grid.train_cells()} == {20_000}  # the file's options on every cell
     zoo = load_grid(profile="zoo").train_cells()
     assert len(zoo) == 36 and {c.timesteps for c in zoo} == {10_000_000} and {c.seed for c in zoo} == {0, 1, 2}
-    from barrel_lib.tables import Budget
+    from barrel_lib.analysis.tables import Budget
 
     assert grid.budget() == Budget() and grid.evaluation() == (["sampled", "argmax"], 0.05, [0.01, 0.05, 0.1, 0.5])
 

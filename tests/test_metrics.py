@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from barrel_lib.metrics import Decisions, defense_metrics, polarization, reversed_any, reversed_top1, reversed_top2, successful
+from barrel_lib.method.metrics import Decisions, defense_metrics, polarization, reversed_any, reversed_top1, reversed_top2, successful
 
 
 def decisions(clean, attacked, recovered, top2):

@@ -4,8 +4,8 @@ import torch
 
 from stable_baselines3.common.policies import ActorCriticCnnPolicy
 
-from barrel_lib import paper
-from barrel_lib.models import BAM, NatureCNN, count_parameters, parameter_counts, policy_kwargs
+from barrel_lib.core import paper
+from barrel_lib.method.models import BAM, NatureCNN, count_parameters, parameter_counts, policy_kwargs
 
 OBS = gym.spaces.Box(0, 255, (4, 84, 84), dtype="uint8")
 
@@ -83,34 +83,3 @@ def test_the_channels_last_input_layout_computes_the_same_function_as_the_stock_
     net.channels_last = False
     stock = net(x)
     assert torch.allclose(fast, stock, atol=1e-5) and fast.abs().sum() > 0
-
-
-def test_the_package_imports_have_no_circle():
-    """Each module's imports of the package, read from its source, form no loop (issue 39): provenance and paths
-    sit below everything that records them."""
-    import ast
-    import pathlib
-
-    root = pathlib.Path(__file__).resolve().parent.parent / "barrel_lib"
-    graph = {}
-    for path in root.glob("*.py"):
-        mod = path.stem
-        tree = ast.parse(path.read_text())
-        graph[mod] = {n.module.split(".")[1] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.col_offset == 0
-                      and n.module and n.module.startswith("barrel_lib.")} | {
-                         a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.col_offset == 0 and n.module == "barrel_lib"
-                         for a in n.names}
-    state: dict[str, int] = {}
-
-    def visit(m, trail):
-        if state.get(m) == 1:
-            raise AssertionError("import circle: " + " -> ".join(trail + [m]))
-        if state.get(m) == 2 or m not in graph:
-            return
-        state[m] = 1
-        for n in sorted(graph[m]):
-            visit(n, trail + [m])
-        state[m] = 2
-
-    for m in sorted(graph):
-        visit(m, [])

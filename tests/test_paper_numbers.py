@@ -2,9 +2,9 @@
 
 import pytest
 
-from barrel_lib import paper
-from barrel_lib.checkpoints import REGIMES
-from barrel_lib.envs import GAMES
+from barrel_lib.core import paper
+from barrel_lib.training.checkpoints import REGIMES
+from barrel_lib.method.envs import GAMES
 
 
 def test_tables_have_one_row_per_cell():

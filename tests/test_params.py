@@ -5,9 +5,9 @@ import json
 
 import pytest
 
-from barrel_lib import book
-from barrel_lib.params import ParameterError, coerce, defaults, notebook_parameters
-from barrel_lib.registry import NOTEBOOKS
+from barrel_lib.report import book
+from barrel_lib.report.params import ParameterError, coerce, defaults, notebook_parameters
+from barrel_lib.core.registry import NOTEBOOKS
 
 QUICK = {n: nb.quick for n, nb in NOTEBOOKS.items()}
 
@@ -75,7 +75,7 @@ def test_the_design_cards_command_with_stdin_a_pipe_leaves_the_source_notebook_u
     import sys
     from pathlib import Path
 
-    from barrel_lib.paths import REPO_ROOT
+    from barrel_lib.core.paths import REPO_ROOT
 
     source = REPO_ROOT / "notebooks" / "defense_table.ipynb"
     before = source.read_bytes()

@@ -5,10 +5,10 @@ import json
 import pytest
 import torch
 
-import barrel_lib.precision as precision
+import barrel_lib.core.precision as precision
 import gymnasium as gym
 
-from barrel_lib.models import NatureCNN, build_policy, obs_logits, policy_kwargs
+from barrel_lib.method.models import NatureCNN, build_policy, obs_logits, policy_kwargs
 
 
 def test_an_explicit_precision_is_taken_and_a_cpu_without_bf16_gets_float32_without_timing(monkeypatch):

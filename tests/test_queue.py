@@ -4,11 +4,13 @@ import shutil
 
 import pytest
 
-import barrel_lib.queue as q
-import barrel_lib.training as training
+import barrel_lib.training.queue as q
+import barrel_lib.training.resume as resume
 from barrel_lib import train as cli
-from barrel_lib.checkpoints import load_checkpoint
-from barrel_lib.training import PrecisionUnavailable, RunLocked, exclusive, train
+from barrel_lib.training.checkpoints import load_checkpoint
+from barrel_lib.training.resume import PrecisionUnavailable
+from barrel_lib.training.locks import RunLocked, exclusive
+from barrel_lib.training.run import train
 
 
 def folders(tmp_path):
@@ -100,7 +102,7 @@ def test_a_bf16_run_goes_on_in_float32_on_a_cpu_without_bf16_and_the_switch_is_r
     train(first.replace(timesteps=1024, precision="bfloat16", runs_dir=tmp_path / "early"))
     shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", first.run_dir)
     assert q.cell_state(first)["precision"] == "bfloat16"
-    monkeypatch.setattr(training, "cpu_has_bf16", lambda flags=None: False)
+    monkeypatch.setattr(resume, "cpu_has_bf16", lambda flags=None: False)
     with pytest.raises(PrecisionUnavailable, match="--precision float32"):  # asked for bf16 explicitly: refused
         train(first.replace(precision="bfloat16"), resume=True)
     assert q.run_queue(**kw) == ["exported MsPacman nature-t2048"]  # auto: goes on in float32
@@ -163,7 +165,7 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
 
     import pandas as pd
 
-    from barrel_lib.figures import partial_curves
+    from barrel_lib.report.figures import partial_curves
 
     kw = dict(parked_dir=tmp_path / "partial", models_dir=tmp_path / "models")
     cfg = next(c for c in q.cells(**kw) if c.game == "Breakout" and c.name == "bam")
@@ -179,7 +181,7 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
                                                          "segments": [seg(0, 2000, "bfloat16"), seg(2000, 3000, "float32")]}))
     [(_, _, _, precision)] = partial_curves("Breakout", **kw)
     assert precision == "bfloat16, float32 from 2,000"
-    from barrel_lib.figures import cell_label, switch_note
+    from barrel_lib.report.figures import cell_label, switch_note
     assert cell_label("bam") == "BAM-CNN" and cell_label("bam_adv-bamproduct") == "BAM-CNN-Adv., BAM gate: product"
     assert cell_label("nature_adv-seed3-nofire") == "Nature-CNN-Adv., seed3, nofire"
     assert switch_note(precision) == " (bfloat16, float32 from 2,000)" and switch_note("bfloat16") == ""
@@ -194,7 +196,7 @@ def test_a_shipped_experiment_keeps_its_curve_in_the_figure_after_its_park_is_go
     import pandas as pd
 
     matplotlib.use("Agg")
-    from barrel_lib.figures import curves_figure, shipped_cells
+    from barrel_lib.report.figures import curves_figure, shipped_cells
 
     kw = dict(models_dir=tmp_path / "models", training_dir=tmp_path / "training", parked_dir=tmp_path / "partial")
     cfg = next(c for c in q.cells(**kw) if c.name == "bam_adv-bamproduct")
@@ -215,7 +217,7 @@ def test_the_curves_figures_legends_cover_no_curve():
     import matplotlib
 
     matplotlib.use("Agg")
-    from barrel_lib.figures import curves_figure
+    from barrel_lib.report.figures import curves_figure
 
     fig = curves_figure()
     fig.canvas.draw()

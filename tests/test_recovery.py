@@ -1,8 +1,8 @@
 import pytest
 import torch
 
-from barrel_lib.models import obs_logits
-from barrel_lib.recovery import recover, recover_features, recovered_activations
+from barrel_lib.method.models import obs_logits
+from barrel_lib.method.recovery import recover, recover_features, recovered_activations
 
 
 def constant_attention(policy, logit: float) -> float:
@@ -56,9 +56,9 @@ def test_recover_refuses_nature_cnn_and_unknown_variant(nature_policy, bam_polic
 def test_the_perturbation_measure_does_not_count_shrinking_as_removal(monkeypatch):
     import torch
 
-    from barrel_lib.figures import perturbation_kept
-    from barrel_lib.models import BAM
-    from barrel_lib.tables import defense_states
+    from barrel_lib.report.figures import perturbation_kept
+    from barrel_lib.method.models import BAM
+    from barrel_lib.analysis.tables import defense_states
 
     states, _ = defense_states("MsPacman", episodes=1, max_states=4)
     got = perturbation_kept("MsPacman", states, 0.1, "mask")

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import pandas as pd
 
-from barrel_lib.reference import gap_over_training, lr_left, parity_summary, zoo_curve
+from barrel_lib.training.reference import gap_over_training, lr_left, parity_summary, zoo_curve
 
 
 def test_the_learning_rate_left_runs_down_linearly_over_each_budget():
@@ -32,7 +32,7 @@ def test_the_parity_summary_is_none_before_the_benchmark_ran_and_per_arm_after(t
     assert list(s.index) == ["stock", "ours"] and s.loc["stock", "games"] == 10
     assert np.isclose(s.loc["stock", "last_20_games"], 55.0) and s.loc["ours", "last_20_games"] == 1.0
     assert np.isclose(s.loc["stock", "to_20k"], 15.0) and np.isclose(s.loc["stock", "to_100k"], 95.0)
-    from barrel_lib.reference import parity_finding
+    from barrel_lib.training.reference import parity_finding
 
     assert "stock learns faster throughout" in parity_finding("Breakout", parity_summary(path))
     alike = pd.DataFrame(rows).assign(score=lambda d: np.where(d.arm == "ours", d.timesteps / 1000 * 1.1, d.timesteps / 1000))
@@ -45,7 +45,7 @@ def test_the_parity_summary_is_none_before_the_benchmark_ran_and_per_arm_after(t
 
 
 def test_human_normalized_scores_put_random_at_zero_and_human_at_one():
-    from barrel_lib.reference import human_normalized
+    from barrel_lib.training.reference import human_normalized
 
     assert np.allclose(human_normalized("MsPacman", [307.3, 6951.6]), [0.0, 1.0])
     assert np.isclose(human_normalized("Breakout", 30.5), 1.0)
@@ -54,9 +54,9 @@ def test_human_normalized_scores_put_random_at_zero_and_human_at_one():
 
 
 def test_the_pooled_rows_of_table_2_normalize_the_committed_cells():
-    from barrel_lib.decide import Setting
-    from barrel_lib.reference import human_normalized
-    from barrel_lib.tables import Budget, pooled_rewards, reward_cell
+    from barrel_lib.method.decide import Setting
+    from barrel_lib.training.reference import human_normalized
+    from barrel_lib.analysis.tables import Budget, pooled_rewards, reward_cell
 
     pooled = pooled_rewards(games=["MsPacman"], actions=["sampled"]).set_index(["regime", "env"])
     cell = reward_cell("MsPacman", "bam_adv", Setting(), "sampled", Budget(cached_only=True))
@@ -67,7 +67,7 @@ def test_the_pooled_rows_of_table_2_normalize_the_committed_cells():
 
 
 def test_the_gap_findings_tell_an_early_gap_from_one_that_opens_with_the_schedule():
-    from barrel_lib.reference import gap_findings
+    from barrel_lib.training.reference import gap_findings
 
     rows = lambda ratios: pd.DataFrame({"steps": [250_000, 500_000, 2_000_000], "ours_over_zoo": ratios,
                                         "our_lr_left": [0.875, 0.75, 0.0], "zoo_lr_left": [0.975, 0.95, 0.8]})

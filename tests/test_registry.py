@@ -1,10 +1,11 @@
 """One registry of notebooks and pages (issue 39): the table of contents, the intro's commands, the book's pages,
-their uses and quick profiles all come from ``barrel_lib.registry``."""
+their uses and quick profiles all come from ``barrel_lib.core.registry``."""
 
 from pathlib import Path
 
-from barrel_lib import book, registry
-from barrel_lib.paths import REPO_ROOT
+from barrel_lib.report import book
+from barrel_lib.core import registry
+from barrel_lib.core.paths import REPO_ROOT
 
 
 def test_every_notebook_has_one_entry_and_every_page_one_place_in_the_table_of_contents():

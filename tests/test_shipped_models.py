@@ -3,10 +3,10 @@ evaluation and beats random play."""
 
 import pytest
 
-from barrel_lib.checkpoints import MODELS_DIR, checkpoint_path, load_model
-from barrel_lib.evaluation import Games, evaluate, play, random_actions, standard_errors_apart
-from barrel_lib.queue import cells
-from barrel_lib.training import sidecar_mismatches
+from barrel_lib.training.checkpoints import MODELS_DIR, checkpoint_path, load_model
+from barrel_lib.method.evaluation import Games, evaluate, play, random_actions, standard_errors_apart
+from barrel_lib.training.queue import cells
+from barrel_lib.training.config import sidecar_mismatches
 
 SHIPPED = sorted(MODELS_DIR.glob("*/*.safetensors"))
 CELLS = {c.checkpoint: c for c in cells()}
@@ -27,7 +27,7 @@ def test_shipped_model_was_trained_as_its_queue_cell(path):
         assert meta["snapshot_of"] == cell.name and meta["timesteps"] >= meta["snapshot_step"] == int(path.stem.rsplit("-at")[1])
         assert [d.split(":")[0] for d in sidecar_mismatches(cell, meta)] == ["timesteps"]
         return
-    assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.registry.TRAINING)"
+    assert path in CELLS, f"{path} is no cell of the queue (barrel_lib.core.registry.TRAINING)"
     _, meta = load_model(path.parent.name, path.stem)
     differs = sidecar_mismatches(CELLS[path], meta)
     assert all(d.startswith("fire_after_life_loss:") for d in differs), differs

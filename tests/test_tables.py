@@ -4,9 +4,9 @@ from pathlib import Path
 
 import pytest
 
-from barrel_lib.decide import Setting
-from barrel_lib.results import RESULTS_DIR
-from barrel_lib.tables import ATTACKED_MAX_STEPS, Budget, check_parameters, defense_table, reward_table, shipped
+from barrel_lib.method.decide import Setting
+from barrel_lib.analysis.results import RESULTS_DIR
+from barrel_lib.analysis.tables import ATTACKED_MAX_STEPS, Budget, check_parameters, defense_table, reward_table, shipped
 
 
 @pytest.mark.parametrize("bad,match", [(dict(episodes=0), "episodes"), (dict(max_states=1.5), "max_states"),
@@ -41,7 +41,7 @@ def test_the_default_budget_finds_the_committed_cells():
 
 
 def test_random_play_is_one_cached_cell_per_game_and_cap(tmp_path):
-    from barrel_lib.tables import random_cell
+    from barrel_lib.analysis.tables import random_cell
 
     b = Budget(episodes=2, attacked_max_steps=60, max_steps=40, results_dir=tmp_path)
     cell = random_cell("SpaceInvaders", b)
@@ -57,7 +57,7 @@ def test_more_than_ten_games_are_played_in_blocks_and_reuse_the_first(tmp_path):
     1010, a file of its own): the 10-game cell is not replayed, and the games of the two blocks differ."""
     import json
 
-    from barrel_lib.tables import BLOCK, EVAL_SEED, game_blocks, random_cell
+    from barrel_lib.analysis.tables import BLOCK, EVAL_SEED, game_blocks, random_cell
 
     assert game_blocks(30) == [(EVAL_SEED, BLOCK), (EVAL_SEED + 10, BLOCK), (EVAL_SEED + 20, BLOCK)]
     assert game_blocks(12) == [(EVAL_SEED, 10), (EVAL_SEED + 10, 2)] and game_blocks(3) == [(EVAL_SEED, 3)]
@@ -79,8 +79,8 @@ def test_more_than_ten_games_are_played_in_blocks_and_reuse_the_first(tmp_path):
 
 def test_the_committed_ten_game_cells_are_block_zero():
     """The shipped 10-game reward cells keep their keys under the block layout (nothing of them recomputes)."""
-    from barrel_lib.decide import Setting
-    from barrel_lib.tables import reward_cell
+    from barrel_lib.method.decide import Setting
+    from barrel_lib.analysis.tables import reward_cell
 
     cell = reward_cell("Breakout", "bam_adv", Setting(0.05), "sampled", Budget(cached_only=True))
     assert cell is not None and cell["n_episodes"] == 10 and cell["key"]["seed"] == 1000
@@ -90,8 +90,8 @@ def test_table1_reads_each_row_against_random_play():
     import numpy as np
     import pandas as pd
 
-    from barrel_lib.tables import random_columns
-    from barrel_lib.verdicts import against_random, summary_verdicts
+    from barrel_lib.analysis.tables import random_columns
+    from barrel_lib.report.verdicts import against_random, summary_verdicts
 
     rand = {"mean": 100.0, "std": 10.0, "scores": [90.0, 110.0, 95.0, 105.0]}
     cols = random_columns([300.0, 310.0, 290.0, 305.0], [10.0, 12.0, 8.0, 11.0], rand)
@@ -111,8 +111,8 @@ def test_table1_reads_each_row_against_random_play():
 
 
 def test_action_shares_count_each_decision_over_the_same_states(tmp_path):
-    from barrel_lib.envs import action_meanings
-    from barrel_lib.tables import action_shares, shares_wide
+    from barrel_lib.method.envs import action_meanings
+    from barrel_lib.analysis.tables import action_shares, shares_wide
 
     b = Budget(episodes=1, max_states=16, pgd_steps=2, results_dir=tmp_path)
     df = action_shares("MsPacman", b, eps=(0.1,))
@@ -127,7 +127,7 @@ def test_action_shares_count_each_decision_over_the_same_states(tmp_path):
 def test_dropped_actions_tell_the_attack_from_the_recovery():
     import pandas as pd
 
-    from barrel_lib.verdicts import dropped_actions
+    from barrel_lib.report.verdicts import dropped_actions
 
     def shares(eps, rows):
         return [{"eps": eps, "decision": d, "action": a, "share": s, "status": "ours"}
@@ -146,7 +146,7 @@ def test_dropped_actions_tell_the_attack_from_the_recovery():
 def test_table2_names_the_cells_below_random_play_ours_and_the_papers():
     import pandas as pd
 
-    from barrel_lib.verdicts import random_floor_lines
+    from barrel_lib.report.verdicts import random_floor_lines
 
     rand = pd.DataFrame([{"game": "SpaceInvaders", "mean": 170.0, "ci_low": 120.0, "ci_high": 220.0, "status": "ours"}])
     df = pd.DataFrame([{"game": "SpaceInvaders", "regime": "bam_adv", "env": env, "actions": "sampled", "mean": m,
@@ -162,7 +162,7 @@ def test_table2_names_the_cells_below_random_play_ours_and_the_papers():
 def test_a_state_cell_recomputed_is_the_same_cell_and_readings_cells_hold_entropies(tmp_path):
     import numpy as np
 
-    from barrel_lib.tables import state_cell
+    from barrel_lib.analysis.tables import state_cell
 
     b = Budget(episodes=1, max_states=8, pgd_steps=3, results_dir=tmp_path)
     setting = Setting(0.05, "mask", 3)
@@ -179,7 +179,7 @@ def test_a_state_cell_recomputed_is_the_same_cell_and_readings_cells_hold_entrop
 def test_table1s_evidence_gives_every_other_reading_with_its_verdict():
     import pandas as pd
 
-    from barrel_lib.verdicts import table1_readings
+    from barrel_lib.report.verdicts import table1_readings
 
     row = lambda reading, r, lo, hi: {"game": "MsPacman", "reading": reading, "status": "ours", "over_baseline": r,  # noqa: E731
                                       "over_baseline_low": lo, "over_baseline_high": hi}
@@ -193,7 +193,7 @@ def test_table1s_evidence_gives_every_other_reading_with_its_verdict():
 def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored_anything():
     import pandas as pd
 
-    from barrel_lib.verdicts import Verdict, table1_claim
+    from barrel_lib.report.verdicts import Verdict, table1_claim
 
     row = lambda **kw: pd.Series({"game": "Breakout", "actions": "sampled", "regimes_compared": 2, "paper_ratio": 4.2,  # noqa: E731
                                   "ratio_ci_low": float("nan"), "ratio_ci_high": float("nan"), **kw})
@@ -219,9 +219,9 @@ def test_committed_state_cells_hold_the_states_that_todays_code_plays(game):
     (the game each belongs to) and the same clean actions on them."""
     import json
 
-    from barrel_lib.checkpoints import load_model
-    from barrel_lib.decide import decide
-    from barrel_lib.tables import agent_key, defense_states, thinned
+    from barrel_lib.training.checkpoints import load_model
+    from barrel_lib.method.decide import decide
+    from barrel_lib.analysis.tables import agent_key, defense_states, thinned
 
     cells = [{**json.loads(p.read_text()), "file": p.name} for p in sorted((RESULTS_DIR / "cells" / "defense" / game).glob("*.json"))]
     stale, regimes = [], sorted({c["key"]["regime"] for c in cells})

@@ -16,13 +16,16 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from barrel_lib import train as cli
-from barrel_lib.checkpoints import load_checkpoint
-from barrel_lib.models import build_policy
-from barrel_lib.envs import make_vec_env
-from barrel_lib.training import (
-    PARKED_FILES, RESUME_FILE, AdversarialObservations, ChannelsLastRolloutBuffer, RunLocked, TrainConfig, append_games,
-    discard_parked, exclusive, learning_curve, make_ppo, make_train_env, park, sidecar_mismatches, train, truncate_log,
-)
+from barrel_lib.training.checkpoints import load_checkpoint
+from barrel_lib.method.models import build_policy
+from barrel_lib.method.envs import make_vec_env
+from barrel_lib.training.config import PARKED_FILES, RESUME_FILE
+from barrel_lib.training.resume import discard_parked, park
+from barrel_lib.training.ppo import AdversarialObservations, ChannelsLastRolloutBuffer, make_ppo, make_train_env
+from barrel_lib.training.locks import RunLocked, exclusive
+from barrel_lib.training.config import TrainConfig, sidecar_mismatches
+from barrel_lib.training.history import append_games, learning_curve, truncate_log
+from barrel_lib.training.run import train
 
 
 def tiny(tmp_path, game="MsPacman", arch="nature", adversarial=False, **kw):
@@ -287,7 +290,7 @@ def test_the_game_log_keeps_one_line_end_across_a_resume(tmp_path):
 
 
 def test_a_stopped_process_does_not_count_its_pause_as_training_time(tmp_path, monkeypatch):
-    from barrel_lib import training
+    from barrel_lib.training import history as training
 
     clock = iter([100.0, 100.5, 101.0, 401.0, 401.5, 401.5, 402.0])  # start, steps, a 300 s SIGSTOP, steps, update
     monkeypatch.setattr(training.time, "perf_counter", lambda: next(clock))
@@ -330,7 +333,7 @@ def test_snapshots_outside_the_budget_are_refused(bad):
 
 
 def test_one_cell_trained_by_hand_exports_into_its_runs_folder_not_the_repository(tmp_path, capsys):
-    from barrel_lib.checkpoints import MODELS_DIR
+    from barrel_lib.training.checkpoints import MODELS_DIR
 
     before = sorted(MODELS_DIR.rglob("*"))
     cli.main(["--game", "MsPacman", "--arch", "nature", "--timesteps", "1024", "--eval-episodes", "1", "--save-every", "512",
@@ -345,7 +348,7 @@ def test_the_resume_path_loads_no_pickle(tmp_path, monkeypatch):
     ``PPO.load`` (cloudpickle) nor ``torch.load`` without ``weights_only``; Adam's state comes back exactly."""
     import stable_baselines3
 
-    import barrel_lib.training as tr
+    import barrel_lib.training.run as tr  # where train and its callback call save_resume_point
 
     cfg = tiny(tmp_path, timesteps=2048)
     model_before = {}
@@ -380,7 +383,7 @@ def test_an_sb3_zip_resume_point_is_refused_until_converted_explicitly(tmp_path,
     cfg = tiny(tmp_path, timesteps=2048)
     first = cfg.replace(timesteps=1024, runs_dir=tmp_path / "runs1")
     train(first)  # a run stopped at 1024 steps, its resume point then saved as SB3's zip (as runs saved before)
-    model = __import__("barrel_lib.training", fromlist=["load_resume_point"]).load_resume_point(
+    model = __import__("barrel_lib.training.resume", fromlist=["load_resume_point"]).load_resume_point(
         first, make_train_env(cfg.game, cfg.seed, False))
     shutil.copytree(first.run_dir, cfg.run_dir)
     (cfg.run_dir / RESUME_FILE).unlink()

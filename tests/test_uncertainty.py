@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from barrel_lib.uncertainty import mean_ci, rate_ci, ratio_ci, iqm, pooled_mean, stratified_ci
+from barrel_lib.analysis.uncertainty import mean_ci, rate_ci, ratio_ci, iqm, pooled_mean, stratified_ci
 
 
 def test_mean_interval_covers_the_mean_and_narrows_with_more_games():

@@ -5,8 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from barrel_lib.verdicts import (Claim, Verdict, all_of, any_of, games_needed, in_interval, judge, judge_no_cost,
-                                 recovery_gain, table3_claims, tally)
+from barrel_lib.report.verdicts import (Claim, Verdict, all_of, any_of, games_needed, in_interval, judge,
+                                        judge_no_cost, recovery_gain, table3_claims, tally)
 
 
 @pytest.mark.parametrize("low,high,bar,side,want", [
@@ -75,7 +75,7 @@ def test_readings_states_no_result_copied_from_a_page():
     (it gave Table 1 MsPacman as x1.48 [1.15, 1.87] long after the table said otherwise)."""
     import re
 
-    from barrel_lib.paths import REPO_ROOT
+    from barrel_lib.core.paths import REPO_ROOT
 
     text = (REPO_ROOT / "book" / "readings.md").read_text()
     copied = re.findall(r"x?\d+\.\d+ \[\d+\.\d+, \d+\.\d+\]", text)
@@ -85,7 +85,7 @@ def test_readings_states_no_result_copied_from_a_page():
 def test_the_intros_conclusion_groups_each_claim_by_the_papers_sections_and_games():
     import pandas as pd
 
-    from barrel_lib.answer import claim_grid, conclusion, verdict_figure
+    from barrel_lib.report.answer import claim_grid, conclusion, verdict_figure
 
     df = pd.DataFrame({"claim": ["Table 3, Breakout: recovery restores", "Table 3, MsPacman: recovery restores",
                                  "Training: BAM adds parameters", "Table 1, MsPacman: recovery wins (argmax: the control)",
@@ -102,6 +102,6 @@ def test_the_intros_conclusion_groups_each_claim_by_the_papers_sections_and_game
 
 
 def test_the_papers_numbers_are_shown_as_it_prints_them():
-    from barrel_lib.verdicts import _paper
+    from barrel_lib.report.verdicts import _paper
 
     assert [_paper(x) for x in (0.045, 34.627, 100.0, 7.670000001)] == ["0.045", "34.627", "100", "7.67"]

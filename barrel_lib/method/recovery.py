@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.models import NatureCNN, policy_logits
+from barrel_lib.method.models import NatureCNN, policy_logits
 
 VARIANTS = ("mask", "mask-skip", "literal", "literal-skip")
 

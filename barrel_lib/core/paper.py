@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from barrel_lib.paths import REPO_ROOT
+from barrel_lib.core.paths import REPO_ROOT
 
 PAPER_DIR = REPO_ROOT / "data" / "paper"
 EPSILONS = (0.01, 0.05, 0.1, 0.5)  # Table 3

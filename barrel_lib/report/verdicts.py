@@ -20,11 +20,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from barrel_lib import paper
-from barrel_lib.paper import REGIME_LABELS, METRIC_LABELS
-from barrel_lib.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
-from barrel_lib.decide import PGD_STEPS
-from barrel_lib.results import Status
+from barrel_lib.core import paper
+from barrel_lib.core.paper import REGIME_LABELS, METRIC_LABELS
+from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
+from barrel_lib.method.decide import PGD_STEPS
+from barrel_lib.analysis.results import Status
 
 
 def _ours(df: pd.DataFrame) -> pd.DataFrame:
@@ -167,8 +167,8 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None
     says which."""
     from pathlib import Path
 
-    from barrel_lib import tables
-    from barrel_lib.results import RESULTS_DIR
+    from barrel_lib.analysis import tables
+    from barrel_lib.analysis.results import RESULTS_DIR
 
     out = []
     ours = _ours(df)
@@ -200,7 +200,7 @@ def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
         return [f"- **Pending:** {df['game'].iloc[0]} BAM-CNN-Adv. is not trained yet (`{df['command'].iloc[0]}`)."]
     from pathlib import Path
 
-    from barrel_lib.results import RESULTS_DIR
+    from barrel_lib.analysis.results import RESULTS_DIR
 
     game = ours["game"].iloc[0]
     out = [claim_line(c) for c in table3_claims(game, df, table3_gains(Path(results_dir or RESULTS_DIR), game))]
@@ -415,7 +415,7 @@ def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[Claim]:
     ablation: reproduced where BAM-CNN-Adv.'s recovery (``reading``) restores clearly more clean actions than no
     recovery at some epsilon and BAM-CNN's, under no reading of Algorithm 1, at any; contradicted where BAM-CNN's
     maps do support recovery under some reading, or BAM-CNN-Adv.'s under ``reading`` at none."""
-    from barrel_lib.envs import GAMES
+    from barrel_lib.method.envs import GAMES
 
     out = []
     for game in GAMES:
@@ -531,7 +531,7 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
     - neither the BAM layer (1) nor adversarial training (2) drops clean performance (with - without, no cost
       within ``NO_COST_MARGIN`` of the one without, for both pairs of each);
     - adversarial training can improve clean performance (adversarial - plain above 0, for either pair)."""
-    from barrel_lib.uncertainty import diff_ci
+    from barrel_lib.analysis.uncertainty import diff_ci
 
     ref = paper.table2().set_index(["game", "regime", "env"])["mean"]
     out = []
@@ -593,7 +593,7 @@ def recovery_gain(cell: dict[str, Any]) -> tuple[float, float, float]:
     """Table 3's claim of recovery on one state cell: Reversed-TOP-1 minus what it is without recovery (the states
     the attack left clean), in points, with its 95% interval (per state recovered-is-clean minus attacked-is-clean,
     resampling games: the same states on both sides)."""
-    from barrel_lib.uncertainty import rate_ci
+    from barrel_lib.analysis.uncertainty import rate_ci
 
     clean, attacked, recovered = (np.asarray(cell[k]) for k in ("clean", "attacked", "recovered"))
     flags = (recovered == clean).astype(float) - (attacked == clean).astype(float)
@@ -753,7 +753,7 @@ def attention_claims(game: str, a: pd.DataFrame | None) -> list[Claim]:
 
 def _cells_budget(r, table: str):
     """The ``Budget`` a table's cells were computed with (from its provenance), reading the cache only."""
-    from barrel_lib.tables import BUDGET_FIELDS, Budget
+    from barrel_lib.analysis.tables import BUDGET_FIELDS, Budget
 
     path = r / f"{table}.json"
     p = json.loads(path.read_text()).get("parameters", {}) if path.exists() else {}
@@ -763,7 +763,7 @@ def _cells_budget(r, table: str):
 
 def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
     """Table 2's raw scores per (game, regime, env, actions), from the cells its table was computed from."""
-    from barrel_lib import tables
+    from barrel_lib.analysis import tables
 
     if not (r / "table2_reward.json").exists():
         return {}
@@ -783,8 +783,8 @@ def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
 
 def table3_gains(r, game: str) -> dict[float, tuple[float, float, float]]:
     """``recovery_gain`` per epsilon of Table 3's cells for one game (from its table's provenance)."""
-    from barrel_lib import tables
-    from barrel_lib.decide import Setting
+    from barrel_lib.analysis import tables
+    from barrel_lib.method.decide import Setting
 
     if not (r / f"table3_defense_{game}.json").exists() or not tables.shipped(game, "bam_adv"):
         return {}
@@ -803,7 +803,7 @@ def claims(results_dir) -> pd.DataFrame:
     computed; one row per claim, controls marked as not counted."""
     from pathlib import Path
 
-    from barrel_lib.envs import GAMES
+    from barrel_lib.method.envs import GAMES
 
     r = Path(results_dir)
     read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None  # noqa: E731
@@ -834,7 +834,7 @@ def claims(results_dir) -> pd.DataFrame:
     t2 = read("table2_reward.csv")
     t2_games = [g for g in GAMES if t2 is not None and g in set(t2.game)]
     scores = table2_scores(r)
-    from barrel_lib.tables import shipped
+    from barrel_lib.analysis.tables import shipped
 
     rows += table2_claims(scores, t2_games, is_shipped=shipped) if scores else [
         Claim(f"Table 2, {g}: claims", "reward_table", Verdict.NOT_COMPUTED, "Table 2's cells are not in the results folder") for g in GAMES]
@@ -931,7 +931,7 @@ def _groups(df: pd.DataFrame, keys: list[str]):
 def sweep_findings(df: pd.DataFrame) -> list[str]:
     """Per regime: the smallest epsilon at which L-inf PGD changes at least half the actions, the robust-RL
     budgets, the noise control; for BAM regimes what recovery keeps, under PGD and under noise."""
-    from barrel_lib.results import eps_label
+    from barrel_lib.analysis.results import eps_label
 
     ours, out = _computed(df), []
     if ours.empty:
@@ -965,7 +965,7 @@ def sweep_findings(df: pd.DataFrame) -> list[str]:
 
 def strength_findings(df: pd.DataFrame) -> list[str]:
     """Whether more steps or restarts still add successes (an unconverged attack), per agent and epsilon."""
-    from barrel_lib.results import eps_label
+    from barrel_lib.analysis.results import eps_label
 
     out = []
     for (game, regime, e), g in _groups(df, ["game", "regime", "eps"]):
@@ -1042,7 +1042,7 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
     """The product form against the sum form: their export evaluations (``evaluations``: form -> a sidecar's
     ``evaluation``), clean polarization, and per epsilon ``metric`` and the attack's success with intervals
     over games, each with a verdict (non-overlapping intervals or not)."""
-    from barrel_lib.results import eps_label
+    from barrel_lib.analysis.results import eps_label
 
     ours = _computed(df)
     if set(ours.get("form", [])) != {"sum", "product"}:

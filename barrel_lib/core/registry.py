@@ -1,4 +1,4 @@
-"""The project's one registry: every training cell in the order the queue trains it (``TRAINING``, read by the
+"""The project's one registry: the paper's games and training regimes, every training cell in the order the queue trains it (``TRAINING``, read by the
 queue and the Ray grid), every notebook (the shipped cells it is computed from, its quick profile, whether it
 renders from the cache alone, the command that runs it) and every page (which notebook, with which parameters,
 where in the table of contents). ``book.py`` executes the pages from it, the quick profile and the parameter
@@ -11,8 +11,15 @@ import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
-from barrel_lib.checkpoints import REGIMES
-from barrel_lib.envs import GAMES
+# ---------------------------------------------------------------- the paper's grid
+# The games (name -> the ALE id their envs wrap, ``method.envs``) and the four regimes (name -> architecture,
+# adversarially trained), declared here once: every wing reads them from here.
+GAMES = {
+    "Breakout": "BreakoutNoFrameskip-v4",
+    "MsPacman": "MsPacmanNoFrameskip-v4",
+    "SpaceInvaders": "SpaceInvadersNoFrameskip-v4",
+}
+REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
 
 _FOUR = tuple(REGIMES)  # the paper's grid
 BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # the BAM-form experiment: model -> BAM form

@@ -17,16 +17,16 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import torch  # noqa: E402
 
-from barrel_lib import paper  # noqa: E402
-from barrel_lib.checkpoints import REGIMES, REPO_ROOT, checkpoint_path, load_model  # noqa: E402
-from barrel_lib.decide import Setting, decide  # noqa: E402
-from barrel_lib.envs import GAMES  # noqa: E402
-from barrel_lib.results import Status  # noqa: E402
-from barrel_lib.metrics import polarization  # noqa: E402
-from barrel_lib.models import build_policy, count_parameters, parameter_counts  # noqa: E402
-from barrel_lib.recovery import recovered_activations  # noqa: E402
-from barrel_lib.reference import zoo_at, zoo_curve  # noqa: E402,F401
-from barrel_lib.training import TRAINING_DIR, TrainConfig  # noqa: E402
+from barrel_lib.core import paper  # noqa: E402
+from barrel_lib.training.checkpoints import REGIMES, REPO_ROOT, checkpoint_path, load_model  # noqa: E402
+from barrel_lib.method.decide import Setting, decide  # noqa: E402
+from barrel_lib.method.envs import GAMES  # noqa: E402
+from barrel_lib.analysis.results import Status  # noqa: E402
+from barrel_lib.method.metrics import polarization  # noqa: E402
+from barrel_lib.method.models import build_policy, count_parameters, parameter_counts  # noqa: E402
+from barrel_lib.method.recovery import recovered_activations  # noqa: E402
+from barrel_lib.training.reference import zoo_at, zoo_curve  # noqa: E402,F401
+from barrel_lib.training.config import TRAINING_DIR, TrainConfig  # noqa: E402
 
 # Resume points of MsPacman bam_adv parked in git history (commit, steps): attention over training.
 BAM_ADV_SNAPSHOTS = (("75a456c", 520_000), ("a888a4d", 1_080_000), ("8ddb8e4", 1_740_000))
@@ -149,7 +149,7 @@ def _unpack(d: dict[str, Any]) -> np.ndarray:
 
 
 def _figure2_key(game: str, eps: float, variant: str, episodes: int, max_states: int) -> dict[str, Any]:
-    from barrel_lib.tables import EVAL_SEED, STATE_ACTIONS, agent_key
+    from barrel_lib.analysis.tables import EVAL_SEED, STATE_ACTIONS, agent_key
 
     return {**agent_key(game, "bam_adv"), "eps": eps, "variant": variant, "state_episodes": episodes,
             "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED, "torch_seed": 0}
@@ -158,7 +158,7 @@ def _figure2_key(game: str, eps: float, variant: str, episodes: int, max_states:
 def figure2_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states) -> dict[str, Any]:
     """Figure 2's arrays (``qualitative``) for the first ``n_states`` of one clean game of BAM-CNN-Adv., cached:
     the figure and its numbers are drawn from the cell (``states``: a callable, called only to compute it)."""
-    from barrel_lib.results import cached
+    from barrel_lib.analysis.results import cached
 
     key = _figure2_key(game, eps, variant, 1, n_states)
     path = Path(results_dir) / "cells" / "figure2" / game / f"bam_adv-pgd{eps:g}-{variant}-n{n_states}.json"
@@ -177,7 +177,7 @@ def figure2_arrays(cell: dict[str, Any]) -> dict[str, Any]:
 
 def kept_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states) -> dict[str, Any]:
     """``perturbation_kept`` on ``n_states`` states of two clean games of BAM-CNN-Adv. at one epsilon, cached."""
-    from barrel_lib.results import cached
+    from barrel_lib.analysis.results import cached
 
     key = _figure2_key(game, eps, variant, 2, n_states)
     path = Path(results_dir) / "cells" / "figure2" / game / f"bam_adv-kept-pgd{eps:g}-{variant}-n{n_states}.json"
@@ -327,9 +327,9 @@ def attention_cell(game: str, regime: str, eps: float | None, episodes: int, max
     at ``eps``: today's polarization row over all values, per state the mean |2M - 1| and the high/low contrast
     (over the screen's areas, and over the whole volume), and the values' histogram.
     Cached, so a render reads the numbers it showed before on any CPU."""
-    from barrel_lib.metrics import polarization_per_state
-    from barrel_lib.results import cached
-    from barrel_lib.tables import EVAL_SEED, STATE_ACTIONS, agent_key
+    from barrel_lib.method.metrics import polarization_per_state
+    from barrel_lib.analysis.results import cached
+    from barrel_lib.analysis.tables import EVAL_SEED, STATE_ACTIONS, agent_key
 
     key = {**agent_key(game, regime), "eps": eps, "state_regime": state_regime, "state_episodes": episodes,
            "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED, "hist_bins": HIST_BINS,
@@ -392,7 +392,7 @@ def check_figure2_cell(cell: dict[str, Any]) -> None:
 def attention_row(cell: dict[str, Any]) -> dict[str, Any]:
     """The attention page's row of one cell: the measures over all values, and the per-state ones with 95%
     intervals resampling games (the mean over states of mean |2M - 1|, the median contrast)."""
-    from barrel_lib.uncertainty import games_ci
+    from barrel_lib.analysis.uncertainty import games_ci
 
     pol, con = np.asarray(cell["polarization_per_state"]), np.asarray(cell["contrast_per_state"])
     (pl, ph), (cl, ch) = games_ci(pol, cell["game"], np.mean), games_ci(con, cell["game"], np.median)
@@ -441,8 +441,8 @@ def our_curve(game: str, regime: str) -> pd.DataFrame | None:
 def protocol_note(game: str, regime: str, path: Path | None = None) -> str:
     """What a shipped agent's legend adds when it was trained in another env protocol than its cell (the
     handed-over Breakout agent, trained before the FIRE adapter); ``path``: its checkpoint, if not the shipped one."""
-    from barrel_lib.checkpoints import read_sidecar
-    from barrel_lib.envs import fire_after_life_loss
+    from barrel_lib.training.checkpoints import read_sidecar
+    from barrel_lib.method.envs import fire_after_life_loss
 
     path = checkpoint_path(game, regime) if path is None else path
     if not path.exists() or read_sidecar(path).get("fire_after_life_loss", False) == fire_after_life_loss(game):
@@ -458,8 +458,8 @@ def switch_note(precision: str) -> str:
 def shipped_precision(game: str, regime: str, path: Path | None = None) -> str:
     """A shipped agent's precision, with the step of any switch (``queue.precision_label``); ``path`` as for
     ``protocol_note``."""
-    from barrel_lib.checkpoints import read_sidecar
-    from barrel_lib.queue import precision_label
+    from barrel_lib.training.checkpoints import read_sidecar
+    from barrel_lib.training.queue import precision_label
 
     meta = read_sidecar(checkpoint_path(game, regime) if path is None else path)
     return precision_label(meta.get("training", {}).get("segments"), meta.get("precision", "float32"))
@@ -481,8 +481,8 @@ def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataF
     in the queue's order; ``overrides`` as for ``queue.cells`` (other folders)."""
     import json
 
-    from barrel_lib.queue import cells, last_run
-    from barrel_lib.training import curve_of
+    from barrel_lib.training.queue import cells, last_run
+    from barrel_lib.training.history import curve_of
 
     out = []
     for cfg in cells(**overrides):
@@ -530,7 +530,7 @@ def shipped_configs(**overrides: Any) -> list[TrainConfig]:
     """The queue's cells (``TrainConfig``, ``overrides`` as for ``queue.cells``) with a checkpoint in their models
     folder, experiments beyond the paper's grid included: by game, the paper's four regimes in their order, each
     followed by the experiments on it."""
-    from barrel_lib.queue import cells
+    from barrel_lib.training.queue import cells
 
     order = lambda cfg: (list(GAMES).index(cfg.game), list(REGIMES).index(cfg.regime), cfg.name != cfg.regime, cfg.name)
     return sorted((cfg for cfg in cells(**overrides) if cfg.checkpoint.exists()), key=order)

@@ -12,12 +12,12 @@ import torch
 from safetensors.torch import load_file, save_file
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.envs import check_game
-from barrel_lib.models import build_policy
-from barrel_lib.paths import REPO_ROOT
-from barrel_lib.provenance import git_commit, package_versions
+from barrel_lib.method.envs import check_game
+from barrel_lib.method.models import build_policy
+from barrel_lib.core.paths import REPO_ROOT
+from barrel_lib.core.provenance import git_commit, package_versions
+from barrel_lib.core.registry import REGIMES
 
-REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
 MODELS_DIR = REPO_ROOT / "data" / "models"
 
 
@@ -213,5 +213,5 @@ if __name__ == "__main__":
     import sys
 
     if sys.argv[1:] != ["--seal"]:
-        raise SystemExit("usage: python -m barrel_lib.checkpoints --seal  (digest the identity of every sidecar in data/models)")
+        raise SystemExit("usage: python -m barrel_lib.training.checkpoints --seal  (digest the identity of every sidecar in data/models)")
     print(f"sealed {len(seal_sidecars(MODELS_DIR))} sidecars")

@@ -24,16 +24,16 @@ import numpy as np
 import pandas as pd
 import torch
 
-from barrel_lib import paper
-from barrel_lib.attacks import ATTACK_LABELS, ATTACKS
-from barrel_lib.checkpoints import REGIMES, regime_arch
-from barrel_lib.decide import Setting
-from barrel_lib.metrics import METRICS, Decisions, defense_metrics
-from barrel_lib.recovery import VARIANTS
-from barrel_lib.results import Status
-from barrel_lib.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row, reward_cell,
-                               score_row, share_rows, shipped, state_rows)
-from barrel_lib.uncertainty import rate_ci, ratio_ci
+from barrel_lib.core import paper
+from barrel_lib.method.attacks import ATTACK_LABELS, ATTACKS
+from barrel_lib.training.checkpoints import REGIMES, regime_arch
+from barrel_lib.method.decide import Setting
+from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
+from barrel_lib.method.recovery import VARIANTS
+from barrel_lib.analysis.results import Status
+from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row,
+                                        reward_cell, score_row, share_rows, shipped, state_rows)
+from barrel_lib.analysis.uncertainty import rate_ci, ratio_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 ROBUST_RL_EPS = (1 / 255, 3 / 255)  # the budgets robust-RL work on Atari uses (SA-DQN, RADIAL-RL)
@@ -233,7 +233,7 @@ def ablation_table(game: str, budget: Budget = Budget(max_states=1000), regimes=
     """Every reading of Algorithm 1 on the same attacked states (one attack per epsilon shared by all
     readings), and on the clean states (``eps`` None: what recovery costs when nothing is attacked), with the
     mean entropy of the plain and the recovered action distributions beside uniform play's (log n)."""
-    from barrel_lib.envs import action_meanings
+    from barrel_lib.method.envs import action_meanings
 
     uniform = float(np.log(len(action_meanings(game))))
 
@@ -258,7 +258,7 @@ def clean_action_shares(game: str, budget: Budget = Budget(max_states=1000), reg
                         readings=VARIANTS) -> pd.DataFrame:
     """On clean states (the ablation's clean cell, computed only if that table would compute it), the share
     of states (%) on which each action is the argmax of the plain policy and of each reading's recovery."""
-    from barrel_lib.envs import action_meanings
+    from barrel_lib.method.envs import action_meanings
 
     names: list[str] = []  # the game's actions, read once
 
@@ -330,12 +330,12 @@ def polarization_bins(game: str, budget: Budget = Budget(max_states=1000), eps: 
 
 
 # ---------------------------------------------------------------- BAM's gate: sum or product
-from barrel_lib.registry import BAM_FORM_MODELS  # noqa: E402 (model name -> BAM form, one list for the book and this module)
+from barrel_lib.core.registry import BAM_FORM_MODELS  # noqa: E402 (model name -> BAM form, one list for the book and this module)
 
 
 def bam_form_parameters(n_actions: int = 9) -> pd.DataFrame:
     """Parameters BAM adds to Nature-CNN in each form (the count cannot tell the forms apart)."""
-    from barrel_lib.models import build_policy, count_parameters
+    from barrel_lib.method.models import build_policy, count_parameters
 
     nature = count_parameters(build_policy("nature", n_actions))
     totals = paper.parameter_totals()
@@ -366,8 +366,8 @@ def inference_cost(batches=(1, 64), repeats: int = 30, n_actions: int = 9, readi
     CPU with the torch threads it is given, measured interleaved in one run (every repeat times each model once,
     in turn), as ms and as a ratio to Nature-CNN with a 95% interval (the repeats resampled, each with its
     Nature-CNN time). Random weights: the cost of a forward pass does not depend on them."""
-    from barrel_lib.models import build_policy, obs_logits
-    from barrel_lib.recovery import recover
+    from barrel_lib.method.models import build_policy, obs_logits
+    from barrel_lib.method.recovery import recover
 
     torch.manual_seed(seed)
     nature, bam = build_policy("nature", n_actions).eval(), build_policy("bam", n_actions).eval()

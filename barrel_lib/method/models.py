@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from barrel_lib.precision import autocast, check_precision
+from barrel_lib.core.precision import autocast, check_precision
 
 ARCHITECTURES = ("nature", "bam")
 # How BAM combines its two gates: the BAM paper (Park et al. 2018) writes M = sigmoid(Mc + Ms); BAM's public
@@ -95,7 +95,7 @@ class NatureCNN(BaseFeaturesExtractor):
     Xeon) in float32, 1.03-1.15x under bf16 on the Intel Xeon (``benchmarks.layout_speed``). In training the
     rollout buffer hands the update channels-last batches already (``training.ChannelsLastRolloutBuffer``).
     ``precision="bfloat16"`` runs ``forward`` under bf16 autocast and returns float32 features; training
-    chooses it per machine (``barrel_lib.precision``), and every loaded checkpoint computes in float32.
+    chooses it per machine (``barrel_lib.core.precision``), and every loaded checkpoint computes in float32.
     """
 
     channels_last = True  # the input layout; False (the stock NCHW) only to compare (benchmarks.layout_speed)
@@ -182,7 +182,7 @@ def build_policy(arch: str, n_actions: int, bam_form: str = "sum") -> ActorCriti
 
 def parameter_counts(arch: str, n_actions: int) -> dict[str, int]:
     """Our counts (feature extractor, whole SB3 actor-critic policy) beside the paper's reported total."""
-    from barrel_lib.paper import parameter_totals  # data/paper holds the paper's numbers, once
+    from barrel_lib.core.paper import parameter_totals  # data/paper holds the paper's numbers, once
 
     policy = build_policy(arch, n_actions)
     return {

@@ -10,8 +10,8 @@ import torch
 from numpy.typing import ArrayLike
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.decide import Setting, decide
-from barrel_lib.envs import BACKENDS, MAX_EPISODE_STEPS, Backend, fire_after_life_loss, make_vec_env
+from barrel_lib.method.decide import Setting, decide
+from barrel_lib.method.envs import BACKENDS, MAX_EPISODE_STEPS, Backend, fire_after_life_loss, make_vec_env
 
 ActFn = Callable[[torch.Tensor], np.ndarray]
 GAME_ENVS = 5  # envs that play an evaluation's games side by side (the tables use their own, tables.EVAL_ENVS)

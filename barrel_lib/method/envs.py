@@ -18,13 +18,10 @@ from stable_baselines3.common.atari_wrappers import AtariWrapper
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecTransposeImage
 
+from barrel_lib.core.registry import GAMES
+
 gym.register_envs(ale_py)
 
-GAMES = {
-    "Breakout": "BreakoutNoFrameskip-v4",
-    "MsPacman": "MsPacmanNoFrameskip-v4",
-    "SpaceInvaders": "SpaceInvadersNoFrameskip-v4",
-}
 ENVPOOL_TASKS = {"Breakout": "Breakout-v5", "MsPacman": "MsPacman-v5", "SpaceInvaders": "SpaceInvaders-v5"}
 BACKENDS = ("envpool", "gymnasium")
 Backend = Literal["envpool", "gymnasium"]

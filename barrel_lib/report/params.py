@@ -15,7 +15,7 @@ import operator
 from pathlib import Path
 from typing import Any
 
-from barrel_lib.paths import REPO_ROOT
+from barrel_lib.core.paths import REPO_ROOT
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 # what an IPython kernel's namespace holds besides the notebook's own names
@@ -110,7 +110,7 @@ def notebook_parameters(notebook: str, namespace: dict[str, Any], notebooks_dir:
     profile's tiny values (``registry.NOTEBOOKS``) and a temporary results folder. Raises ``ParameterError`` for a name
     the notebook does not have (a misspelling papermill only warns about), a value of the wrong type, and a
     parameter given explicitly that the quick profile would replace."""
-    from barrel_lib.registry import quick_profile
+    from barrel_lib.core.registry import quick_profile
 
     known = defaults(notebook, notebooks_dir)
     unknown = sorted(k for k, v in namespace.items() if not k.startswith("_") and k not in known and k not in KERNEL_NAMES

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from barrel_lib.provenance import cpu_name  # noqa: F401 (benchmarks and training name the CPU through here too)
+from barrel_lib.core.provenance import cpu_name  # noqa: F401 (benchmarks and training name the CPU through here too)
 
 PRECISIONS = ("float32", "bfloat16")
 CHOICES = ("auto",) + PRECISIONS
@@ -137,7 +137,7 @@ def bf16_shown_to_learn(results_dir: Path | None = None, adversarial: bool = Fal
     ``results_dir`` (default ``data/results``) that passed ``parity_verdict``, and for an ``adversarial`` run,
     whose PGD computes in bf16 too, a ``pgd_precision`` result that passed ``pgd_verdict``."""
     if results_dir is None:
-        from barrel_lib.results import RESULTS_DIR
+        from barrel_lib.core.paths import RESULTS_DIR
 
         results_dir = RESULTS_DIR
     learns = _passing(results_dir, "precision_parity_*.json")

@@ -26,14 +26,14 @@ import numpy as np
 import pandas as pd
 import torch
 
-from barrel_lib import paper
-from barrel_lib.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
-from barrel_lib.decide import PGD_STEPS, Setting, decide
-from barrel_lib.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
-from barrel_lib.evaluation import Games, evaluate, play_games, policy_actions, random_actions
-from barrel_lib.metrics import METRICS, Decisions, defense_metrics
-from barrel_lib.results import RESULTS_DIR, Status, cached
-from barrel_lib.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
+from barrel_lib.core import paper
+from barrel_lib.training.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
+from barrel_lib.method.decide import PGD_STEPS, Setting, decide
+from barrel_lib.method.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
+from barrel_lib.method.evaluation import Games, evaluate, play_games, policy_actions, random_actions
+from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
+from barrel_lib.analysis.results import RESULTS_DIR, Status, cached
+from barrel_lib.analysis.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
 
 EVAL_SEED = 1000
 ACTIONS = ("sampled", "argmax")
@@ -112,7 +112,7 @@ def defense_wide(df: pd.DataFrame) -> pd.DataFrame:
 @functools.cache
 def n_actions(game: str) -> int:
     """How many actions a game's policy chooses from (ALE's minimal action set)."""
-    from barrel_lib.envs import action_meanings
+    from barrel_lib.method.envs import action_meanings
 
     return len(action_meanings(game))
 
@@ -312,7 +312,7 @@ def pooled_rewards(games=tuple(GAMES), budget: Budget = Budget(), eps: float = p
     pools, since a regime can be shipped on fewer games than another. ``paper_mean`` is the mean over the
     same games of the paper's normalized means (the paper gives no per-game scores to bootstrap).
     """
-    from barrel_lib.reference import human_normalized
+    from barrel_lib.training.reference import human_normalized
 
     ref = paper.table2().set_index(["game", "regime", "env"])
     cached_budget = replace(budget, cached_only=True)
@@ -535,7 +535,7 @@ def action_shares(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
     """Which actions Table 3's decisions pick: per epsilon and decision (clean, attacked, recovered) the
     share of states (%) on which each action is the argmax, from the same cells (computed only if Table 3
     would compute them). It shows what a recovery that restores few clean actions does instead."""
-    from barrel_lib.envs import action_meanings
+    from barrel_lib.method.envs import action_meanings
 
     if not shipped(game, regime):
         return pd.DataFrame([{**missing_row(game, regime), "eps": e} for e in eps])
@@ -628,10 +628,10 @@ def check_parameters(**params: Any) -> Budget:
     ``restarts``, ``batches``. A shipped checkpoint that the page needs is verified (sha256 against its
     sidecar); an agent that is not trained yet is no error: its rows say so.
     """
-    from barrel_lib.attacks import check_epsilon
-    from barrel_lib.checkpoints import CheckpointError, load_checkpoint
-    from barrel_lib.envs import check_game
-    from barrel_lib.recovery import VARIANTS
+    from barrel_lib.method.attacks import check_epsilon
+    from barrel_lib.training.checkpoints import CheckpointError, load_checkpoint
+    from barrel_lib.method.envs import check_game
+    from barrel_lib.method.recovery import VARIANTS
 
     games = [params["game"]] if "game" in params else list(params.get("games", []))
     for g in games:
@@ -649,7 +649,7 @@ def check_parameters(**params: Any) -> Budget:
     v = params.get("n_states")
     if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
         raise ValueError(f"n_states must be a whole number of at least 1, got {v!r}")
-    from barrel_lib.attacks import ATTACKS
+    from barrel_lib.method.attacks import ATTACKS
 
     for name, valid in (("regimes", REGIMES), ("attacks", ATTACKS), ("readings", VARIANTS)):
         for v in params.get(name) or []:

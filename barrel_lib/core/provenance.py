@@ -9,7 +9,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from barrel_lib.paths import REPO_ROOT
+from barrel_lib.core.paths import REPO_ROOT
 
 TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "ale-py", "envpool", "foolbox", "safetensors", "numpy")
 

@@ -10,11 +10,11 @@ from dataclasses import dataclass, field
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from barrel_lib.attacks import Attack, check_attack
-from barrel_lib.metrics import Decisions
-from barrel_lib.metrics import polarization_per_state
-from barrel_lib.models import obs_logits
-from barrel_lib.recovery import VARIANTS, recover
+from barrel_lib.method.attacks import Attack, check_attack
+from barrel_lib.method.metrics import Decisions
+from barrel_lib.method.metrics import polarization_per_state
+from barrel_lib.method.models import obs_logits
+from barrel_lib.method.recovery import VARIANTS, recover
 
 PGD_STEPS = 40  # "PGD-40"; the step size is Foolbox's default for LinfPGD (0.01/0.3 of epsilon), not the paper's
 
@@ -28,7 +28,7 @@ class Setting:
     ``recovery`` reading (None: the plain policy acts).
 
     The paper's setting is the default attack, L-inf PGD-40 (``attack="linf_pgd"``) against the plain
-    policy. Beyond the paper: another ``attack`` kind (``barrel_lib.attacks.ATTACKS``; ``epsilon`` is per
+    policy. Beyond the paper: another ``attack`` kind (``barrel_lib.method.attacks.ATTACKS``; ``epsilon`` is per
     observation value for every kind), ``restarts`` of the attack, and ``adaptive``: the attack aims at
     the recovered policy itself (PGD through Algorithm 1), so the defender's recovery is what it fools.
     """

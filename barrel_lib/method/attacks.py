@@ -18,7 +18,7 @@ import foolbox as fb
 import torch
 from torch import nn
 
-from barrel_lib.models import obs_logits
+from barrel_lib.method.models import obs_logits
 
 LogitsFn = Callable[[torch.Tensor], torch.Tensor]
 """Maps observations in [0, 1], float (N, 4, 84, 84), to action logits (N, n_actions)."""

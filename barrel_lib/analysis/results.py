@@ -12,17 +12,15 @@ import datetime as dt
 import enum
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
 
-from barrel_lib.paths import REPO_ROOT
-from barrel_lib.provenance import cpu_name, git_commit, package_versions
+from barrel_lib.core.paths import RESULTS_DIR, write_atomic  # noqa: F401 (importers of results read them here too)
+from barrel_lib.core.provenance import cpu_name, git_commit, package_versions
 
-RESULTS_DIR = Path(os.environ.get("BARREL_RESULTS_DIR", REPO_ROOT / "data" / "results"))
 
 
 class Status(enum.StrEnum):
@@ -39,16 +37,6 @@ def provenance(parameters: dict[str, Any], checkpoints: dict[str, str] | None = 
     return {"parameters": parameters, "checkpoints": checkpoints or {}, "package_versions": package_versions(),
             "git_commit": git_commit(), "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
             "cpu": cpu_name(), "precision": "float32"}
-
-
-def write_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file, so a reader never sees half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
 
 
 class CellError(ValueError):
@@ -190,7 +178,7 @@ def _in_notebook() -> bool:
 
 def provenance_note(checkpoints: dict[str, str]) -> str:
     """The last line of every page: the checkpoints it was computed from, by the first 12 digits of their sha256;
-    the full hashes follow in an HTML comment the page does not show, where ``barrel_lib.book.page_checkpoints``
+    the full hashes follow in an HTML comment the page does not show, where ``barrel_lib.report.book.page_checkpoints``
     reads them back (so a test can tell a committed page computed from a checkpoint that has changed since).
     Commit, date, CPU and package versions are in each table's JSON beside its CSV: the page names none of
     them, so a page rendered again from the same cells is the same file."""
@@ -225,7 +213,7 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
     missing number shows as a dash, ``regime`` shows as the paper's agent name and ``eps`` as ``eps_label``
     writes it. Rows whose ``status`` is not ours follow under "Not yet" with the command that fills them in.
     The full table is named below it (``csv``, under ``data/results/``)."""
-    from barrel_lib.paper import REGIME_LABELS
+    from barrel_lib.core.paper import REGIME_LABELS
 
     def num(x: Any) -> str:
         if x is None or (isinstance(x, float) and x != x):
@@ -281,5 +269,5 @@ if __name__ == "__main__":
     import sys
 
     if sys.argv[1:] != ["--seal"]:
-        raise SystemExit("usage: python -m barrel_lib.results --seal  (digest every cell under data/results/cells)")
+        raise SystemExit("usage: python -m barrel_lib.analysis.results --seal  (digest every cell under data/results/cells)")
     print(f"sealed {len(seal_cells(RESULTS_DIR / 'cells'))} cells")

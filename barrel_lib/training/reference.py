@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from barrel_lib.checkpoints import regime_arch
-from barrel_lib.paths import REPO_ROOT
-from barrel_lib.envs import GAMES
+from barrel_lib.training.checkpoints import regime_arch
+from barrel_lib.core.paths import REPO_ROOT
+from barrel_lib.method.envs import GAMES
 
 ZOO_DIR = REPO_ROOT / "data" / "reference" / "rl-zoo-ppo"
 
