@@ -89,3 +89,29 @@ def test_the_design_cards_command_with_stdin_a_pipe_leaves_the_source_notebook_u
     executed = json.loads((tmp_path / "OUT.ipynb").read_text())
     injected = next(c for c in executed["cells"] if "injected-parameters" in c["metadata"].get("tags", []))
     assert 'game = "MsPacman"' in "".join(injected["source"]) and "Table 3" in (tmp_path / "OUT.ipynb").read_text()
+
+
+def test_setup_is_the_one_opening_call_it_sets_checks_and_says_what_differs(tmp_path, capsys):
+    from barrel_lib.analysis.tables import Budget
+    from barrel_lib.report.params import setup
+
+    ns = namespace("defense_table", game="Breakout", quick=True, results_dir=str(tmp_path))
+    budget = setup("defense_table", ns)
+    said = capsys.readouterr().out
+    assert isinstance(budget, Budget) and budget.episodes == QUICK["defense_table"]["episodes"] == ns["episodes"]
+    assert budget.results_dir == tmp_path and ns["game"] == "Breakout"
+    assert "game='Breakout' (-p)" in said and f"episodes={ns['episodes']} (quick profile)" in said
+
+
+@pytest.mark.parametrize("notebook, given, match", [
+    ("adaptive_attack", {"score_eps": 2.0}, "epsilon"),  # a *_eps parameter is an epsilon too
+    ("recovery_ablation", {"attacked_games": ["Pong"]}, "Pong"),  # so is a *_games one a game
+    ("recovery_ablation", {"attacked_actions": ["greedy"]}, "greedy"),
+    ("inference_cost", {"threads": 0}, "threads must be a whole number of at least 1"),
+    ("qualitative", {"n_measure": 0}, "n_measure must be a whole number of at least 1"),
+])
+def test_setup_checks_every_epsilon_game_actions_and_count_of_a_notebook(notebook, given, match):
+    from barrel_lib.report.params import setup
+
+    with pytest.raises(ValueError, match=match):
+        setup(notebook, namespace(notebook, **given))

@@ -30,7 +30,7 @@ from barrel_lib.training.checkpoints import REGIMES, regime_arch
 from barrel_lib.method.decide import Setting
 from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.method.recovery import VARIANTS
-from barrel_lib.analysis.results import Status
+from barrel_lib.analysis.results import Status, computed_rows
 from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row,
                                         reward_cell, score_row, share_rows, shipped, state_rows)
 from barrel_lib.analysis.uncertainty import rate_ci, ratio_ci
@@ -42,11 +42,6 @@ OBS_VALUES = 4 * 84 * 84  # d, the number of values in one observation (L2 PGD's
 
 def is_bam(regime: str) -> bool:
     return regime_arch(regime)[0] == "bam"
-
-
-def _ours(df: pd.DataFrame) -> pd.DataFrame:
-    """The computed rows of a table (an empty frame with the table's columns if none)."""
-    return df[df["status"] == Status.OURS] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
 
 
 def rates(d: Decisions, games: np.ndarray) -> dict[str, float]:
@@ -101,7 +96,7 @@ def sweep_figure(df: pd.DataFrame):
     crosses on the L-inf PGD panel (the paper's attack); the robust-RL budgets 1/255 and 3/255 are red."""
     import matplotlib.pyplot as plt
 
-    ours = _ours(df)
+    ours = computed_rows(df)
     kinds = [k for k in ATTACKS if k in set(ours.get("attack", []))]
     if not kinds:  # nothing shipped for this game yet: an empty panel that says so
         fig, ax = plt.subplots(figsize=(4.2, 3.4))
@@ -149,7 +144,7 @@ def sweep_wide(df: pd.DataFrame) -> pd.DataFrame:
     """The sweep for reading: one row per attack and epsilon, each agent's successful-attack rate with its
     interval in its own columns (``<regime>``, ``<regime>_low``, ``<regime>_high``), and the share of
     BAM-CNN-Adv.'s states whose recovered action is the clean one (``kept``), where it was measured."""
-    ours = _ours(df)
+    ours = computed_rows(df)
     rows = []
     for (kind, e), g in ours.groupby(["attack", "eps"], sort=False):
         row: dict[str, Any] = {"attack": ATTACK_LABELS.get(kind, kind), "eps": e}

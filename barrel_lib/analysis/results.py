@@ -32,6 +32,48 @@ class Status(enum.StrEnum):
     NOT_TRAINED = "not trained yet"  # an agent it needs is not shipped
 
 
+def computed_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """The rows of a table that hold computed numbers (``Status.OURS``); an empty frame with the columns ``game``
+    and ``regime`` for a table that has no status or no game (nothing computed to read)."""
+    return df[df["status"] == Status.OURS] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
+
+
+class Tables:
+    """The tables of a results folder, by what they hold: each table's file name is declared here once
+    (``NAMES``, ``{game}`` for a per-game table), and the verdicts and findings read their inputs through this
+    object rather than by file name. ``get`` is None for a table not computed in that folder."""
+
+    NAMES = {
+        "table1": "table1_summary", "table2": "table2_reward", "table3": "table3_defense_{game}",
+        "figure2": "figure2_perturbation_{game}", "attention": "attention_{game}", "parameter_counts": "parameter_counts",
+        "adaptive_states": "beyond_adaptive_states", "ablation": "beyond_ablation",
+        "ablation_attacked_scores": "beyond_ablation_attacked_scores", "sweep": "beyond_sweep_{game}",
+        "bam_form": "beyond_bam_form_MsPacman", "inference_by_cpu": "beyond_inference_by_cpu",
+        "inference_cost": "beyond_inference_cost",
+    }
+
+    def __init__(self, root: Path | str) -> None:
+        self.root = Path(root)
+
+    def path(self, table: str, game: str | None = None) -> Path:
+        """``<root>/<name>.csv`` of a table (``game`` for a per-game one)."""
+        if table not in self.NAMES:
+            raise KeyError(f"no table {table!r}; the tables: {', '.join(self.NAMES)}")
+        name = self.NAMES[table]
+        if ("{game}" in name) != (game is not None):
+            raise ValueError(f"table {table} is {'per game: give game=' if game is None else 'not per game: give no game'}")
+        return self.root / f"{name.format(game=game)}.csv"
+
+    def get(self, table: str, game: str | None = None) -> pd.DataFrame | None:
+        path = self.path(table, game)
+        return pd.read_csv(path) if path.exists() else None
+
+    def parameters(self, table: str, game: str | None = None) -> dict[str, Any]:
+        """The parameters a table was computed with (its provenance JSON), {} if it has none."""
+        meta = self.path(table, game).with_suffix(".json")
+        return json.loads(meta.read_text()).get("parameters", {}) if meta.exists() else {}
+
+
 def provenance(parameters: dict[str, Any], checkpoints: dict[str, str] | None = None) -> dict[str, Any]:
     """Who computed a result from what: parameters, checkpoint sha256s, packages, commit, date, CPU."""
     return {"parameters": parameters, "checkpoints": checkpoints or {}, "package_versions": package_versions(),
@@ -212,9 +254,8 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
     ``(estimate, low, high)`` triple shown as ``x [low, high]``, or a ``(mean, std)`` pair shown as ``m ± s``; a
     missing number shows as a dash, ``regime`` shows as the paper's agent name and ``eps`` as ``eps_label``
     writes it. Rows whose ``status`` is not ours follow under "Not yet" with the command that fills them in.
-    The full table is named below it (``csv``, under ``data/results/``)."""
-    from barrel_lib.core.paper import REGIME_LABELS
-
+    The full table is named below it (``csv``, under ``data/results/``); columns of a known kind show as
+    ``COLUMN_FORMATS`` says."""
     def num(x: Any) -> str:
         if x is None or (isinstance(x, float) and x != x):
             return "–"
@@ -231,14 +272,9 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
         if isinstance(spec, tuple):
             m, sd = (row.get(c) for c in spec)
             return "–" if num(m) == "–" else f"{num(m)} ± {num(sd)}"
-        if spec in ("regime", "best_baseline"):  # an agent, as the paper names it
-            return REGIME_LABELS.get(row.get(spec), num(row.get(spec)))
-        if spec == "eps":
-            return eps_label(row.get(spec))
         v = row.get(spec)
-        if spec in INTEGER_COLUMNS and isinstance(v, float) and v == v and v % 1 == 0:
-            return f"{int(v):,}"
-        return num(v)
+        shown = COLUMN_FORMATS[spec](v) if spec in COLUMN_FORMATS else None
+        return num(v) if shown is None else shown
 
     ours = df[df.status == Status.OURS] if "status" in df and len(df) else df
     bar = lambda t: str(t).replace("|", "\\|")  # a | inside a header or cell would end it  # noqa: E731
@@ -263,6 +299,23 @@ def eps_label(e: float) -> str:
 
 
 INTEGER_COLUMNS = {"steps", "restarts", "n_states", "n", "n_games", "bin", "truncated", "batch"}
+
+
+def agent_label(regime: Any) -> str | None:
+    """A regime as the paper names its agent (``BAM-CNN-Adv.``), or None for anything else."""
+    from barrel_lib.core.paper import REGIME_LABELS
+
+    return REGIME_LABELS.get(regime) if isinstance(regime, str) else None
+
+
+def whole_number(x: Any) -> str | None:
+    """A count that pandas made float (NaN rows elsewhere) as the whole number it is, or None if it is not one."""
+    return f"{int(x):,}" if isinstance(x, float) and x == x and x % 1 == 0 else None
+
+
+# how a reader table shows a column of a known kind (None from a format: the plain number or text)
+COLUMN_FORMATS: dict[str, Callable[[Any], str | None]] = {
+    "regime": agent_label, "best_baseline": agent_label, "eps": eps_label, **dict.fromkeys(INTEGER_COLUMNS, whole_number)}
 
 
 if __name__ == "__main__":

@@ -185,6 +185,22 @@ def join_blocks(blocks: list[dict[str, Any] | None]) -> dict[str, Any] | None:
             "provenance": [b["provenance"] for b in blocks]}
 
 
+def blocked_cell(game: str, stem: str, key: Callable[[int, int], dict[str, Any]],
+                 compute: Callable[[int, int], dict[str, Any]], budget: Budget, regime: str | None = None) -> dict[str, Any] | None:
+    """A reward cell of ``budget.episodes`` games of ``game``, played and cached block by block (``game_blocks``,
+    ``block_path``): block (seed, games) is stored under ``key(seed, games)``, computed by ``compute(seed,
+    games)``, with the shipped agent ``regime``'s sha256 in its provenance; the blocks joined (``join_blocks``),
+    or None if ``budget.cached_only`` and a block is not computed yet."""
+    folder = budget.results_dir / "cells" / "reward" / game
+    blocks = []
+    for seed, n in game_blocks(budget.episodes):
+        k = key(seed, n)
+        shas = {f"{game}/{regime}": k["sha256"]} if regime else {}
+        blocks.append(cached(block_path(folder, stem, seed), k, lambda seed=seed, n=n: compute(seed, n), shas,
+                             not budget.cached_only, check_reward_cell(n)))
+    return join_blocks(blocks)
+
+
 def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: Budget = Budget()) -> dict[str, Any] | None:
     """Raw scores of ``budget.episodes`` games of a shipped agent in a setting, each cut at ``budget.cap``,
     played and cached in blocks of 10 (``game_blocks``; None if ``budget.cached_only`` and a block is not
@@ -192,22 +208,18 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
     if actions not in ACTIONS:
         raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
     max_steps = budget.cap(setting)
-    folder = budget.results_dir / "cells" / "reward" / game
 
-    def block(seed: int, episodes: int) -> dict[str, Any] | None:
-        key = {**agent_key(game, regime), "setting": setting.slug, "actions": actions, "episodes": episodes,
-               "seed": seed, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
+    def key(seed: int, episodes: int) -> dict[str, Any]:
+        return {**agent_key(game, regime), "setting": setting.slug, "actions": actions, "episodes": episodes,
+                "seed": seed, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
 
-        def compute() -> dict[str, Any]:
-            torch.manual_seed(seed)  # PGD's random starts: a recomputed cell is the same cell
-            policy, _ = load_model(game, regime)
-            games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
-            return evaluate(policy, games, setting, deterministic=actions == "argmax")
+    def compute(seed: int, episodes: int) -> dict[str, Any]:
+        torch.manual_seed(seed)  # PGD's random starts: a recomputed cell is the same cell
+        policy, _ = load_model(game, regime)
+        games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
+        return evaluate(policy, games, setting, deterministic=actions == "argmax")
 
-        return cached(block_path(folder, f"{regime}-{setting.slug}-{actions}", seed), key, compute,
-                      {f"{game}/{regime}": key["sha256"]}, not budget.cached_only, check_reward_cell(episodes))
-
-    return join_blocks([block(seed, n) for seed, n in game_blocks(budget.episodes)])
+    return blocked_cell(game, f"{regime}-{setting.slug}-{actions}", key, compute, budget, regime)
 
 
 def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> dict[str, Any] | None:
@@ -217,25 +229,23 @@ def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> 
     cap of the rows it sits beside."""
     max_steps = budget.attacked_max_steps if attacked else budget.max_steps
 
-    def block(seed: int, episodes: int) -> dict[str, Any] | None:
+    def key(seed: int, episodes: int) -> dict[str, Any]:
         games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
-        key = {"game": game, "policy": "uniform random", "episodes": episodes, "seed": seed,
-               "max_steps": max_steps, "n_envs": games.n_envs, "fire_after_life_loss": games.fire}
+        return {"game": game, "policy": "uniform random", "episodes": episodes, "seed": seed,
+                "max_steps": max_steps, "n_envs": games.n_envs, "fire_after_life_loss": games.fire}
 
-        def compute() -> dict[str, Any]:
-            env = games.env()
-            n_actions = int(env.action_space.n)
-            env.close()
-            played = play_games(random_actions(n_actions, seed), games)
-            scores = np.asarray([g["r"] for g in played])
-            return {"mean": float(scores.mean()), "std": float(scores.std()), **games.record(), "actions": "uniform random",
-                    "n_actions": n_actions, "scores": scores.tolist(), "n_episodes": len(scores),
-                    "lengths": [g["l"] for g in played], "truncated": sum(g["truncated"] for g in played)}
+    def compute(seed: int, episodes: int) -> dict[str, Any]:
+        games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
+        env = games.env()
+        n_actions = int(env.action_space.n)
+        env.close()
+        played = play_games(random_actions(n_actions, seed), games)
+        scores = np.asarray([g["r"] for g in played])
+        return {"mean": float(scores.mean()), "std": float(scores.std()), **games.record(), "actions": "uniform random",
+                "n_actions": n_actions, "scores": scores.tolist(), "n_episodes": len(scores),
+                "lengths": [g["l"] for g in played], "truncated": sum(g["truncated"] for g in played)}
 
-        path = block_path(budget.results_dir / "cells" / "reward" / game, f"random-{max_steps}", seed)
-        return cached(path, key, compute, {}, not budget.cached_only, check_reward_cell(episodes))
-
-    return join_blocks([block(seed, n) for seed, n in game_blocks(budget.episodes)])
+    return blocked_cell(game, f"random-{max_steps}", key, compute, budget)
 
 
 NOT_COMPUTED = {"status": Status.NOT_COMPUTED, "command": "make book (computes the missing cells)"}

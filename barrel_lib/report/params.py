@@ -129,3 +129,51 @@ def notebook_parameters(notebook: str, namespace: dict[str, Any], notebooks_dir:
         values.update({k: coerce(k, v, known[k]) if k in known else v for k, v in profile.items()})
         print(f"quick profile: {', '.join(f'{k}={v!r}' for k, v in profile.items())}")
     return values
+
+
+def checks(values: dict[str, Any]) -> dict[str, Any]:
+    """What ``tables.check_parameters`` checks of a notebook's parameters: every name it knows as it is, every
+    epsilon (``eps`` and each ``*_eps``), every game (``game``, ``games``, ``*_games``) and every actions choice
+    (``actions``, ``*_actions``) gathered under one name."""
+    from barrel_lib.analysis.tables import BUDGET_FIELDS
+
+    def flat(names):
+        return [x for k in names for x in (values[k] if isinstance(values[k], list) else [values[k]])]
+
+    out = {k: v for k, v in values.items() if k in BUDGET_FIELDS or k in CHECKED_AS_IS}
+    eps = [k for k in values if k == "eps" or k.endswith("_eps")]
+    games = [k for k in values if k == "games" or k.endswith("_games")]
+    actions = [k for k in values if k == "actions" or k.endswith("_actions")]
+    if eps:
+        out["eps"] = flat(eps)
+    if games:
+        out["games"] = list(dict.fromkeys(flat(games)))
+    if actions:
+        out["actions"] = flat(actions)
+    return out
+
+
+# the names check_parameters reads as they are (the Budget fields besides)
+CHECKED_AS_IS = ("game", "variant", "n_states", "regimes", "attacks", "readings", "steps", "restarts", "batches")
+
+
+def setup(notebook: str, namespace: dict[str, Any], notebooks_dir: Path = NOTEBOOKS_DIR):
+    """The one call a notebook opens with, after its parameters cell: the parameters checked against that cell
+    and typed (``notebook_parameters``: unknown names, wrong types, the quick profile), set in the notebook's
+    namespace with a printed line naming every value that differs from the cell's default and why (``-p`` or
+    the quick profile), every whole-number parameter held to at least 1, then validated against the agents
+    (``tables.check_parameters``: games, epsilons, readings, the shipped checkpoints); returns the ``Budget``."""
+    from barrel_lib.analysis.tables import check_parameters
+
+    known = defaults(notebook, notebooks_dir)
+    given = {k: namespace[k] for k in known if k in namespace}
+    values = notebook_parameters(notebook, namespace, notebooks_dir)
+    for name, v in values.items():
+        if isinstance(v, int) and not isinstance(v, bool) and v < 1 and known[name] is not None:
+            raise ParameterError(f"parameter {name} must be a whole number of at least 1, got {v!r}")
+    changed = [f"{k}={v!r} ({'-p' if given.get(k) == v and v != known[k] else 'quick profile'})"
+               for k, v in values.items() if v != known[k] and k != "quick"]
+    if changed:
+        print(f"{notebook}: parameters other than the defaults: {', '.join(changed)}")
+    namespace.update(values)
+    return check_parameters(**checks(values))

@@ -12,7 +12,6 @@ chapter's table shows, in words, from the same rows the page shows.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -24,11 +23,7 @@ from barrel_lib.core import paper
 from barrel_lib.core.paper import REGIME_LABELS, METRIC_LABELS
 from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
-from barrel_lib.analysis.results import Status
-
-
-def _ours(df: pd.DataFrame) -> pd.DataFrame:
-    return df[df["status"] == Status.OURS]
+from barrel_lib.analysis.results import Status, Tables, computed_rows
 
 
 def _fmt(x: float, d: int = 1) -> str:
@@ -171,7 +166,7 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None
     from barrel_lib.analysis.results import RESULTS_DIR
 
     out = []
-    ours = _ours(df)
+    ours = computed_rows(df)
     ours = ours[ours["actions"] == actions]
     for game, g in ours.groupby("game"):
         for regime, r in g.groupby("regime"):
@@ -193,7 +188,7 @@ def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
     """Table 3's page: its two claims judged as the claims page judges them (``table3_claims``, recovery's paired
     gain per epsilon from the cells in ``results_dir``), then what decides recovery and how many of the paper's
     cells lie in our intervals."""
-    ours = _ours(df)
+    ours = computed_rows(df)
     if ours.empty and (df["status"] == Status.NOT_COMPUTED).any():
         return ["- **Not computed yet:** `make book` computes these cells (the page was rendered with `cached_only`)."]
     if ours.empty:
@@ -236,9 +231,9 @@ def random_floor_lines(df: pd.DataFrame, rand: pd.DataFrame, actions: str = "sam
     below it (the top of their interval under the bottom of random play's) and which of the paper's means
     lie below our random play's mean."""
     out = []
-    ours = _ours(df)
+    ours = computed_rows(df)
     ours = ours[ours["actions"] == actions] if "actions" in ours else ours
-    for _, r in _ours(rand).iterrows():
+    for _, r in computed_rows(rand).iterrows():
         game = r["game"]
         mine = ours[ours.game == game]
         below = [f"{REGIME_LABELS[x.regime]} {x.env} {_fmt(x['mean'])}" for _, x in mine.iterrows() if x.ci_high < r.ci_low]
@@ -328,12 +323,9 @@ TABLE3_CLAIMS = ("attacks switch most actions, even at small eps", "recovery res
 def beyond_findings(results_dir) -> pd.DataFrame:
     """What the chapters beyond the paper found, one row each, from their tables (no verdict on a claim the
     paper did not make: each row says what was measured)."""
-    from pathlib import Path
-
-    r = Path(results_dir)
-    read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None
+    t = results_dir if isinstance(results_dir, Tables) else Tables(results_dir)
     rows = []
-    a = read("beyond_adaptive_states.csv")
+    a = t.get("adaptive_states")
     if a is not None and "plain_fooled" in a:
         for (game, e), g in a[a.status == Status.OURS].groupby(["game", "eps"]):
             paper_attack, adaptive = (g[g.attack.str.startswith(p)].iloc[0] for p in ("paper", "adaptive"))
@@ -341,16 +333,16 @@ def beyond_findings(results_dir) -> pd.DataFrame:
                          "page": "beyond_adaptive",
                          "finding": f"not clean on {adaptive.recovered_fooled:.1f}% [{adaptive.recovered_fooled_low:.1f}, "
                                     f"{adaptive.recovered_fooled_high:.1f}] of states (paper's attack: {paper_attack.recovered_fooled:.1f}%)"})
-    ab = read("beyond_ablation.csv")
+    ab = t.get("ablation")
     if ab is not None and "reading" in ab:
         clean = ab[(ab.status == Status.OURS) & ab.eps.isna()]
         for (game, regime), g in clean.groupby(["game", "regime"]):
             rows.append({"question": f"Recovery on clean states, {game} {regime}: does it keep the agent's actions?",
                          "page": "beyond_ablation",
                          "finding": ", ".join(f"{x.reading}: {x.reversed_top1:.1f}% kept" for x in g.itertuples())})
-    rows += readings_table1_findings(read("beyond_ablation_attacked_scores.csv"))
+    rows += readings_table1_findings(t.get("ablation_attacked_scores"))
     for game in ("MsPacman", "Breakout", "SpaceInvaders"):
-        sw = read(f"beyond_sweep_{game}.csv")
+        sw = t.get("sweep", game)
         if sw is None or "attack" not in sw:
             continue
         pgd = sw[(sw.status == Status.OURS) & (sw.attack == "linf_pgd")]
@@ -360,7 +352,7 @@ def beyond_findings(results_dir) -> pd.DataFrame:
             rows.append({"question": f"Smallest budget, {game} {regime}: does PGD switch actions at eps {e * 255:.0f}/255?",
                          "page": f"beyond_sweep_{game}",
                          "finding": f"{x.successful_attacks:.1f}% [{x.success_low:.1f}, {x.success_high:.1f}] of actions switched"})
-    rows += bam_form_rows(read("beyond_bam_form_MsPacman.csv"))
+    rows += bam_form_rows(t.get("bam_form"))
     return pd.DataFrame(rows)
 
 
@@ -751,23 +743,24 @@ def attention_claims(game: str, a: pd.DataFrame | None) -> list[Claim]:
     return out
 
 
-def _cells_budget(r, table: str):
+def _cells_budget(t: Tables, table: str, game: str | None = None):
     """The ``Budget`` a table's cells were computed with (from its provenance), reading the cache only."""
     from barrel_lib.analysis.tables import BUDGET_FIELDS, Budget
 
-    path = r / f"{table}.json"
-    p = json.loads(path.read_text()).get("parameters", {}) if path.exists() else {}
+    p = t.parameters(table, game)
     fields = {k: p[k] for k in BUDGET_FIELDS if k in p and k not in ("results_dir", "cached_only")}
-    return Budget(**fields, results_dir=r, cached_only=True), p
+    return Budget(**fields, results_dir=t.root, cached_only=True), p
 
 
 def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
-    """Table 2's raw scores per (game, regime, env, actions), from the cells its table was computed from."""
+    """Table 2's raw scores per (game, regime, env, actions), from the cells its table was computed from
+    (``r``: a results folder or its ``Tables``)."""
     from barrel_lib.analysis import tables
 
-    if not (r / "table2_reward.json").exists():
+    t = r if isinstance(r, Tables) else Tables(r)
+    if not t.path("table2").with_suffix(".json").exists():
         return {}
-    budget, p = _cells_budget(r, "table2_reward")
+    budget, p = _cells_budget(t, "table2")
     out = {}
     for game in p.get("games", []):
         for regime in paper.REGIME_LABELS:
@@ -786,9 +779,10 @@ def table3_gains(r, game: str) -> dict[float, tuple[float, float, float]]:
     from barrel_lib.analysis import tables
     from barrel_lib.method.decide import Setting
 
-    if not (r / f"table3_defense_{game}.json").exists() or not tables.shipped(game, "bam_adv"):
+    t = r if isinstance(r, Tables) else Tables(r)
+    if not t.path("table3", game).with_suffix(".json").exists() or not tables.shipped(game, "bam_adv"):
         return {}
-    budget, p = _cells_budget(r, f"table3_defense_{game}")
+    budget, p = _cells_budget(t, "table3", game)
     out = {}
     for e in p.get("eps", []):
         cell = tables.state_cell(game, "bam_adv", Setting(e, p.get("variant", "mask"), budget.pgd_steps), budget)
@@ -801,17 +795,13 @@ def claims(results_dir) -> pd.DataFrame:
     """The paper's claims, each judged from the cells and tables in ``results_dir`` by the rules above (95% intervals
     over evaluation games, one training seed): reproduced / contradicted / inconclusive, or not yet trained /
     computed; one row per claim, controls marked as not counted."""
-    from pathlib import Path
-
     from barrel_lib.method.envs import GAMES
 
-    r = Path(results_dir)
-    read = lambda name: pd.read_csv(r / name) if (r / name).exists() else None  # noqa: E731
+    t = results_dir if isinstance(results_dir, Tables) else Tables(results_dir)
     rows: list[Claim] = []
-    t1 = read("table1_summary.csv")
-    t1_json = r / "table1_summary.json"  # the reading and games Table 1 was computed with
-    t1_params = json.loads(t1_json.read_text()).get("parameters", {}) if t1_json.exists() else {}
-    readings_scores = read("beyond_ablation_attacked_scores.csv")
+    t1 = t.get("table1")
+    t1_params = t.parameters("table1")  # the reading and games Table 1 was computed with
+    readings_scores = t.get("ablation_attacked_scores")
     for game in GAMES:
         for actions in ("sampled", "argmax"):
             sel = t1[(t1.game == game) & (t1.actions == actions)] if t1 is not None and "actions" in t1 else None
@@ -831,29 +821,29 @@ def claims(results_dir) -> pd.DataFrame:
                 if actions == "sampled":
                     c.evidence = table1_readings(c.evidence, readings_scores, game, t1_params.get("variant", "mask"))
                 rows.append(c)
-    t2 = read("table2_reward.csv")
+    t2 = t.get("table2")
     t2_games = [g for g in GAMES if t2 is not None and g in set(t2.game)]
-    scores = table2_scores(r)
+    scores = table2_scores(t)
     from barrel_lib.analysis.tables import shipped
 
     rows += table2_claims(scores, t2_games, is_shipped=shipped) if scores else [
         Claim(f"Table 2, {g}: claims", "reward_table", Verdict.NOT_COMPUTED, "Table 2's cells are not in the results folder") for g in GAMES]
     for game in GAMES:
-        rows += table3_claims(game, read(f"table3_defense_{game}.csv"), table3_gains(r, game))
-    rows.append(scaling_claim(t1, {g: read(f"table3_defense_{g}.csv") for g in GAMES}))
-    ab = read("beyond_ablation.csv")
+        rows += table3_claims(game, t.get("table3", game), table3_gains(t, game))
+    rows.append(scaling_claim(t1, {g: t.get("table3", g) for g in GAMES}))
+    ab = t.get("ablation")
     rows += maps_claims(ab)
     for game in GAMES:
-        rows += figure2_claims(game, read(f"figure2_perturbation_{game}.csv"), ab)
-    counts = read("parameter_counts.csv")
+        rows += figure2_claims(game, t.get("figure2", game), ab)
+    counts = t.get("parameter_counts")
     rows += parameter_claims(counts)
-    cost = read("beyond_inference_by_cpu.csv")
+    cost = t.get("inference_by_cpu")
     if cost is None:  # a results folder from before the per-CPU table: its one CPU
-        cost = read("beyond_inference_cost.csv")
+        cost = t.get("inference_cost")
     if cost is not None and len(cost):
         rows.append(inference_claim(cost, counts))
     for game in GAMES:
-        rows += attention_claims(game, read(f"attention_{game}.csv"))
+        rows += attention_claims(game, t.get("attention", game))
     return pd.DataFrame([c.row() for c in rows])
 
 
@@ -866,12 +856,9 @@ def tally(df: pd.DataFrame) -> dict[str, int]:
 def agents_line(results_dir) -> str:
     """What the verdicts stand on: budget and seeds of the agents in Table 2, and their clean scores (sampled) as a
     fraction of the paper's, from the results folder."""
-    from pathlib import Path
-
-    path = Path(results_dir) / "table2_reward.csv"
-    if not path.exists():
+    t2 = (results_dir if isinstance(results_dir, Tables) else Tables(results_dir)).get("table2")
+    if t2 is None:
         return "The agents: Table 2 is not computed yet."
-    t2 = pd.read_csv(path)
     clean = t2[(t2.status == Status.OURS) & (t2.env == "default") & (t2.actions == "sampled")]
     if clean.empty:
         return "The agents: none of Table 2's cells is computed yet."
@@ -911,11 +898,6 @@ def claim_line(c: Claim) -> str:
 
 
 # ---------------------------------------------------------------- findings beyond the paper, computed from the tables
-def _computed(df: pd.DataFrame) -> pd.DataFrame:
-    """The computed rows of a beyond-the-paper table (an empty frame with its columns if it has none)."""
-    return df[df["status"] == Status.OURS] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
-
-
 def _ci(v: float, lo: float, hi: float) -> str:
     return f"{v:.1f}% [{lo:.1f}, {hi:.1f}]"
 
@@ -924,7 +906,7 @@ def _ci(v: float, lo: float, hi: float) -> str:
 
 def _groups(df: pd.DataFrame, keys: list[str]):
     """``df.groupby(keys)`` over the computed rows, nothing when there are none."""
-    ours = _computed(df)
+    ours = computed_rows(df)
     return [] if ours.empty or any(k not in ours for k in keys) else ours.groupby(keys, sort=False)
 
 
@@ -933,7 +915,7 @@ def sweep_findings(df: pd.DataFrame) -> list[str]:
     budgets, the noise control; for BAM regimes what recovery keeps, under PGD and under noise."""
     from barrel_lib.analysis.results import eps_label
 
-    ours, out = _computed(df), []
+    ours, out = computed_rows(df), []
     if ours.empty:
         return ["No shipped agent of this game yet: the sweep fills in when one ships."]
     for regime, g in ours[ours.attack == "linf_pgd"].groupby("regime", sort=False):
@@ -1044,7 +1026,7 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
     over games, each with a verdict (non-overlapping intervals or not)."""
     from barrel_lib.analysis.results import eps_label
 
-    ours = _computed(df)
+    ours = computed_rows(df)
     if set(ours.get("form", [])) != {"sum", "product"}:
         return []
     out = []
