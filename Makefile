@@ -10,9 +10,15 @@ STAMP := $(VENV)/.installed
 # Every job started from here waits passively (see README, "Sharing the two cores").
 export OMP_WAIT_POLICY := PASSIVE
 
+# The lock is installed by uv (pinned in it): 28 s on a 2-core machine without a cache, where pip takes about
+# 2.5 min. uv reads no pip.conf, so pip's find-links (where this machine keeps its CPU torch) are passed on;
+# should uv fail, pip installs the lock as before.
+FIND_LINKS = $(foreach d,$(shell $(PYTHON) -m pip config get global.find-links 2>/dev/null),--find-links $(d))
 $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --no-deps -r environment.lock
+	$(PY) -m pip install --quiet --no-deps $$(grep '^uv==' environment.lock)
+	$(VENV)/bin/uv pip install --quiet --python $(PY) --no-deps $(FIND_LINKS) -r environment.lock \
+	  || $(PY) -m pip install --quiet --no-deps -r environment.lock
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
