@@ -9,6 +9,7 @@ from html import unescape
 
 import pytest
 
+from barrel_lib.core import registry
 from barrel_lib.report import book
 from barrel_lib.training.checkpoints import REGIMES, REPO_ROOT, train_command
 from barrel_lib.method.envs import GAMES
@@ -74,12 +75,19 @@ def test_a_quick_build_is_refused_in_the_committed_book(tmp_path):
         book.main(["--results-dir", str(tmp_path), "--book-dir", str(REPO_ROOT / "book"), "--only", "architecture"])
 
 
-def test_every_page_executes_and_the_site_builds(built):
+def test_every_notebook_executes_once_and_the_site_builds(built):
+    """The quick build executes each notebook once (a per-game one on ``registry.QUICK_GAME``'s game, so that the
+    three games are all played); the other per-game pages are placeholders that say how to build them."""
     root, failures, _ = built
     assert failures == []
     html = root / "_build" / "html"
     for name in list(book.PAGES) + ["status"]:
         assert (html / "pages" / f"{name}.html").exists(), name
+    executed = {p.stem for p in (root / "pages").glob("*.ipynb")}
+    assert executed == set(registry.quick_pages()) and {book.PAGES[p][0] for p in executed} == set(registry.NOTEBOOKS)
+    assert set(registry.QUICK_GAME.values()) == set(GAMES)
+    for name in set(book.PAGES) - executed:
+        assert f"python -m barrel_lib.book --only {name}" in (root / "pages" / f"{name}.md").read_text()
     assert (html / "intro.html").exists() and (html / "readings.html").exists()
 
 
@@ -94,8 +102,8 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     assert "1,826.0" in t2  # the paper's MsPacman BAM-CNN-Adv. score beside ours
     t1 = text(pages / "summary_table.html")
     assert "ratio" in t1 and ("pending" in t1) == any(not shipped(g, "bam_adv") for g in GAMES)
-    for game in GAMES:
-        assert ("Pending" in text(pages / f"defense_{game}.html")) == (not shipped(game, "bam_adv")), game
+    game = registry.QUICK_GAME["defense_table"]
+    assert ("Pending" in text(pages / f"defense_{game}.html")) == (not shipped(game, "bam_adv")), game
     assert "2,246,416" in text(pages / "architecture.html")
     status = text(pages / "status.html")
     assert status.count("not started") + status.count("partial") + status.count("done") >= 12
@@ -107,12 +115,12 @@ def test_the_beyond_pages_compare_their_settings_and_say_what_is_missing(built):
     adaptive = text(pages / "beyond_adaptive.html")
     assert "adaptive (PGD through Algorithm 1)" in adaptive and "paper's attack (on the plain policy)" in adaptive
     assert "adaptive attack + recovery" in adaptive  # the whole-game scores
-    sweep = text(pages / "beyond_sweep_MsPacman.html")
+    game = registry.QUICK_GAME["attack_sweep"]
+    sweep = text(pages / f"beyond_sweep_{game}.html")
     assert all(k in sweep for k in ("L-inf PGD (the paper's attack)", "uniform noise", "clean action kept"))
     assert re.search(r"\b0\.1\b", sweep) and "Every column of the table" in sweep
-    for game in GAMES:
-        none_yet = not any(shipped(game, r) for r in REGIMES)
-        assert ("No shipped agent of this game yet" in text(pages / f"beyond_sweep_{game}.html")) == none_yet, game
+    none_yet = not any(shipped(game, r) for r in REGIMES)
+    assert ("No shipped agent of this game yet" in sweep) == none_yet, game
     ablation = text(pages / "beyond_ablation.html")
     assert all(r in ablation for r in ("mask-skip", "literal-skip", "none (plain policy)"))
     # BAM-CNN trained without attacks: its rows, or the command that trains it

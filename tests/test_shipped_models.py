@@ -1,7 +1,12 @@
 """The checkpoints shipped in data/models: each was trained as its queue cell says, replays its sidecar's
 evaluation and beats random play."""
 
+import os
+import random
+
 import pytest
+
+from barrel_lib.core.provenance import git_commit
 
 from barrel_lib.training.checkpoints import MODELS_DIR, checkpoint_path, load_model
 from barrel_lib.method.evaluation import Games, evaluate, play, random_actions, standard_errors_apart
@@ -11,6 +16,30 @@ from barrel_lib.training.config import sidecar_mismatches
 SHIPPED = sorted(MODELS_DIR.glob("*/*.safetensors"))
 CELLS = {c.checkpoint: c for c in cells()}
 SNAPSHOTS = {c.snapshot_checkpoint(step): c for c in cells() for step in c.snapshots}  # a run's state on the way
+
+
+# Replaying an agent's evaluation games takes 10-35 s on a 2-core machine, and the shipped agents grow with the
+# queue (10M-step cells, seeds, snapshots): `make test` replays REPLAYED per game, drawn anew for each commit
+# (seeded by its hash, so a failure comes back on that commit); BARREL_REPLAY_ALL=1 replays every shipped agent.
+# Every agent's identity and training protocol is checked below regardless.
+REPLAYED = 2
+
+
+def replay_sample(shipped, seed: str, per_game: int = REPLAYED):
+    if os.environ.get("BARREL_REPLAY_ALL") == "1":
+        return list(shipped)
+    rng, out = random.Random(seed), []
+    for game in sorted({p.parent.name for p in shipped}):
+        mine = [p for p in shipped if p.parent.name == game]
+        out += rng.sample(mine, min(per_game, len(mine)))
+    return sorted(out)
+
+
+def test_the_replay_sample_covers_every_game_and_changes_with_the_commit():
+    sample = replay_sample(SHIPPED, git_commit())
+    assert {p.parent.name for p in sample} == {p.parent.name for p in SHIPPED} and len(sample) <= REPLAYED * 3
+    draws = {tuple(replay_sample(SHIPPED, f"commit {i}")) for i in range(20)}
+    assert len(draws) > 1 and set().union(*draws) == set(SHIPPED)  # over commits, every agent is replayed
 
 
 def test_the_model_the_defense_tables_rest_on_is_shipped():
@@ -34,7 +63,7 @@ def test_shipped_model_was_trained_as_its_queue_cell(path):
     assert CELLS[path].is_done() == (not differs)
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}-{p.stem}")
+@pytest.mark.parametrize("path", replay_sample(SHIPPED, git_commit()), ids=lambda p: f"{p.parent.name}-{p.stem}")
 def test_shipped_model_replays_its_evaluation_and_beats_random(path):
     game, regime = path.parent.name, path.stem
     policy, meta = load_model(game, regime)

@@ -4,6 +4,8 @@ from pathlib import Path
 
 import pytest
 
+from barrel_lib.core.provenance import git_commit
+
 from barrel_lib.method.decide import Setting
 from barrel_lib.analysis.results import RESULTS_DIR
 from barrel_lib.analysis.tables import ATTACKED_MAX_STEPS, Budget, check_parameters, defense_table, reward_table, shipped
@@ -206,6 +208,27 @@ def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored
     assert table1_claim(row(ratio=0.5, ratio_ci_low=0.3, ratio_ci_high=0.8, recovery_mean=9.0)).verdict == Verdict.CONTRADICTED
     assert not table1_claim(row(actions="argmax", ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, recovery_mean=9.0)).counted
 
+# Replaying an agent's state games takes 20-40 s here, and the agents with state cells grow with the queue: each
+# game's test replays REPLAYED_REGIMES of them, drawn anew per commit (seeded by its hash, so a failure comes back
+# on that commit); BARREL_REPLAY_ALL=1 replays every one.
+REPLAYED_REGIMES = 2
+
+
+def replayed_regimes(regimes: list[str], seed: str) -> list[str]:
+    import os
+    import random
+
+    if os.environ.get("BARREL_REPLAY_ALL") == "1":
+        return regimes
+    return sorted(random.Random(seed).sample(regimes, min(REPLAYED_REGIMES, len(regimes))))
+
+
+def test_the_replayed_regimes_change_with_the_commit_and_cover_all_over_commits():
+    regimes = ["bam", "bam_adv", "nature", "nature_adv", "bam_adv-bamproduct"]
+    draws = {tuple(replayed_regimes(regimes, f"commit {i}")) for i in range(30)}
+    assert all(len(d) == REPLAYED_REGIMES for d in draws) and set().union(*draws) == set(regimes)
+
+
 def _state_cell_games() -> list[str]:
     return sorted(p.name for p in (RESULTS_DIR / "cells" / "defense").glob("*") if p.is_dir())
 
@@ -214,7 +237,7 @@ def _state_cell_games() -> list[str]:
 def test_committed_state_cells_hold_the_states_that_todays_code_plays(game):
     """A state cell's cache key names the agent, the setting and the state budget, not the code that played
     the games: cells computed from another play (MsPacman's Table 3 once was) would be served as if current.
-    Replays each agent's clean games once and checks every committed cell of it (by its key's regime: a cell
+    Replays the clean games of a sample of the agents (``replayed_regimes``) once and checks every committed cell of it (by its key's regime: a cell
     name's prefix may be another agent's, ``bam_adv-bamproduct``), at each state count, holds the same states
     (the game each belongs to) and the same clean actions on them."""
     import json
@@ -224,7 +247,8 @@ def test_committed_state_cells_hold_the_states_that_todays_code_plays(game):
     from barrel_lib.analysis.tables import agent_key, defense_states, thinned
 
     cells = [{**json.loads(p.read_text()), "file": p.name} for p in sorted((RESULTS_DIR / "cells" / "defense" / game).glob("*.json"))]
-    stale, regimes = [], sorted({c["key"]["regime"] for c in cells})
+    stale, regimes = [], replayed_regimes(sorted({c["key"]["regime"] for c in cells}), git_commit())
+    cells = [c for c in cells if c["key"]["regime"] in regimes]
     for regime in regimes:
         mine = [c for c in cells if c["key"]["regime"] == regime]
         (episodes,) = {c["key"]["episodes"] for c in mine}

@@ -146,6 +146,20 @@ TOC: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
+# A quick build (the tests' smoke test) executes each notebook once: a per-game notebook on the game named here,
+# so that its cost does not grow with the games and the three games are each played by some page; the other
+# per-game pages of a quick build are placeholders (``python -m barrel_lib.book --quick --all-games`` executes
+# them too).
+QUICK_GAME = {"defense_table": "MsPacman", "qualitative": "MsPacman", "attention": "Breakout",
+              "attack_sweep": "SpaceInvaders"}
+
+
+def quick_pages(all_games: bool = False) -> tuple[str, ...]:
+    """The pages a quick build executes, in build order: every page, or with one game per per-game notebook
+    (``QUICK_GAME``)."""
+    return tuple(p.name for p in PAGES if all_games or p.params.get("game", QUICK_GAME.get(p.notebook)) == QUICK_GAME.get(p.notebook))
+
+
 def toc_yaml() -> str:
     """``book/_toc.yml`` as the registry gives it."""
     lines = ["format: jb-book", "root: intro", "parts:"]

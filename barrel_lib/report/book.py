@@ -256,13 +256,19 @@ def check_book_dir(book_dir: Path, quick: bool, results_dir: Path | None) -> Non
 
 
 def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path = BOOK_DIR,
-          only: list[str] | None = None, html: bool = True, cached_only: bool = False) -> list[str]:
+          only: list[str] | None = None, html: bool = True, cached_only: bool = False, all_games: bool = False) -> list[str]:
     """Execute the pages (all, or ``only``) and build the site; returns the failures. A quick build, or one into
-    another results folder, never writes into the committed book (``check_book_dir``)."""
+    another results folder, never writes into the committed book (``check_book_dir``); a quick build without
+    ``only`` executes each notebook once (``registry.quick_pages``: a per-game notebook on one game), or every page
+    with ``all_games``."""
     book_dir = Path(book_dir)
     check_book_dir(book_dir, quick, results_dir)
     pages = book_dir / "pages"
     failures = []
+    if quick and not only and not all_games:
+        only = list(registry.quick_pages())
+        print(f"book: a quick build executes {len(only)} of {len(PAGES)} pages, each notebook once (per-game notebooks on "
+              f"{', '.join(f'{n} {g}' for n, g in registry.QUICK_GAME.items())}; --all-games executes every page)", flush=True)
     for name, (notebook, params) in PAGES.items():
         if only and name not in only:
             continue
@@ -327,7 +333,9 @@ def pages_for(game: str) -> list[str]:
 def main(argv: list[str] | None = None) -> Path:
     """The command line; returns the book folder it wrote (a temporary one for ``--quick``)."""
     parser = argparse.ArgumentParser(description="Execute the notebooks and build the report book.")
-    parser.add_argument("--quick", action="store_true", help="tiny parameters (smoke test of the whole pipeline)")
+    parser.add_argument("--quick", action="store_true", help="tiny parameters (smoke test of the whole pipeline; each "
+                        "notebook once, a per-game one on one game)")
+    parser.add_argument("--all-games", action="store_true", help="with --quick: execute every page, every game")
     parser.add_argument("--results-dir", type=Path, default=None, help=f"where results go (default {RESULTS_DIR})")
     parser.add_argument("--book-dir", type=Path, default=None, help=f"where the pages and site go (default {BOOK_DIR}; "
                         "with --quick or another --results-dir, a temporary copy of it)")
@@ -366,7 +374,9 @@ def main(argv: list[str] | None = None) -> Path:
             print("book: no page is stale", flush=True)
             return a.book_dir
         a.only = list(out_of_date)
-    failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only)
+    if a.all_games and not a.quick:
+        raise SystemExit("book: --all-games goes with --quick (a full build executes every page anyway)")
+    failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only, a.all_games)
     if failures:
         raise SystemExit("book: these pages failed:\n" + "\n".join(failures))
     pages = a.book_dir / "pages"
