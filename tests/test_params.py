@@ -91,7 +91,7 @@ def test_the_design_cards_command_with_stdin_a_pipe_leaves_the_source_notebook_u
     assert 'game = "MsPacman"' in "".join(injected["source"]) and "Table 3" in (tmp_path / "OUT.ipynb").read_text()
 
 
-def test_setup_is_the_one_opening_call_it_sets_checks_and_says_what_differs(tmp_path, capsys):
+def test_setup_is_the_one_opening_call_it_sets_checks_and_says_what_the_quick_profile_set(tmp_path, capsys):
     from barrel_lib.analysis.tables import Budget
     from barrel_lib.report.params import setup
 
@@ -100,7 +100,7 @@ def test_setup_is_the_one_opening_call_it_sets_checks_and_says_what_differs(tmp_
     said = capsys.readouterr().out
     assert isinstance(budget, Budget) and budget.episodes == QUICK["defense_table"]["episodes"] == ns["episodes"]
     assert budget.results_dir == tmp_path and ns["game"] == "Breakout"
-    assert "game='Breakout' (-p)" in said and f"episodes={ns['episodes']} (quick profile)" in said
+    assert said.startswith("quick profile:") and f"episodes={ns['episodes']}" in said
 
 
 @pytest.mark.parametrize("notebook, given, match", [

@@ -159,21 +159,16 @@ CHECKED_AS_IS = ("game", "variant", "n_states", "regimes", "attacks", "readings"
 
 def setup(notebook: str, namespace: dict[str, Any], notebooks_dir: Path = NOTEBOOKS_DIR):
     """The one call a notebook opens with, after its parameters cell: the parameters checked against that cell
-    and typed (``notebook_parameters``: unknown names, wrong types, the quick profile), set in the notebook's
-    namespace with a printed line naming every value that differs from the cell's default and why (``-p`` or
-    the quick profile), every whole-number parameter held to at least 1, then validated against the agents
+    and typed (``notebook_parameters``: unknown names, wrong types; with ``quick``, the quick profile's values,
+    printed on the page), every whole-number parameter held to at least 1, set in the notebook's namespace (a
+    ``-p`` value shows in papermill's injected cell), then validated against the agents
     (``tables.check_parameters``: games, epsilons, readings, the shipped checkpoints); returns the ``Budget``."""
     from barrel_lib.analysis.tables import check_parameters
 
     known = defaults(notebook, notebooks_dir)
-    given = {k: namespace[k] for k in known if k in namespace}
     values = notebook_parameters(notebook, namespace, notebooks_dir)
     for name, v in values.items():
         if isinstance(v, int) and not isinstance(v, bool) and v < 1 and known[name] is not None:
             raise ParameterError(f"parameter {name} must be a whole number of at least 1, got {v!r}")
-    changed = [f"{k}={v!r} ({'-p' if given.get(k) == v and v != known[k] else 'quick profile'})"
-               for k, v in values.items() if v != known[k] and k != "quick"]
-    if changed:
-        print(f"{notebook}: parameters other than the defaults: {', '.join(changed)}")
     namespace.update(values)
     return check_parameters(**checks(values))
