@@ -63,6 +63,11 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+# where a cell's files lie: the options a rewrite of the models table takes from a park (a budget or seed given
+# to pick the parked cell names that cell, not every cell of the queue)
+FOLDERS = ("runs_dir", "models_dir", "training_dir", "parked_dir")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Parse arguments; train one cell, park it, run the queue or print it."""
     a = parser().parse_args(argv)
@@ -100,10 +105,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("train: --full-park only goes with --park")
     out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
     print(f"wrote {out}")
-    if a.park:  # the models table says what git now holds of the cell
+    if a.park:  # the models table says what git now holds of the cell; it lists the queue's cells as they are
         from barrel_lib.training.queue import write_models_readme
 
-        print(f"wrote {write_models_readme(**queue_overrides)}")
+        print(f"wrote {write_models_readme(**{k: v for k, v in overrides.items() if k in FOLDERS})}")
 
 
 if __name__ == "__main__":

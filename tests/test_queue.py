@@ -140,9 +140,13 @@ def test_the_models_readme_says_what_git_holds_of_a_partial_cell_and_a_park_rewr
     argv = ["--game", "MsPacman", "--arch", "nature", "--park", "--timesteps", "2048"]
     for k in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
         argv += [f"--{k.replace('_', '-')}", str(kw[k])]
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False, timesteps=2048),
+                                     dict(game="MsPacman", arch="bam", adversarial=False)])  # as the queue's lines carry budgets
     cli.main(argv)
     assert f"| partial, parked (`{cfg.parked}`) | 1,024 |" in row()
-    assert f"partial, parked (`{cfg.parked}`)" in (tmp_path / "models" / "README.md").read_text()
+    written = (tmp_path / "models" / "README.md").read_text()
+    assert f"| MsPacman | nature-t2048 | partial, parked (`{cfg.parked}`)" in written
+    assert "| MsPacman | bam | not started |" in written  # the park's --timesteps picked its cell, not every cell's budget
 
 
 def test_a_parked_cell_is_shown_with_the_steps_and_throughput_of_its_park_not_of_this_machines_run(tmp_path):
