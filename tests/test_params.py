@@ -109,9 +109,18 @@ def test_setup_is_the_one_opening_call_it_sets_checks_and_says_what_the_quick_pr
     ("recovery_ablation", {"attacked_actions": ["greedy"]}, "greedy"),
     ("inference_cost", {"threads": 0}, "threads must be a whole number of at least 1"),
     ("qualitative", {"n_measure": 0}, "n_measure must be a whole number of at least 1"),
+    ("architecture", {"n_actions": 0}, "n_actions must be a whole number of at least 1"),
 ])
 def test_setup_checks_every_epsilon_game_actions_and_count_of_a_notebook(notebook, given, match):
     from barrel_lib.report.params import setup
 
     with pytest.raises(ValueError, match=match):
         setup(notebook, namespace(notebook, **given))
+
+
+def test_setup_reads_a_count_named_like_a_choice_as_a_count():
+    """``n_actions`` ends as ``attacked_actions`` does, but it is a number of actions, not a choice of them."""
+    from barrel_lib.analysis.tables import Budget
+    from barrel_lib.report.params import checks, setup
+
+    assert "actions" not in checks({"n_actions": 9}) and isinstance(setup("architecture", namespace("architecture")), Budget)

@@ -140,10 +140,12 @@ def checks(values: dict[str, Any]) -> dict[str, Any]:
     def flat(names):
         return [x for k in names for x in (values[k] if isinstance(values[k], list) else [values[k]])]
 
+    def named(suffix, kind):  # ``suffix`` or ``*_suffix`` parameters whose values are of ``kind`` (n_actions is a count)
+        return [k for k in values if (k == suffix or k.endswith("_" + suffix))
+                and all(isinstance(x, kind) and not isinstance(x, bool) for x in (values[k] if isinstance(values[k], list) else [values[k]]))]
+
     out = {k: v for k, v in values.items() if k in BUDGET_FIELDS or k in CHECKED_AS_IS}
-    eps = [k for k in values if k == "eps" or k.endswith("_eps")]
-    games = [k for k in values if k == "games" or k.endswith("_games")]
-    actions = [k for k in values if k == "actions" or k.endswith("_actions")]
+    eps, games, actions = named("eps", (int, float)), named("games", str), named("actions", str)
     if eps:
         out["eps"] = flat(eps)
     if games:
