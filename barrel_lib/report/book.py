@@ -145,6 +145,12 @@ def page_title(pages: Path, name: str) -> str:
     return name
 
 
+def page_file(pages: Path, name: str) -> str:
+    """The file a link to page ``name`` points at: its executed notebook, or the placeholder a build writes for a
+    page it did not execute (a quick build executes each notebook once)."""
+    return f"{name}.ipynb" if (Path(pages) / f"{name}.ipynb").exists() or name not in PAGES else f"{name}.md"
+
+
 def claims_page(path: Path, results_dir: Path) -> Path:
     """The claims, grouped as the paper makes them, each marked from our numbers; the findings beyond the paper
     on a page of their own (``findings.md`` beside it); the shipped agents the built pages do not include."""
@@ -154,7 +160,7 @@ def claims_page(path: Path, results_dir: Path) -> Path:
     df = claims(results_dir)
     counts = tally(df)
     titles = {p: page_title(path.parent, p) for p in set(df.page)} if len(df) else {}
-    shown = df.assign(page=df.page.map(lambda p: f"[{titles[p]}]({p}.ipynb)"),
+    shown = df.assign(page=df.page.map(lambda p: f"[{titles[p]}]({page_file(path.parent, p)})"),
                       ours=[("" if o != o else f"{o:.3g} [{lo:.3g}, {hi:.3g}]" if lo == lo else f"{o:.3g}")
                             for o, lo, hi in zip(df.ours, df.ci_low, df.ci_high)] if len(df) else [],
                       paper=[("" if p != p else f"{p:g}") for p in df.paper] if len(df) else [],
@@ -184,7 +190,7 @@ def claims_page(path: Path, results_dir: Path) -> Path:
                 "Questions the paper leaves open (its discussion names the adaptive attack); each row is a measured "
                 "number with its 95% interval, not a verdict on a claim of the paper. Generated at build time from the "
                 "results folder.", ""]
-    findings += [extra.assign(page=extra.page.map(lambda p: f"[{page_title(path.parent, p)}]({p}.ipynb)")).to_markdown(index=False)
+    findings += [extra.assign(page=extra.page.map(lambda p: f"[{page_title(path.parent, p)}]({page_file(path.parent, p)})")).to_markdown(index=False)
                  if len(extra) else "No chapter beyond the paper has been computed yet."]
     write_atomic(path.with_name("findings.md"), "\n".join(findings) + "\n")
     return write_atomic(path, "\n".join(lines) + "\n")
