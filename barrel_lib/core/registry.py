@@ -101,7 +101,8 @@ NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
     Notebook("attack_strength", "attack strength", ("*/nature", "*/bam_adv"),
              {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]}, True),
     Notebook("recovery_ablation", "recovery ablation", ("*/bam", "*/bam_adv"),
-             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30}, True),
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30,
+              "attacked_games": ["MsPacman"], "attacked_actions": ["sampled"]}, True),
     Notebook("bam_form", "BAM's gate", tuple(f"MsPacman/{m}" for m in BAM_FORM_MODELS),  # the notebook's game
              {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]}, True),
     Notebook("inference_cost", "inference cost", quick={"repeats": 2}),
