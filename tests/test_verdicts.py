@@ -105,3 +105,13 @@ def test_the_papers_numbers_are_shown_as_it_prints_them():
     from barrel_lib.report.verdicts import _paper
 
     assert [_paper(x) for x in (0.045, 34.627, 100.0, 7.670000001)] == ["0.045", "34.627", "100", "7.67"]
+
+
+def test_a_table3_not_computed_for_a_shipped_agent_says_so_and_an_unshipped_one_is_not_trained(monkeypatch):
+    """A quick build runs Table 3 on one game: the other games' claims are not computed, not untrained."""
+    from barrel_lib.analysis import tables
+    from barrel_lib.report.verdicts import Verdict
+
+    monkeypatch.setattr(tables, "shipped", lambda game, regime: game == "MsPacman")
+    assert {c.verdict for c in table3_claims("MsPacman", None, {})} == {Verdict.NOT_COMPUTED}
+    assert {c.verdict for c in table3_claims("Breakout", None, {})} == {Verdict.NOT_TRAINED}

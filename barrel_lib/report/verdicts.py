@@ -603,7 +603,10 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
     c1 = f"Table 3, {game}: attacks switch the selected action in most cases, even at small eps (adversarial training alone gives only marginal robustness)"
     c2 = f"Table 3, {game}: recovery restores clean actions the attack switched, up to a certain level (at some eps)"
     if ours.empty:
-        computed = t3 is not None and (t3.status == Status.NOT_COMPUTED).any()
+        from barrel_lib.analysis.tables import shipped
+
+        # not computed: its cells are missing, or its page has not run (a quick build runs one game per notebook)
+        computed = (t3 is not None and (t3.status == Status.NOT_COMPUTED).any()) or (t3 is None and shipped(game, "bam_adv"))
         v = Verdict.NOT_COMPUTED if computed else Verdict.NOT_TRAINED
         return [Claim(c, page, v, "run `make book`" if computed else "BAM-CNN-Adv. not shipped") for c in (c1, c2)]
     s = ours[ours.metric == "successful_attacks"].set_index("eps")
