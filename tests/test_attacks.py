@@ -110,3 +110,20 @@ def test_the_examples_without_foolbox_are_bitwise_foolboxs(nature_policy, eps):
     torch.manual_seed(12)  # another random start gives other examples: the equality above is not vacuous
     with frozen(nature_policy):
         assert not torch.equal(linf_pgd_examples(fn, obs, labels, eps, steps=5), ours_ref)
+
+
+def test_mad_raises_the_action_distributions_kl_beyond_noise_and_with_more_steps(nature_policy):
+    """MAD maximises KL(pi(.|s) || pi(.|s + delta)): on the same states it ends farther from the clean
+    distribution than noise of its size, and 20 steps farther than 2."""
+    from barrel_lib.method.attacks import action_kl
+
+    torch.manual_seed(0)
+    x = torch.rand(16, 4, 84, 84) * 0.5 + 0.25
+    fn = lambda o: obs_logits(nature_policy, o)  # noqa: E731
+    kl = {}
+    for name, attack in (("noise", Attack("noise", 0.05)), ("mad2", Attack("mad", 0.05, steps=2)),
+                         ("mad20", Attack("mad", 0.05, steps=20))):
+        torch.manual_seed(1)
+        kl[name] = action_kl(fn, x, attack(fn, x, network=nature_policy).adversarial).mean().item()
+    assert kl["mad20"] > kl["mad2"] > kl["noise"] >= 0.0, kl
+    assert all(p.requires_grad and p.grad is None for p in nature_policy.parameters())

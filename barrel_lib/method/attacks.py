@@ -1,5 +1,6 @@
 """Attacks on any logits function, batched over states: Foolbox 3's L-inf PGD (the paper's attack), and for
-the chapters beyond the paper FGSM, L2 PGD and uniform noise of the same size, with random restarts.
+the chapters beyond the paper FGSM, L2 PGD, uniform noise of the same size and MAD (the robust-RL literature's
+KL-maximising attack on the action distribution), with random restarts.
 
 Budgets are per observation value, in units of observations scaled to [0, 1], for every kind: L-inf
 attacks and noise move each value by at most ``epsilon``; L2 PGD gets the L2 radius ``epsilon * sqrt(d)``
@@ -24,10 +25,12 @@ LogitsFn = Callable[[torch.Tensor], torch.Tensor]
 """Maps observations in [0, 1], float (N, 4, 84, 84), to action logits (N, n_actions)."""
 
 
-ATTACKS = ("linf_pgd", "fgsm", "l2_pgd", "noise")
-"""Attack kinds: L-inf PGD (the paper's), FGSM (one signed-gradient step of size eps), L2 PGD, uniform noise."""
+ATTACKS = ("linf_pgd", "fgsm", "l2_pgd", "noise", "mad")
+"""Attack kinds: L-inf PGD (the paper's), FGSM (one signed-gradient step of size eps), L2 PGD, uniform noise,
+MAD (L-inf PGD on the KL divergence of the action distribution, ``mad_examples``)."""
 ATTACK_LABELS = {"linf_pgd": "L-inf PGD (the paper's attack)", "fgsm": "FGSM (one signed step)",
-                 "l2_pgd": "L2 PGD (radius eps * sqrt(d))", "noise": "uniform noise in [-eps, eps]"}
+                 "l2_pgd": "L2 PGD (radius eps * sqrt(d))", "noise": "uniform noise in [-eps, eps]",
+                 "mad": "MAD (PGD on the action distribution's KL)"}
 
 
 @dataclass
@@ -137,8 +140,13 @@ class Attack:
         for _ in range(self.restarts if kind != "fgsm" else 1):  # FGSM is deterministic: a restart repeats it
             todo = slice(None) if best is None else ~best.success
             x, y = obs[todo], labels[todo]
-            if kind == "noise":
-                adv = (x + torch.empty_like(x).uniform_(-epsilon, epsilon)).clamp(0.0, 1.0)
+            if kind in ("noise", "mad"):
+                if kind == "noise":
+                    adv = (x + torch.empty_like(x).uniform_(-epsilon, epsilon)).clamp(0.0, 1.0)
+                else:
+                    with frozen(network):
+                        adv = mad_examples(logits_fn, x, epsilon, self.steps, 0.01 / 0.3 if self.rel_stepsize is None
+                                           else self.rel_stepsize, self.random_start)
                 with torch.no_grad():
                     ok = logits_fn(adv).argmax(1) != y
             else:
@@ -185,3 +193,31 @@ def linf_pgd_examples(logits_fn: LogitsFn, obs: torch.Tensor, labels: torch.Tens
         x = x0 + (x - x0).clamp(-epsilon, epsilon)  # project
         x = x.clamp(0.0, 1.0)
     return (x0 + (x - x0).clamp(-epsilon, epsilon)).detach()  # FixedEpsilonAttack's clip_perturbation
+
+
+def action_kl(logits_fn: LogitsFn, obs: torch.Tensor, adv: torch.Tensor) -> torch.Tensor:
+    """Per state, KL(pi(.|obs) || pi(.|adv)) of the action distributions the logits give (nats): the loss MAD
+    maximises."""
+    with torch.no_grad():
+        logp, logq = (torch.log_softmax(logits_fn(o.float()), dim=1) for o in (obs, adv))
+        return (logp.exp() * (logp - logq)).sum(1)
+
+
+def mad_examples(logits_fn: LogitsFn, obs: torch.Tensor, epsilon: float, steps: int = 40,
+                 rel_stepsize: float = 0.01 / 0.3, random_start: bool = True) -> torch.Tensor:
+    """MAD, the maximal action difference attack of SA-PPO's evaluation (Zhang et al., 2020): L-inf PGD with sign
+    steps of ``rel_stepsize * epsilon`` that maximises KL(pi(.|s) || pi(.|s + delta)), the divergence of the
+    attacked action distribution from the clean one, needing no label. The KL and its gradient are 0 at the
+    clean state, so the walk starts from a uniform random point of the budget (``random_start``, as PGD's)."""
+    x0 = obs.float()
+    with torch.no_grad():
+        logp = torch.log_softmax(logits_fn(x0), dim=1)
+    stepsize = rel_stepsize * epsilon
+    x = (x0 + torch.empty_like(x0).uniform_(-epsilon, epsilon)).clamp(0.0, 1.0) if random_start else x0.clone()
+    for _ in range(steps):
+        xg = x.clone().requires_grad_()
+        logq = torch.log_softmax(logits_fn(xg), dim=1)
+        (logp.exp() * (logp - logq)).sum().backward()
+        x = x + stepsize * xg.grad.sign()
+        x = (x0 + (x - x0).clamp(-epsilon, epsilon)).clamp(0.0, 1.0)
+    return x.detach()
