@@ -219,7 +219,13 @@ def test_the_scaling_claim_orders_games_by_table1_ratio_and_reversed_top1():
 
     games = ("Breakout", "MsPacman", "SpaceInvaders")
     one = scaling_claim(t1([("MsPacman", 1.4)]), {"Breakout": None, "MsPacman": t3(20), "SpaceInvaders": None})
-    assert one.verdict == "not yet trained"
+    assert one.verdict == "not computed yet"  # every game's BAM-CNN-Adv. is shipped: the tables are what is missing
+    from barrel_lib.analysis import tables
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tables, "shipped", lambda game, regime: game == "MsPacman")
+        assert scaling_claim(t1([("MsPacman", 1.4)]), {"Breakout": None, "MsPacman": t3(20), "SpaceInvaders": None}).verdict \
+            == "not yet trained"
     alike = scaling_claim(t1([("Breakout", 4.0), ("MsPacman", 1.4), ("SpaceInvaders", 0.9)]),
                           {g: t3(v) for g, v in zip(games, (35, 22, 10))})
     assert alike.verdict == "reproduced" and alike.evidence.count("agrees") == 3 and "under 5%" not in alike.evidence
@@ -239,7 +245,12 @@ def test_the_maps_claim_needs_adversarial_maps_that_recover_and_plain_maps_that_
                  "reversed_top1_low": lo} for e, s, lo in ((float("nan"), 0.0, 80.0), (0.01, 90.0, top1_low), (0.1, 100.0, 0.0))]
 
     claim = lambda ab: next(c for c in maps_claims(pd.DataFrame(ab)) if "MsPacman" in c.claim)  # noqa: E731
-    assert claim(rows("bam_adv", 15.0)).verdict == "not yet trained"
+    assert claim(rows("bam_adv", 15.0)).verdict == "not computed yet"  # both BAM agents are shipped: run the ablation
+    from barrel_lib.analysis import tables
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tables, "shipped", lambda game, regime: regime == "bam_adv")
+        assert claim(rows("bam_adv", 15.0)).verdict == "not yet trained"
     got = claim(rows("bam_adv", 15.0) + rows("bam", 8.0))
     assert got.verdict == "reproduced" and "BAM-CNN-Adv. 0.01; BAM-CNN none (of 2 epsilons)" in got.evidence
     assert claim(rows("bam_adv", 15.0) + rows("bam", 12.0)).verdict == "contradicted"

@@ -80,9 +80,10 @@ class Notebook:
 
 NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
     Notebook("summary_table", "Table 1", tuple(f"*/{r}" for r in _FOUR),
-             {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2}, True),
+             {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2, "games": ["Breakout"]}, True),
     Notebook("reward_table", "Table 2", tuple(f"*/{r}" for r in _FOUR),
-             {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2}, True,
+             {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2,
+              "games": ["MsPacman"]}, True,
              "-p episodes 10 -p eps 0.05"),
     Notebook("defense_table", "Table 3, one game", ("{game}/bam_adv",), {"episodes": 1, "max_states": 16, "pgd_steps": 2},
              True, "-p game MsPacman -p variant mask"),
@@ -94,15 +95,16 @@ NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
     Notebook("training_curves", "learning curves", ("*/*",)),  # every shipped cell, experiments beyond the grid too
     Notebook("performance", "performance and fidelity of the engineering"),  # the benchmarks' results, no agent
     Notebook("adaptive_attack", "adaptive attack", ("*/bam_adv",),
-             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30},
-             True, "-p games '[\"MsPacman\"]'"),
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30,
+              "games": ["MsPacman"]}, True, "-p games '[\"MsPacman\"]'"),
     Notebook("attack_sweep", "epsilon sweep, one game", tuple(f"{{game}}/{r}" for r in _FOUR),
              {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.01, 0.1]}, True, "-p game MsPacman"),
     Notebook("attack_strength", "attack strength", ("*/nature", "*/bam_adv"),
-             {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1]}, True),
+             {"episodes": 1, "max_states": 16, "steps": [2, 4], "restarts": [1, 2], "eps": [0.1], "games": ["SpaceInvaders"]},
+             True),
     Notebook("recovery_ablation", "recovery ablation", ("*/bam", "*/bam_adv"),
              {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "max_steps": 100, "attacked_max_steps": 30,
-              "attacked_games": ["MsPacman"], "attacked_actions": ["sampled"]}, True),
+              "games": ["MsPacman"], "attacked_games": ["MsPacman"], "attacked_actions": ["sampled"]}, True),
     Notebook("bam_form", "BAM's gate", tuple(f"MsPacman/{m}" for m in BAM_FORM_MODELS),  # the notebook's game
              {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]}, True),
     Notebook("inference_cost", "inference cost", quick={"repeats": 2}),
@@ -148,8 +150,8 @@ TOC: tuple[tuple[str, tuple[str, ...]], ...] = (
 
 
 # A quick build (the tests' smoke test) executes each notebook once: a per-game notebook on the game named here,
-# so that its cost does not grow with the games and the three games are each played by some page; the other
-# per-game pages of a quick build are placeholders (``python -m barrel_lib.book --quick --all-games`` executes
+# a multi-game one on the games of its quick profile, so that its cost does not grow with the games and agents,
+# and the three games are each played by some page; the other per-game pages of a quick build are placeholders (``python -m barrel_lib.book --quick --all-games`` executes
 # them too).
 QUICK_GAME = {"defense_table": "MsPacman", "qualitative": "MsPacman", "attention": "Breakout",
               "attack_sweep": "SpaceInvaders"}

@@ -10,6 +10,7 @@ whole pipeline in a few minutes, into a separate results folder).
 from __future__ import annotations
 
 import argparse
+import json
 import fnmatch
 import re
 import shutil
@@ -34,10 +35,25 @@ PAGES: dict[str, tuple[str, dict[str, Any]]] = {p.name: (p.notebook, p.params) f
 USES: dict[str, tuple[str, ...]] = {n.name: n.uses for n in registry.NOTEBOOKS.values()}
 
 
-def page_uses(name: str) -> tuple[str, ...]:
-    """The ``Game/cell`` patterns of the shipped cells page ``name`` is computed from (``USES``)."""
+def page_uses(name: str, games: list[str] | None = None) -> tuple[str, ...]:
+    """The ``Game/cell`` patterns of the shipped cells page ``name`` is computed from (``USES``), for the page's
+    game, or with ``games`` (a page run on some games only) those games' cells of each ``*/`` pattern."""
     notebook, params = PAGES[name]
-    return tuple(pattern.format(game=params.get("game", "*")) for pattern in USES[notebook])
+    patterns = tuple(pattern.format(game=params.get("game", "*")) for pattern in USES[notebook])
+    if games is None:
+        return patterns
+    return tuple(dict.fromkeys(f"{g}/{p[2:]}" if p.startswith("*/") else p for p in patterns for g in games))
+
+
+def page_games(page: Path) -> list[str] | None:
+    """The games an executed multi-game page was computed for, from papermill's record of its parameters: its
+    ``-p games``, or with ``-p quick True`` the quick profile's; None for the notebook's own (every game)."""
+    params = json.loads(Path(page).read_text()).get("metadata", {}).get("papermill", {}).get("parameters", {})
+    if params.get("games") is not None:
+        return list(params["games"])
+    if params.get("quick") and page.stem in PAGES:
+        return registry.NOTEBOOKS[PAGES[page.stem][0]].quick.get("games")
+    return None
 
 
 def execute(notebook: str, page: Path, parameters: dict[str, Any]) -> str | None:
@@ -114,7 +130,7 @@ def stale(pages: Path) -> dict[str, list[str]]:
         why = [f"computed from {key} {sha[:12]}, shipped is {str(shipped.get(key))[:12]}"
                for key, sha in used.items() if shipped.get(key) != sha]
         why += [f"does not include shipped {key} yet" for key in shipped
-                if key not in used and any(fnmatch.fnmatchcase(key, p) for p in page_uses(page.stem))]
+                if key not in used and any(fnmatch.fnmatchcase(key, p) for p in page_uses(page.stem, page_games(page)))]
         if why:
             out[page.stem] = why
     return out

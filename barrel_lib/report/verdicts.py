@@ -414,7 +414,11 @@ def maps_claims(ab: pd.DataFrame | None, reading: str = "mask") -> list[Claim]:
         claim = f"Training, {game}: only adversarial training gives attention maps that support recovery"
         g = ab[(ab.game == game) & (ab.reading == reading) & (ab.status == Status.OURS)] if ab is not None and "reading" in ab else pd.DataFrame()
         if "regime" not in g or set(g.regime) != {"bam", "bam_adv"}:
-            out.append(Claim(claim, "beyond_ablation", Verdict.NOT_TRAINED, "needs BAM-CNN and BAM-CNN-Adv. in the ablation"))
+            from barrel_lib.analysis.tables import shipped
+
+            trained = shipped(game, "bam") and shipped(game, "bam_adv")  # then the ablation has not run on this game
+            out.append(Claim(claim, "beyond_ablation", Verdict.NOT_COMPUTED if trained else Verdict.NOT_TRAINED,
+                             "needs BAM-CNN and BAM-CNN-Adv. in the ablation" + (": run `make book`" if trained else "")))
             continue
         adv, plain = recovers_at(g[g.regime == "bam_adv"]), recovers_at(g[g.regime == "bam"])
         fmt = lambda es: ", ".join(f"{e:g}" for e in es) or "none"  # noqa: E731
@@ -451,8 +455,11 @@ def scaling_claim(t1: pd.DataFrame | None, t3: dict[str, pd.DataFrame | None]) -
         # a game not judged yet: not trained.
         ours = set() if t1 is None or "status" not in t1 or "actions" not in t1 else \
             set(t1[(t1.actions == "sampled") & (t1.status == Status.OURS)].game)
+        from barrel_lib.analysis.tables import shipped
+
         judged = all(g in ours and t is not None for g, t in t3.items())
-        return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged else Verdict.NOT_TRAINED,
+        trained = all(shipped(g, "bam_adv") for g in t3)  # then what is missing is computing, not training
+        return Claim(claim, "summary_table", Verdict.INCONCLUSIVE if judged else Verdict.NOT_COMPUTED if trained else Verdict.NOT_TRAINED,
                      f"needs two games with a finite ratio in Table 1 (a best baseline above 0) and Table 3; have {len(have)}")
     pairs = []
     for g, h in combinations(sorted(have), 2):
@@ -800,6 +807,8 @@ def claims(results_dir) -> pd.DataFrame:
     computed; one row per claim, controls marked as not counted."""
     from barrel_lib.method.envs import GAMES
 
+    from barrel_lib.analysis.tables import shipped as tables_shipped
+
     t = results_dir if isinstance(results_dir, Tables) else Tables(results_dir)
     rows: list[Claim] = []
     t1 = t.get("table1")
@@ -812,7 +821,8 @@ def claims(results_dir) -> pd.DataFrame:
             claim = f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack"
             if row is None and actions == "argmax":
                 continue
-            if row is not None and row.get("status") == Status.NOT_COMPUTED:
+            if (row is not None and row.get("status") == Status.NOT_COMPUTED) or (row is None and tables_shipped(game, "bam_adv")):
+                # its cells are missing, or Table 1 ran on other games (a quick build): not computed, not untrained
                 rows.append(Claim(claim, "summary_table", Verdict.NOT_COMPUTED, "run `make book`", counted=actions == "sampled"))
             elif row is None or not row.get("status") == Status.OURS:
                 rows.append(Claim(claim, "summary_table", Verdict.NOT_TRAINED, "BAM-CNN-Adv. not shipped", counted=actions == "sampled"))
