@@ -1,10 +1,8 @@
 """The checkpoints shipped in data/models: each was trained as its queue cell says, replays its sidecar's
 evaluation and beats random play."""
 
-import os
-import random
-
 import pytest
+from sampling import replayed
 
 from barrel_lib.core.provenance import git_commit
 
@@ -26,13 +24,8 @@ REPLAYED = 2
 
 
 def replay_sample(shipped, seed: str, per_game: int = REPLAYED):
-    if os.environ.get("BARREL_REPLAY_ALL") == "1":
-        return list(shipped)
-    rng, out = random.Random(seed), []
-    for game in sorted({p.parent.name for p in shipped}):
-        mine = [p for p in shipped if p.parent.name == game]
-        out += rng.sample(mine, min(per_game, len(mine)))
-    return sorted(out)
+    games = sorted({p.parent.name for p in shipped})
+    return sorted(p for g in games for p in replayed([p for p in shipped if p.parent.name == g], per_game, f"{seed}/{g}"))
 
 
 def test_the_replay_sample_covers_every_game_and_changes_with_the_commit():

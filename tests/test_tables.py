@@ -215,12 +215,9 @@ REPLAYED_REGIMES = 2
 
 
 def replayed_regimes(regimes: list[str], seed: str) -> list[str]:
-    import os
-    import random
+    from sampling import replayed
 
-    if os.environ.get("BARREL_REPLAY_ALL") == "1":
-        return regimes
-    return sorted(random.Random(seed).sample(regimes, min(REPLAYED_REGIMES, len(regimes))))
+    return replayed(regimes, REPLAYED_REGIMES, seed)
 
 
 def test_the_replayed_regimes_change_with_the_commit_and_cover_all_over_commits():

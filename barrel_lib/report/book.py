@@ -3,7 +3,7 @@
 ``python -m barrel_lib.book`` (what ``make book`` runs). Each page is executed into a temporary file and
 moved into place only when it ran through, so a failing notebook leaves its last good page (and its last
 good results in ``data/results/``); the build reports the failures and exits non-zero after building the
-site from what it has. ``--quick`` executes every notebook with tiny parameters (a smoke test of the
+site from what it has. ``--quick`` executes each notebook once with tiny parameters (a smoke test of the
 whole pipeline in a few minutes, into a separate results folder).
 """
 
