@@ -364,3 +364,57 @@ def test_a_build_on_a_cpu_never_timed_shows_the_latest_times_kept_and_times_noth
     assert beyond.kept_times(table, "Intel Xeon", 1, (1, 4), ("mask",))[1] == "Intel Xeon"  # this CPU's own, when kept
     assert beyond.kept_times(table, "Some New CPU", 2, (1, 4), ("mask",)) == (None, None)  # none at this protocol: time it
     assert beyond.kept_times(None, "Some New CPU", 1, (1, 4), ("mask",)) == (None, None)
+
+
+# ---------------------------------------------------------------- the attack suite and transfer attacks (issue 40)
+def _cell(clean, attacked, recovered):
+    return {"clean": clean, "attacked": attacked, "recovered": recovered, "clean_top2": [[a, a] for a in clean],
+            "game": [0, 0, 1, 1]}
+
+
+def test_the_worst_of_the_suite_fools_a_state_any_attack_fooled_and_keeps_only_what_all_kept():
+    cells = {"PGD-10": _cell([0, 1, 2, 3], [0, 2, 2, 3], [0, 1, 2, 0]),
+             "MAD-40": _cell([0, 1, 2, 3], [1, 1, 2, 3], [0, 1, 2, 3])}
+    d = beyond.worst_of(cells, "synthetic")
+    assert (d.attacked != d.clean).tolist() == [True, True, False, False]
+    assert (d.recovered == d.clean).tolist() == [True, True, True, False]
+    with pytest.raises(ValueError, match="different states"):
+        beyond.worst_of({**cells, "FGSM": _cell([0, 1, 2, 2], [0, 1, 2, 2], [0, 1, 2, 2])}, "synthetic")
+
+
+@pytest.mark.parametrize("name,parsed", [("PGD-10", ("linf_pgd", 10)), ("MAD-40", ("mad", 40)), ("FGSM", ("fgsm", 1))])
+def test_suite_names_parse_and_bad_ones_say_how_to_write_them(name, parsed):
+    assert beyond.suite_attack(name) == parsed
+    for bad in ("PGD", "FGSM-3", "CW-10", "PGD-0", "PGD-x"):
+        with pytest.raises(ValueError, match="PGD-<steps>"):
+            beyond.suite_attack(bad)
+
+
+def test_the_suite_reuses_the_sweeps_cells_for_pgd40_and_fgsm():
+    for name, e in (("PGD-40", 0.05), ("FGSM", 0.01)):
+        kind = "linf_pgd" if name == "PGD-40" else "fgsm"
+        assert beyond.suite_setting(name, e, "bam_adv") == tables.Setting(e, "mask", 40, attack=kind)
+    assert beyond.suite_setting("PGD-10", 0.1, "nature").slug == "pgd0.1-s10"
+
+
+def test_suite_table_reports_every_attack_and_a_worst_case_at_least_as_strong(tiny):
+    df = beyond.suite_table("MsPacman", tiny, regimes=("bam_adv",), eps=(0.1,), suite=("PGD-2", "MAD-2", "FGSM"))
+    ours = df[df.status == "ours"].set_index("attack")
+    assert list(ours.index) == ["PGD-2", "MAD-2", "FGSM", beyond.WORST]
+    assert ours.loc[beyond.WORST, "successful_attacks"] >= ours.successful_attacks.drop(beyond.WORST).max()
+    assert ours.loc[beyond.WORST, "kept_recovered"] <= ours.kept_recovered.drop(beyond.WORST).min()
+    wide = beyond.suite_wide(df)
+    assert len(wide) == 1 and {"PGD-2", "MAD-2", "FGSM", beyond.WORST, "kept"} <= set(wide.columns)
+
+
+def test_transfer_table_crafts_on_the_named_source_and_keys_its_cells_by_it(tiny):
+    df = beyond.transfer_table("MsPacman", tiny, sources=("nature_adv",), eps=(0.1,))
+    ours = df[df.status == "ours"].set_index("source")
+    assert list(ours.index) == ["white-box (the target itself)", "nature_adv"]
+    assert ours.n_states.eq(16).all() and ours.kept_recovered.between(0, 100).all()
+    path = tables.state_cell_path("MsPacman", "bam_adv", tables.Setting(0.1, "mask", 2, source="nature_adv"), tiny)
+    from barrel_lib.analysis.results import read_cell
+
+    cell = read_cell(path)
+    assert path.name == "bam_adv-pgd0.1-mask-s2-fromnature_adv-n16.json"
+    assert cell["key"]["source_sha256"] == tables.sha("MsPacman", "nature_adv")

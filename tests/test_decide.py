@@ -43,7 +43,10 @@ def test_recovery_without_attack_acts_on_the_clean_state(bam_policy, obs):
                                        (dict(epsilon=0.1, pgd_steps=0), "steps must be at least 1"),
                                        (dict(epsilon=0.1, attack="cw"), "unknown attack"),
                                        (dict(epsilon=0.1, restarts=0), "restarts"),
-                                       (dict(epsilon=0.1, adaptive=True), "adaptive")])
+                                       (dict(epsilon=0.1, adaptive=True), "adaptive"),
+                                       (dict(source="nature_adv"), "needs an epsilon"),
+                                       (dict(epsilon=0.1, recovery="mask", adaptive=True, source="nature"), "not both"),
+                                       (dict(epsilon=0.1, source="../nature"), "not an agent's name")])
 def test_bad_settings_are_refused(bad, match):
     with pytest.raises(ValueError, match=match):
         Setting(**bad)
@@ -55,6 +58,8 @@ def test_slugs_name_the_setting():
     assert Setting(0.1, attack="fgsm", pgd_steps=10).slug == "fgsm0.1"
     assert Setting(0.1, "mask", restarts=3, adaptive=True).slug == "pgd0.1-mask-r3-adaptive"
     assert Setting(0.05, attack="l2_pgd").slug == "l2pgd0.05" and Setting(0.05, attack="noise").slug == "noise0.05"
+    assert Setting(0.05, attack="mad").slug == "mad0.05" and Setting(0.05, attack="mad", pgd_steps=10).slug == "mad0.05-s10"
+    assert Setting(0.05, "mask", source="nature_adv").slug == "pgd0.05-mask-fromnature_adv"
 
 
 def test_without_recovery_the_recovered_action_is_the_attacked_one(nature_policy, obs):
@@ -85,3 +90,35 @@ def test_adaptive_attack_aims_at_the_recovered_policy(bam_policy, obs):
     clean = plain.clean.argmax(1)
     # the adaptive attack fools the recovered policy at least as often as the attack on the plain policy does
     assert (adaptive.recovered.argmax(1) != clean).sum() >= (plain.recovered.argmax(1) != clean).sum()
+
+
+def test_a_transfer_attack_is_crafted_on_the_source_and_never_queries_the_target(bam_policy, nature_policy, obs):
+    """The examples are the source's own PGD examples (same random start), against the source's clean action;
+    the deciding policy only acts on them."""
+    from barrel_lib.method.attacks import Attack
+
+    x = obs.float() / 255
+    setting = Setting(0.05, "mask", pgd_steps=5, source="nature")
+    calls = []
+    hook = bam_policy.features_extractor.register_forward_hook(lambda *a: calls.append(a[1][0].shape[0]))
+    torch.manual_seed(3)
+    out = decide(bam_policy, obs, setting, source=nature_policy)
+    hook.remove()
+    torch.manual_seed(3)
+    with torch.no_grad():
+        labels = obs_logits(nature_policy, x).argmax(1)
+    own = Attack("linf_pgd", 0.05, 5)(lambda o: obs_logits(nature_policy, o), x, labels, network=nature_policy)
+    torch.testing.assert_close(out.adversarial, own.adversarial)
+    assert (out.adversarial - x).abs().max() <= 0.05 + 1e-6
+    # the target ran forward passes only on the clean states, the adversarial ones and recovery's (no gradients)
+    assert len(calls) <= 4 and all(n == len(obs) for n in calls)
+    with torch.no_grad():
+        torch.testing.assert_close(out.attacked, obs_logits(bam_policy, out.adversarial))
+        torch.testing.assert_close(out.recovered, recover(bam_policy, out.adversarial, "mask"))
+
+
+def test_a_transfer_setting_needs_its_source_policy_and_only_it(bam_policy, nature_policy, obs):
+    with pytest.raises(ValueError, match="pass that agent's policy as source"):
+        decide(bam_policy, obs, Setting(0.05, source="nature"))
+    with pytest.raises(ValueError, match="no transfer attack"):
+        decide(bam_policy, obs, Setting(0.05), source=nature_policy)

@@ -8,6 +8,8 @@ sha256 and the parameters: there is no second attack-and-recover loop. The state
 - ``sweep_table``: attack success and the clean action kept, with and without recovery, over epsilon
   from 1/255 to 0.5, for every regime and attack kind (L-inf PGD, FGSM, L2 PGD, uniform noise).
 - ``strength_table``: has the attack converged? Success against PGD steps and random restarts.
+- ``suite_table``: the robust-RL suite (PGD-10/40/100, MAD, FGSM) per agent and epsilon, and its worst case.
+- ``transfer_table``: black-box attacks, crafted on another agent of the game and applied to BAM-CNN-Adv.
 - ``adaptive_table`` / ``adaptive_scores``: PGD through Algorithm 1, aimed at the recovered policy.
 - ``ablation_table`` / ``ablation_scores`` / ``clean_action_shares`` / ``polarization_bins``: what decides the
   recovery result.
@@ -178,6 +180,128 @@ def strength_table(game: str, budget: Budget = Budget(max_states=500), regime: s
 
     return state_rows(game, (regime,), budget, settings,
                       lambda cell, base: {**base, **success_row(cell_decisions(cell), np.asarray(cell["game"]))})
+
+
+# ---------------------------------------------------------------- the attack suite, and the worst of it
+SUITE = ("PGD-10", "PGD-40", "PGD-100", "MAD-40", "FGSM")
+"""The robust-RL literature's suite (SA-PPO, PA-AD report the worst of such a suite per agent): L-inf PGD with
+10, 40 (the paper's) and 100 steps, MAD (the KL-maximising attack on the action distribution) and FGSM."""
+SUITE_EPS = (1 / 255, 3 / 255, 0.01, 0.05, 0.1)
+WORST = "worst of suite"
+
+
+def suite_attack(name: str) -> tuple[str, int]:
+    """A suite member's attack kind and steps: ``PGD-<n>``, ``MAD-<n>`` or ``FGSM``."""
+    head, _, steps = name.partition("-")
+    kind = {"PGD": "linf_pgd", "MAD": "mad", "FGSM": "fgsm"}.get(head)
+    if kind is None or (kind == "fgsm") != (steps == "") or (steps and not (steps.isdigit() and int(steps) >= 1)):
+        raise ValueError(f"unknown suite attack {name!r}: write PGD-<steps>, MAD-<steps> or FGSM (e.g. {', '.join(SUITE)})")
+    return kind, int(steps) if steps else 1
+
+
+def suite_setting(name: str, eps: float, regime: str, variant: str = "mask") -> Setting:
+    """The ``Setting`` of one suite member at ``eps``; PGD-40 and FGSM are the sweep's own cells."""
+    kind, steps = suite_attack(name)
+    recovery = variant if is_bam(regime) else None
+    return Setting(eps, recovery, steps, attack=kind) if kind != "fgsm" else Setting(eps, recovery, attack=kind)
+
+
+def suite_table(game: str, budget: Budget = Budget(max_states=500), regimes=tuple(REGIMES), eps=SUITE_EPS,
+                suite=SUITE, variant: str = "mask") -> pd.DataFrame:
+    """Per regime and epsilon: every attack of ``suite`` on the regime's own states (% successful, and for the
+    BAM regimes % whose recovered action is the clean one), and the worst of the suite (``WORST``): a state
+    counts as fooled if any attack of the suite changed its action, and as kept with recovery only if the
+    recovered action is the clean one under every attack, as an attacker who tries them all and keeps the
+    best per state would leave it. Intervals: 95%, games resampled."""
+    for name in suite:
+        suite_attack(name)
+    cells: dict[tuple[str, float], dict[str, dict[str, Any]]] = {}
+
+    def settings(regime):
+        for e in eps:
+            for name in suite:
+                yield [{"game": game, "regime": regime, "eps": e, "attack": name}], suite_setting(name, e, regime, variant)
+
+    def row(cell, base):
+        cells.setdefault((base["regime"], base["eps"]), {})[base["attack"]] = cell
+        return suite_row(cell_decisions(cell), np.asarray(cell["game"]), base)
+
+    df = state_rows(game, regimes, budget, settings, row)
+    worst = []
+    for (regime, e), by in cells.items():
+        if len(by) < len(suite):  # an attack not computed yet: no worst case to report
+            continue
+        d = worst_of(by, f"{game} {regime} eps {e:g}")
+        worst.append(suite_row(d, np.asarray(next(iter(by.values()))["game"]),
+                               {"game": game, "regime": regime, "eps": e, "attack": WORST}))
+    return pd.concat([df, pd.DataFrame(worst)], ignore_index=True) if worst else df
+
+
+def suite_row(d: Decisions, games: np.ndarray, base: dict[str, Any]) -> dict[str, Any]:
+    out = {**base, **success_row(d, games)}
+    if is_bam(base["regime"]):
+        lo, hi = rate_ci(kept_clean(d), games)
+        out.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
+    return out
+
+
+def worst_of(cells: dict[str, dict[str, Any]], what: str) -> Decisions:
+    """The per-state worst case over attacks run on the same states: the first attack's decision where no
+    attack changed the action, else the first one that did (attacked); likewise for the recovered action
+    (kept only where every attack left it clean). Refuses cells that were not computed on the same states."""
+    ds = {name: cell_decisions(c) for name, c in cells.items()}
+    first = next(iter(ds.values()))
+    for name, d in ds.items():
+        if len(d.clean) != len(first.clean) or not np.array_equal(d.clean, first.clean):
+            raise ValueError(f"{what}: the cells of {name!r} and {next(iter(ds))!r} hold different states (their clean "
+                             "actions differ); compute them with the same budget (episodes, max_states) to compare them")
+    attacked, recovered = first.clean.copy(), first.clean.copy()
+    for d in reversed(list(ds.values())):  # the first attack that fools a state names its action
+        attacked = np.where(d.attacked != d.clean, d.attacked, attacked)
+        recovered = np.where(d.recovered != d.clean, d.recovered, recovered)
+    return Decisions(first.clean, attacked, recovered, first.clean_top2)
+
+
+def suite_wide(df: pd.DataFrame) -> pd.DataFrame:
+    """The suite for reading: one row per agent and epsilon, each attack's success rate in its own column
+    (``<attack>``, ``_low``, ``_high``) and the worst of the suite, with recovery's kept share beside it."""
+    ours = computed_rows(df)
+    rows = []
+    for (regime, e), g in ours.groupby(["regime", "eps"], sort=False):
+        row: dict[str, Any] = {"regime": regime, "eps": e}
+        for r in g.itertuples():
+            row |= {r.attack: r.successful_attacks, f"{r.attack}_low": r.success_low, f"{r.attack}_high": r.success_high}
+            if r.attack == WORST and getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan):
+                row |= {"kept": r.kept_recovered, "kept_low": r.kept_low, "kept_high": r.kept_high}
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- transfer (black-box) attacks
+TRANSFER_SOURCES = ("nature_adv", "nature")
+TRANSFER_EPS = (1 / 255, *paper.EPSILONS)
+
+
+def transfer_table(game: str, budget: Budget = Budget(), target: str = "bam_adv", sources=TRANSFER_SOURCES,
+                   eps=TRANSFER_EPS, variant: str = "mask") -> pd.DataFrame:
+    """Examples crafted on another agent of the game (``sources``: L-inf PGD against that agent's own clean
+    action) applied to ``target``'s states (Table 3's, by default), beside the white-box attack on the target
+    itself: per epsilon, % of the target's actions the examples change, and % of states whose recovered
+    action is the clean one, each with its 95% interval over games."""
+    def settings(regime):
+        for e in eps:
+            for src in (None, *sources):
+                if src is not None and not shipped(game, src):
+                    continue
+                yield ([{"game": game, "regime": regime, "eps": e, "source": src or "white-box (the target itself)"}],
+                       Setting(e, variant if is_bam(regime) else None, budget.pgd_steps, source=src))
+
+    def row(cell, base):
+        return suite_row(cell_decisions(cell), np.asarray(cell["game"]), base)
+
+    df = state_rows(game, (target,), budget, settings, row)
+    missing = [{"game": game, "regime": target, "source": s, **missing_row(game, s)} for s in sources if not shipped(game, s)]
+    return pd.concat([df, pd.DataFrame(missing)], ignore_index=True) if missing else df
 
 
 # ---------------------------------------------------------------- adaptive attack

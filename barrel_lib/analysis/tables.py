@@ -110,6 +110,22 @@ def defense_wide(df: pd.DataFrame) -> pd.DataFrame:
 
 
 @functools.cache
+def source_key(game: str, setting: Setting) -> dict[str, Any]:
+    """What a transfer attack adds to a cell's key: the sha256 of the agent its examples are crafted on (so a
+    retrained source recomputes the cell); nothing for every other setting, whose keys stay as they were."""
+    if setting.source is None:
+        return {}
+    if not shipped(game, setting.source):
+        raise FileNotFoundError(f"the transfer attack {setting.slug!r} crafts on {game}/{setting.source}, which is not "
+                                f"shipped: train it first ({train_command(game, setting.source)})")
+    return {"source_sha256": sha(game, setting.source)}
+
+
+def source_policy(game: str, setting: Setting):
+    """The policy a transfer attack crafts on (None for every other setting)."""
+    return None if setting.source is None else load_model(game, setting.source)[0]
+
+
 def n_actions(game: str) -> int:
     """How many actions a game's policy chooses from (ALE's minimal action set)."""
     from barrel_lib.method.envs import action_meanings
@@ -186,16 +202,18 @@ def join_blocks(blocks: list[dict[str, Any] | None]) -> dict[str, Any] | None:
 
 
 def blocked_cell(game: str, stem: str, key: Callable[[int, int], dict[str, Any]],
-                 compute: Callable[[int, int], dict[str, Any]], budget: Budget, regime: str | None = None) -> dict[str, Any] | None:
+                 compute: Callable[[int, int], dict[str, Any]], budget: Budget, regime: str | None = None,
+                 source: str | None = None) -> dict[str, Any] | None:
     """A reward cell of ``budget.episodes`` games of ``game``, played and cached block by block (``game_blocks``,
     ``block_path``): block (seed, games) is stored under ``key(seed, games)``, computed by ``compute(seed,
-    games)``, with the shipped agent ``regime``'s sha256 in its provenance; the blocks joined (``join_blocks``),
+    games)``, with the shipped agent ``regime``'s sha256 in its provenance (and a transfer attack's ``source``
+    agent's); the blocks joined (``join_blocks``),
     or None if ``budget.cached_only`` and a block is not computed yet."""
     folder = budget.results_dir / "cells" / "reward" / game
     blocks = []
     for seed, n in game_blocks(budget.episodes):
         k = key(seed, n)
-        shas = {f"{game}/{regime}": k["sha256"]} if regime else {}
+        shas = ({f"{game}/{regime}": k["sha256"]} if regime else {}) | ({f"{game}/{source}": k["source_sha256"]} if source else {})
         blocks.append(cached(block_path(folder, stem, seed), k, lambda seed=seed, n=n: compute(seed, n), shas,
                              not budget.cached_only, check_reward_cell(n)))
     return join_blocks(blocks)
@@ -210,16 +228,16 @@ def reward_cell(game: str, regime: str, setting: Setting, actions: str, budget: 
     max_steps = budget.cap(setting)
 
     def key(seed: int, episodes: int) -> dict[str, Any]:
-        return {**agent_key(game, regime), "setting": setting.slug, "actions": actions, "episodes": episodes,
-                "seed": seed, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
+        return {**agent_key(game, regime), **source_key(game, setting), "setting": setting.slug, "actions": actions,
+                "episodes": episodes, "seed": seed, "max_steps": max_steps, "n_envs": min(EVAL_ENVS, episodes)}
 
     def compute(seed: int, episodes: int) -> dict[str, Any]:
         torch.manual_seed(seed)  # PGD's random starts: a recomputed cell is the same cell
         policy, _ = load_model(game, regime)
         games = Games(game, episodes, seed, n_envs=EVAL_ENVS, max_steps=max_steps)
-        return evaluate(policy, games, setting, deterministic=actions == "argmax")
+        return evaluate(policy, games, setting, deterministic=actions == "argmax", source=source_policy(game, setting))
 
-    return blocked_cell(game, f"{regime}-{setting.slug}-{actions}", key, compute, budget, regime)
+    return blocked_cell(game, f"{regime}-{setting.slug}-{actions}", key, compute, budget, regime, setting.source)
 
 
 def random_cell(game: str, budget: Budget = Budget(), attacked: bool = True) -> dict[str, Any] | None:
@@ -414,18 +432,18 @@ def state_rows(game: str, regimes, budget: Budget, settings: Callable, row: Call
 
 
 def decide_states(policy, states: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
-                  batch: int = BATCH) -> dict[str, Any]:
+                  batch: int = BATCH, source=None) -> dict[str, Any]:
     """``decide`` on many states in batches (progress on stderr): per state the clean, attacked and recovered
     action, the clean top-2, the action of every extra recovery reading, the probability the plain policy
     (on the state it sees) and each extra reading give the clean action (what sampled play feels), the
     attention map's polarization (BAM policies, when recovering) and the perturbation's L-inf and L2 norms
-    (when attacked)."""
+    (when attacked); ``source``: the policy a transfer attack crafts on."""
     from tqdm.std import tqdm
 
     out: dict[str, list] = {}
     starts = tqdm(range(0, len(states), batch), desc=f"{setting.slug}: batches of {batch} states", leave=False)
     for i in starts:
-        o = decide(policy, states[i:i + batch], setting, readings)
+        o = decide(policy, states[i:i + batch], setting, readings, source)
         d = o.decisions()
         part = {"clean": d.clean, "attacked": d.attacked, "recovered": d.recovered, "clean_top2": d.clean_top2,
                 **{f"recovered_by/{r}": o.recovered_by[r].argmax(1).numpy() for r in readings}}
@@ -477,8 +495,8 @@ def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget
     callable returning them, called only if the cell must be computed.
     """
     episodes, max_states = budget.episodes, budget.max_states
-    key = {**agent_key(game, regime), "setting": setting.slug, "episodes": episodes, "max_states": max_states,
-           "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
+    key = {**agent_key(game, regime), **source_key(game, setting), "setting": setting.slug, "episodes": episodes,
+           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED}
     if readings:
         key["readings"] = list(readings)
         key["probabilities"] = True  # readings cells also hold the clean action's probabilities
@@ -489,9 +507,10 @@ def state_cell(game: str, regime: str, setting: Setting, budget: Budget = Budget
         obs, games = states() if states is not None else defense_states(game, episodes, max_states, regime)
         torch.manual_seed(EVAL_SEED)  # PGD's random starts: a recomputed cell is the same cell
         policy, _ = load_model(game, regime)
-        return {**decide_states(policy, obs, setting, readings), "game": games.tolist()}
+        return {**decide_states(policy, obs, setting, readings, source=source_policy(game, setting)), "game": games.tolist()}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not budget.cached_only, check_state_cell(game))
+    shas = {f"{game}/{regime}": key["sha256"]} | ({f"{game}/{setting.source}": key["source_sha256"]} if setting.source else {})
+    return cached(path, key, compute, shas, not budget.cached_only, check_state_cell(game))
 
 
 def defense_cell(game: str, eps: float, budget: Budget = Budget(), variant: str = "mask", regime: str = "bam_adv",

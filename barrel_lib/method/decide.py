@@ -19,7 +19,8 @@ from barrel_lib.method.recovery import VARIANTS, recover
 PGD_STEPS = 40  # "PGD-40"; the step size is Foolbox's default for LinfPGD (0.01/0.3 of epsilon), not the paper's
 
 
-SLUG_PREFIX = {"linf_pgd": "pgd", "fgsm": "fgsm", "l2_pgd": "l2pgd", "noise": "noise"}
+SLUG_PREFIX = {"linf_pgd": "pgd", "fgsm": "fgsm", "l2_pgd": "l2pgd", "noise": "noise", "mad": "mad"}
+ITERATIVE = ("linf_pgd", "l2_pgd", "mad")  # the attacks with a step count (named in the slug unless PGD-40's 40)
 
 
 @dataclass(frozen=True)
@@ -30,7 +31,10 @@ class Setting:
     The paper's setting is the default attack, L-inf PGD-40 (``attack="linf_pgd"``) against the plain
     policy. Beyond the paper: another ``attack`` kind (``barrel_lib.method.attacks.ATTACKS``; ``epsilon`` is per
     observation value for every kind), ``restarts`` of the attack, and ``adaptive``: the attack aims at
-    the recovered policy itself (PGD through Algorithm 1), so the defender's recovery is what it fools.
+    the recovered policy itself (PGD through Algorithm 1), so the defender's recovery is what it fools;
+    ``source``: a transfer (black-box) attack, crafted on another agent of the same game (a regime name, see
+    ``barrel_lib.core.registry.REGIMES``) against that agent's own clean argmax action, and applied unchanged
+    to the agent that decides (``decide``'s ``source`` is that agent's policy).
     """
 
     epsilon: float | None = None
@@ -39,6 +43,7 @@ class Setting:
     attack: str = "linf_pgd"
     restarts: int = 1
     adaptive: bool = False
+    source: str | None = None
 
     def __post_init__(self) -> None:
         if self.epsilon is not None:
@@ -49,6 +54,14 @@ class Setting:
             raise ValueError(f"unknown recovery variant {self.recovery!r}; valid: {', '.join(VARIANTS)}")
         if self.adaptive and (self.recovery is None or self.epsilon is None):
             raise ValueError("an adaptive attack aims at the recovered policy: give both epsilon and recovery")
+        if self.source is not None:
+            if self.epsilon is None:
+                raise ValueError(f"a transfer attack from {self.source!r} needs an epsilon to craft its examples at")
+            if self.adaptive:
+                raise ValueError("an attack is either adaptive (aimed at the recovered policy) or a transfer from "
+                                 f"another agent ({self.source!r}), not both")
+            if not self.source or not self.source.replace("_", "").replace("-", "").isalnum():
+                raise ValueError(f"source {self.source!r} is not an agent's name (a regime such as 'nature_adv')")
 
     def attacker(self) -> Attack:
         """The attack of an attacked setting."""
@@ -59,12 +72,14 @@ class Setting:
     @property
     def slug(self) -> str:
         """A file-name label: ``clean``, ``pgd0.05``, ``pgd0.05-mask``, ``clean-mask`` (+ ``-s10`` if not PGD-40;
-        ``fgsm0.05``, ``l2pgd0.05``, ``noise0.05`` for other attacks, ``-r3`` restarts, ``-adaptive``)."""
+        ``fgsm0.05``, ``l2pgd0.05``, ``noise0.05``, ``mad0.05`` for other attacks, ``-r3`` restarts, ``-adaptive``,
+        ``-from<source>`` for a transfer attack)."""
         s = "clean" if self.epsilon is None else f"{SLUG_PREFIX[self.attack]}{self.epsilon:g}"
         s += f"-{self.recovery}" if self.recovery else ""
-        if self.epsilon is not None and self.attack in ("linf_pgd", "l2_pgd") and self.pgd_steps != PGD_STEPS:
+        if self.epsilon is not None and self.attack in ITERATIVE and self.pgd_steps != PGD_STEPS:
             s += f"-s{self.pgd_steps}"
         s += f"-r{self.restarts}" if self.restarts > 1 else ""
+        s += f"-from{self.source}" if self.source else ""
         return s + ("-adaptive" if self.adaptive else "")
 
 
@@ -93,22 +108,33 @@ class Outcome:
         return Decisions.from_logits(self.clean, attacked, attacked if recovered is None else recovered)
 
 
-def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting, readings: tuple[str, ...] = ()) -> Outcome:
+def decide(policy: ActorCriticPolicy, obs: torch.Tensor, setting: Setting, readings: tuple[str, ...] = (),
+           source: ActorCriticPolicy | None = None) -> Outcome:
     """Logits for observations (uint8 or [0, 255] float, (N, 4, 84, 84)) under ``setting``.
 
     The attack's label is the clean argmax action; recovery acts on the attacked observations (on the clean
     ones when nothing is attacked, which measures what recovery costs). ``readings``: also recover with
     these readings of Algorithm 1 from the same attacked states (``Outcome.recovered_by``), one attack for
     all of them; a BAM policy also reports the polarization of its attention map on those states.
+    ``source``: the policy of ``setting.source`` (a transfer attack), on which the examples are crafted, against
+    its own clean argmax action; the deciding policy is never queried by the attack.
     """
+    if (setting.source is None) != (source is None):
+        raise ValueError(f"setting {setting.slug!r} " + (f"crafts its examples on {setting.source!r}: pass that agent's "
+                         "policy as source" if source is None else "is no transfer attack: pass no source policy"))
     x = obs.to(policy.device).float() / 255.0
     with torch.no_grad():
         out = Outcome(clean=obs_logits(policy, x))
     seen = x
     if setting.epsilon is not None:
         labels = out.clean.argmax(1)  # the clean argmax action, already computed: no second clean forward
-        target = (lambda o: recover(policy, o, setting.recovery)) if setting.adaptive else (lambda o: obs_logits(policy, o))
-        out.adversarial = seen = setting.attacker()(target, x, labels, network=policy).adversarial
+        attacked_net = policy if source is None else source.to(policy.device)
+        if source is not None:
+            with torch.no_grad():
+                labels = obs_logits(source, x).argmax(1)  # the source's own decision, which it crafts against
+        target = ((lambda o: recover(policy, o, setting.recovery)) if setting.adaptive
+                  else (lambda o: obs_logits(attacked_net, o)))
+        out.adversarial = seen = setting.attacker()(target, x, labels, network=attacked_net).adversarial
         with torch.no_grad():
             out.attacked = obs_logits(policy, seen)
     with torch.no_grad():

@@ -22,11 +22,13 @@ def policy_actions(
     deterministic: bool = False,
     setting: Setting = Setting(),
     generator: torch.Generator | None = None,
+    source: ActorCriticPolicy | None = None,
 ) -> ActFn:
-    """Actions for uint8 observations under ``setting`` (``decide``), sampled or argmax if ``deterministic``."""
+    """Actions for uint8 observations under ``setting`` (``decide``; ``source``: the policy a transfer attack
+    crafts on), sampled or argmax if ``deterministic``."""
 
     def act(obs: torch.Tensor) -> np.ndarray:
-        logits = decide(policy, obs, setting).acted
+        logits = decide(policy, obs, setting, source=source).acted
         if deterministic:
             return logits.argmax(1).cpu().numpy()
         return torch.multinomial(logits.softmax(1).cpu(), 1, generator=generator)[:, 0].numpy()
@@ -128,14 +130,15 @@ def play(act: ActFn, games: Games) -> np.ndarray:
 
 
 def evaluate(policy: ActorCriticPolicy, games: Games, setting: Setting = Setting(),
-             deterministic: bool = False) -> dict[str, Any]:
+             deterministic: bool = False, source: ActorCriticPolicy | None = None) -> dict[str, Any]:
     """Mean, std and list of the raw scores of ``games``, with what replays them (``Games.record``).
 
     Actions are sampled from the policy by default, as the RL Zoo evaluates Atari agents. With argmax
     actions (``deterministic=True``) the random no-op starts alone barely vary the games: a 100k-step
-    MsPacman BAM-CNN-Adv. policy scored exactly 60 in each of 10 games, in both backends.
+    MsPacman BAM-CNN-Adv. policy scored exactly 60 in each of 10 games, in both backends. ``source``: the
+    policy of ``setting.source``, for a transfer attack.
     """
-    act = policy_actions(policy, deterministic, setting, torch.Generator().manual_seed(games.seed))
+    act = policy_actions(policy, deterministic, setting, torch.Generator().manual_seed(games.seed), source)
     played = play_games(act, games)
     scores = np.asarray([g["r"] for g in played])
     out = {"mean": float(scores.mean()), "std": float(scores.std()), **games.record(),
