@@ -6,7 +6,7 @@ import json
 import pytest
 
 from barrel_lib.report.figures import check_attention_cell, check_figure2_cell
-from barrel_lib.analysis.results import CellError, cached, cell_digest, read_cell, seal_cells, write_cell
+from barrel_lib.analysis.results import CellError, cached, cell_costs, cell_digest, read_cell, seal_cells, write_cell
 from barrel_lib.analysis.tables import RESULTS_DIR, check_reward_cell, check_state_cell
 
 KEY = {"game": "MsPacman", "what": "test"}
@@ -27,6 +27,23 @@ def test_a_cell_holds_the_digest_of_its_content_and_reads_back(tmp_path):
     record = read_cell(path)
     assert record["digest"] == cell_digest(record) and record["clean"] == [1] * 4
     assert cached(path, KEY, lambda: pytest.fail("recomputed a good cell"), allow_compute=False)["key"] == KEY
+
+
+def test_a_computed_cell_records_its_seconds_and_cell_costs_lists_them(tmp_path):
+    import time
+
+    def slow():
+        time.sleep(0.2)
+        return state_cell()
+
+    root = tmp_path / "cells"
+    path = root / "states" / "MsPacman" / "bam_adv-pgd0.1-n4.json"
+    path.parent.mkdir(parents=True)
+    cached(path, KEY, slow)
+    assert read_cell(path)["provenance"]["seconds"] >= 0.2
+    costs = cell_costs(root)
+    assert costs[["kind", "game", "cell"]].values.tolist() == [["states", "MsPacman", "bam_adv-pgd0.1-n4"]]
+    assert costs.seconds.iloc[0] >= 0.2
 
 
 def test_a_truncated_cell_names_its_file_and_the_fix_and_a_computing_build_recomputes_it(tmp_path, capsys):

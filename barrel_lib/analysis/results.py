@@ -12,6 +12,7 @@ import datetime as dt
 import enum
 import hashlib
 import json
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -49,7 +50,9 @@ class Tables:
         "adaptive_states": "beyond_adaptive_states", "ablation": "beyond_ablation",
         "ablation_attacked_scores": "beyond_ablation_attacked_scores", "sweep": "beyond_sweep_{game}",
         "bam_form": "beyond_bam_form_MsPacman", "inference_by_cpu": "beyond_inference_by_cpu",
-        "inference_cost": "beyond_inference_cost",
+        "inference_cost": "beyond_inference_cost", "play_small_eps": "beyond_play_small_eps",
+        "transfer_states": "beyond_transfer_states", "transfer_scores": "beyond_transfer_scores", "suite": "beyond_suite",
+        "robust_rl": "beyond_robust_rl_scores",
     }
 
     def __init__(self, root: Path | str) -> None:
@@ -143,7 +146,10 @@ def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]
             print(f"{err}; recomputing it", flush=True)
     if not allow_compute:
         return None
-    record = {"key": key, "provenance": provenance(key, checkpoints), **compute()}
+    start = time.perf_counter()
+    body = compute()
+    # the wall seconds it took on this CPU (beside whatever else ran): what the next run of the cell will cost
+    record = {"key": key, "provenance": {**provenance(key, checkpoints), "seconds": round(time.perf_counter() - start, 1)}, **body}
     if check is not None:
         check(record)
     write_cell(path, record)
@@ -285,7 +291,8 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
     todo = df[~df.index.isin(ours.index)]
     if len(todo):
         keep = [c for c in ("game", "regime", "eps", "reading", "actions", "status", "command") if c in todo]
-        text += "\n\nNot yet:\n\n" + todo[keep].drop_duplicates().to_markdown(index=False)
+        todo = todo[keep].assign(**({"eps": todo["eps"].map(eps_label)} if "eps" in keep else {}))
+        text += "\n\nNot yet:\n\n" + todo.drop_duplicates().to_markdown(index=False, disable_numparse=True)
     return text
 
 
@@ -318,9 +325,33 @@ COLUMN_FORMATS: dict[str, Callable[[Any], str | None]] = {
     "regime": agent_label, "best_baseline": agent_label, "eps": eps_label, **dict.fromkeys(INTEGER_COLUMNS, whole_number)}
 
 
+def cell_costs(root: Path) -> pd.DataFrame:
+    """What each cached cell under ``root`` took to compute, where it says (``provenance.seconds``, recorded
+    since the cells carry it): one row per cell with its kind (``reward``, ``states``, ...), game, file stem,
+    seconds, CPU and date. The stem without its block seed (``-s1010``) names the kind of block."""
+    rows = []
+    for path in sorted(Path(root).rglob("*.json")):
+        try:
+            prov = json.loads(path.read_text()).get("provenance", {})
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            continue
+        if isinstance(prov, dict) and "seconds" in prov:
+            rel = path.relative_to(root).parts
+            rows.append({"kind": rel[0], "game": rel[1] if len(rel) > 2 else "", "cell": path.stem,
+                         "seconds": prov["seconds"], "cpu": prov.get("cpu"), "date": prov.get("date")})
+    return pd.DataFrame(rows, columns=["kind", "game", "cell", "seconds", "cpu", "date"])
+
+
+USAGE = ("usage: python -m barrel_lib.analysis.results --seal   (digest every cell under data/results/cells)\n"
+         "       python -m barrel_lib.analysis.results --costs  (the seconds each cell took, where it recorded them)")
+
 if __name__ == "__main__":
     import sys
 
-    if sys.argv[1:] != ["--seal"]:
-        raise SystemExit("usage: python -m barrel_lib.analysis.results --seal  (digest every cell under data/results/cells)")
-    print(f"sealed {len(seal_cells(RESULTS_DIR / 'cells'))} cells")
+    if sys.argv[1:] == ["--seal"]:
+        print(f"sealed {len(seal_cells(RESULTS_DIR / 'cells'))} cells")
+    elif sys.argv[1:] == ["--costs"]:
+        costs = cell_costs(RESULTS_DIR / "cells")
+        print(costs.to_string(index=False) if len(costs) else "no cell records its seconds yet")
+    else:
+        raise SystemExit(USAGE)
