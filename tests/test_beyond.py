@@ -404,7 +404,7 @@ def test_suite_table_reports_every_attack_and_a_worst_case_at_least_as_strong(ti
     assert ours.loc[beyond.WORST, "successful_attacks"] >= ours.successful_attacks.drop(beyond.WORST).max()
     assert ours.loc[beyond.WORST, "kept_recovered"] <= ours.kept_recovered.drop(beyond.WORST).min()
     wide = beyond.suite_wide(df)
-    assert len(wide) == 1 and {"PGD-2", "MAD-2", "FGSM", beyond.WORST, "kept"} <= set(wide.columns)
+    assert len(wide) == 1 and wide.game.iloc[0] == "MsPacman" and {"PGD-2", "MAD-2", "FGSM", beyond.WORST, "kept"} <= set(wide.columns)
 
 
 def test_transfer_table_crafts_on_the_named_source_and_keys_its_cells_by_it(tiny):
@@ -418,3 +418,50 @@ def test_transfer_table_crafts_on_the_named_source_and_keys_its_cells_by_it(tiny
     cell = read_cell(path)
     assert path.name == "bam_adv-pgd0.1-mask-s2-fromnature_adv-n16.json"
     assert cell["key"]["source_sha256"] == tables.sha("MsPacman", "nature_adv")
+
+
+@pytest.fixture(scope="session")
+def tiny_games(tmp_path_factory):
+    """One game, cut at 20 attacked steps, PGD-2: the game tables' code paths in seconds."""
+    return Budget(episodes=1, max_steps=30, attacked_max_steps=20, pgd_steps=2, results_dir=tmp_path_factory.mktemp("play"))
+
+
+def test_small_budget_scores_put_each_recovered_row_over_the_plain_agent_and_the_better_baseline(tiny_games):
+    df = beyond.small_budget_scores("MsPacman", tiny_games, eps=(0.01,), readings=("mask",))
+    ours = df[df.status == "ours"]
+    sampled = ours[ours.actions == "sampled"]
+    assert list(zip(sampled.regime, sampled.reading)) == [("bam_adv", "none (plain policy)"), ("bam_adv", "mask"),
+                                                          ("nature_adv", "none (plain policy)")]
+    rec = sampled[sampled.reading == "mask"].iloc[0]
+    plain = sampled.iloc[0]
+    if plain["mean"] > 0:
+        assert rec.over_plain == pytest.approx(rec["mean"] / plain["mean"])
+    assert rec.best_baseline in ("bam_adv", "nature_adv")
+    assert set(ours[ours.actions == "argmax"].reading) == {"none (plain policy)", "mask"}  # the control at eps 0.01
+    assert df.iloc[-1].regime == "random" and "_scores" not in df
+
+
+def test_the_best_reading_is_the_ablations_and_mask_without_one():
+    ab = pd.DataFrame({"game": ["Breakout"] * 2, "regime": ["bam_adv"] * 2, "eps": [0.01, 0.01],
+                       "reading": ["mask", "literal-skip"], "reversed_top1": [0.0, 28.6], "status": ["ours", "ours"]})
+    assert beyond.best_reading(ab, "Breakout") == "literal-skip"
+    assert beyond.best_reading(ab, "MsPacman") == "mask" and beyond.best_reading(None, "Breakout") == "mask"
+    assert beyond.play_readings(["mask", "best"], "Breakout", ab) == ("mask", "literal-skip")
+    assert beyond.play_readings(["mask", "best"], "MsPacman", ab) == ("mask",)
+    with pytest.raises(ValueError, match="unknown reading 'soft'"):
+        beyond.play_readings(["soft"], "Breakout", ab)
+
+
+def test_transfer_scores_play_each_source_and_compare_recovery_under_the_same_attack(tiny_games):
+    df = beyond.transfer_scores("MsPacman", tiny_games, eps=0.05, sources=("nature",))
+    ours = df[df.status == "ours"]
+    assert list(ours.source.unique()) == ["white-box (the target itself)", "nature"]
+    assert ours[ours.reading == "mask"].over_plain.notna().all() or (ours[ours.reading != "mask"]["mean"] == 0).any()
+
+
+def test_robust_rl_scores_give_the_attacked_share_of_the_clean_score(tiny_games):
+    df = beyond.robust_rl_scores("MsPacman", tiny_games, regimes=("nature",), eps=(1 / 255,), steps=2)
+    assert len(df) == 2 and df.status.eq("ours").all() and np.isnan(df.eps.iloc[0])
+    cell = tables.reward_cell("MsPacman", "nature", tables.Setting(1 / 255, pgd_steps=2), "sampled",
+                              replace(tiny_games, cached_only=True))
+    assert cell is not None and cell["scores"] == [df.iloc[1]["mean"]]

@@ -11,6 +11,8 @@ sha256 and the parameters: there is no second attack-and-recover loop. The state
 - ``suite_table``: the robust-RL suite (PGD-10/40/100, MAD, FGSM) per agent and epsilon, and its worst case.
 - ``transfer_table``: black-box attacks, crafted on another agent of the game and applied to BAM-CNN-Adv.
 - ``adaptive_table`` / ``adaptive_scores``: PGD through Algorithm 1, aimed at the recovered policy.
+- ``small_budget_scores``: whole games at eps 1/255 and 0.01, with and without recovery (where recovery
+  restores decisions, does it restore score?).
 - ``ablation_table`` / ``ablation_scores`` / ``clean_action_shares`` / ``polarization_bins``: what decides the
   recovery result.
 - ``inference_cost``: forward time of Nature-CNN, BAM-CNN and BAM-CNN + recovery, as ratios in one run;
@@ -34,7 +36,7 @@ from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.method.recovery import VARIANTS
 from barrel_lib.analysis.results import Status, computed_rows
 from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row,
-                                        reward_cell, score_row, share_rows, shipped, state_rows)
+                                        random_cell, reward_cell, score_row, share_rows, shipped, state_rows)
 from barrel_lib.analysis.uncertainty import rate_ci, ratio_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
@@ -263,18 +265,20 @@ def worst_of(cells: dict[str, dict[str, Any]], what: str) -> Decisions:
 
 
 def suite_wide(df: pd.DataFrame) -> pd.DataFrame:
-    """The suite for reading: one row per agent and epsilon, each attack's success rate in its own column
-    (``<attack>``, ``_low``, ``_high``) and the worst of the suite, with recovery's kept share beside it."""
+    """The suite for reading: one row per game, agent and epsilon, each attack's success rate in its own column
+    (``<attack>``, ``_low``, ``_high``) and the worst of the suite, with recovery's kept share beside it; the
+    rows not computed or not trained yet follow as they are (``reader_table`` lists them under "Not yet")."""
     ours = computed_rows(df)
     rows = []
-    for (regime, e), g in ours.groupby(["regime", "eps"], sort=False):
-        row: dict[str, Any] = {"regime": regime, "eps": e}
+    for (game, regime, e), g in ours.groupby(["game", "regime", "eps"], sort=False):
+        row: dict[str, Any] = {"game": game, "regime": regime, "eps": e, "status": Status.OURS}
         for r in g.itertuples():
             row |= {r.attack: r.successful_attacks, f"{r.attack}_low": r.success_low, f"{r.attack}_high": r.success_high}
             if r.attack == WORST and getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan):
                 row |= {"kept": r.kept_recovered, "kept_low": r.kept_low, "kept_high": r.kept_high}
         rows.append(row)
-    return pd.DataFrame(rows)
+    rest = df[~df.index.isin(ours.index)] if "status" in df else df.iloc[0:0]
+    return pd.concat([pd.DataFrame(rows), rest], ignore_index=True)
 
 
 # ---------------------------------------------------------------- transfer (black-box) attacks
@@ -344,6 +348,129 @@ def adaptive_scores(game: str, budget: Budget = Budget(), eps: float = paper.TAB
         base = {"game": game, "setting": label, "actions": actions}
         rows.append({**base, **NOT_COMPUTED} if cell is None else {**base, **score_row(cell), "status": Status.OURS})
     return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- whole games, several settings
+def score_rows(game: str, entries, budget: Budget) -> list[dict[str, Any]]:
+    """The one loop of the beyond-the-paper game tables: for each ``(base, regime, setting, actions)`` of
+    ``entries`` the row of that reward cell (``base`` with the scores' mean, interval and count), or a row
+    saying it is not trained or not computed yet; the cell itself rides along under ``"_scores"``."""
+    rows = []
+    for base, regime, setting, actions in entries:
+        base = {"game": game, "regime": regime, "actions": actions, **base}
+        if not shipped(game, regime) or (setting.source is not None and not shipped(game, setting.source)):
+            rows.append({**base, **missing_row(game, regime if not shipped(game, regime) else setting.source)})
+            continue
+        cell = reward_cell(game, regime, setting, actions, budget)
+        rows.append({**base, **NOT_COMPUTED} if cell is None
+                    else {**base, **score_row(cell), "status": Status.OURS, "_scores": cell["scores"]})
+    return rows
+
+
+def with_ratio(row: dict[str, Any], over: dict[str, Any] | None, name: str) -> dict[str, Any]:
+    """``row`` with its mean over ``over``'s as ``<name>`` and a 95% interval (games resampled), where both
+    were played."""
+    if over is None or "_scores" not in row or "_scores" not in over:
+        return row
+    lo, hi = ratio_ci(row["_scores"], over["_scores"])
+    return {**row, name: row["mean"] / over["mean"] if over["mean"] > 0 else np.nan, f"{name}_low": lo, f"{name}_high": hi}
+
+
+def pending(df: pd.DataFrame, page: str) -> pd.DataFrame:
+    """``df`` with the command of its rows not computed yet replaced by the one that computes ``page`` (a
+    pending page: ``make book`` renders it from the committed cells and computes none)."""
+    from barrel_lib.core.registry import compute_command
+
+    if "status" not in df:
+        return df
+    return df.assign(command=np.where(df.status == Status.NOT_COMPUTED, compute_command(page), df.get("command")))
+
+
+def drop_scores(rows: list[dict[str, Any]]) -> pd.DataFrame:
+    return pd.DataFrame([{k: v for k, v in r.items() if k != "_scores"} for r in rows])
+
+
+# ---------------------------------------------------------------- recovery in play at small budgets
+SMALL_EPS = (1 / 255, 0.01)  # where recovery restores decisions (the sweep, the ablation); Table 1 plays at 0.05
+CONTROL_EPS = 0.01  # the argmax control of the small-budget games
+
+
+def best_reading(ablation: pd.DataFrame | None, game: str, eps: float = CONTROL_EPS, regime: str = "bam_adv") -> str:
+    """The reading of Algorithm 1 that keeps the most clean actions (Reversed-TOP-1) of ``regime``'s attacked
+    states at ``eps`` on the ablation page (its smallest epsilon is 0.01); ``mask`` where it has no such row."""
+    if ablation is None or "reading" not in ablation:
+        return "mask"
+    rows = computed_rows(ablation)
+    rows = rows[(rows.game == game) & (rows.regime == regime) & np.isclose(rows.eps.astype(float), eps)]
+    return str(rows.sort_values("reversed_top1", ascending=False, kind="stable").reading.iloc[0]) if len(rows) else "mask"
+
+
+def play_readings(readings, game: str, ablation: pd.DataFrame | None) -> tuple[str, ...]:
+    """The readings a page plays: ``best`` stands for ``best_reading`` of the game; duplicates dropped."""
+    out = [best_reading(ablation, game) if r == "best" else r for r in readings]
+    for r in out:
+        if r not in VARIANTS:
+            raise ValueError(f"unknown reading {r!r}; valid: {', '.join(VARIANTS)} or 'best' (the ablation's best at eps {CONTROL_EPS:g})")
+    return tuple(dict.fromkeys(out))
+
+
+def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMALL_EPS, readings=("mask",),
+                        actions: str = "sampled", control_eps: float | None = CONTROL_EPS) -> pd.DataFrame:
+    """Whole games of BAM-CNN-Adv. with every step attacked by L-inf PGD at each small ``eps``, without and with
+    each reading of Algorithm 1, beside Nature-CNN-Adv. under the same attack and uniformly random play: per
+    recovered row the score as a multiple of the plain BAM-CNN-Adv.'s (``over_plain``) and of the better of the
+    two plain agents (``over_best``, Table 1's ratio at this budget), each with a 95% interval over games.
+    ``control_eps``: the same with argmax actions at that epsilon (the control: a recovered argmax can only
+    change where the attack changed the argmax)."""
+    n = budget.pgd_steps
+    rows: list[dict[str, Any]] = []
+    plays = [(e, actions) for e in eps] + ([(control_eps, "argmax")] if control_eps is not None and actions != "argmax" else [])
+    for e, act in plays:
+        entries = [({"eps": e, "reading": "none (plain policy)"}, "bam_adv", Setting(e, pgd_steps=n), act),
+                   ({"eps": e, "reading": "none (plain policy)"}, "nature_adv", Setting(e, pgd_steps=n), act)]
+        entries += [({"eps": e, "reading": r}, "bam_adv", Setting(e, r, n), act) for r in readings]
+        got = score_rows(game, entries, budget)
+        plain = {r["regime"]: r for r in got[:2] if "_scores" in r}
+        best = max(plain.values(), key=lambda r: r["mean"]) if len(plain) == 2 else None
+        recovered = [{**with_ratio(with_ratio(r, plain.get("bam_adv"), "over_plain"), best, "over_best"),
+                      "best_baseline": best["regime"] if best else None} for r in got[2:]]
+        rows += [got[0], *recovered, got[1]]
+    rand = random_cell(game, budget)
+    rows.append({"game": game, "regime": "random", "reading": "uniform random actions", "actions": "uniform",
+                 **(NOT_COMPUTED if rand is None else {**score_row(rand), "status": Status.OURS})})
+    return drop_scores(rows)
+
+
+def transfer_scores(game: str, budget: Budget = Budget(episodes=30), eps: float = paper.TABLE2_EPSILON,
+                    sources=TRANSFER_SOURCES, readings=("mask",), actions: str = "sampled") -> pd.DataFrame:
+    """Whole games of BAM-CNN-Adv. at Table 1's budget with every step attacked by examples crafted on each
+    of ``sources`` (a transfer attack; the white-box rows are Table 2's and Table 1's own cells), without and
+    with each reading: per recovered row its score over the plain policy's under the same attack."""
+    n, rows = budget.pgd_steps, []
+    for src in (None, *sources):
+        label = src or "white-box (the target itself)"
+        got = score_rows(game, [({"eps": eps, "source": label, "reading": r or "none (plain policy)"}, "bam_adv",
+                                  Setting(eps, r, n, source=src), actions) for r in (None, *readings)], budget)
+        plain = got[0] if "_scores" in got[0] else None
+        rows += [got[0], *(with_ratio(r, plain, "over_plain") for r in got[1:])]
+    return drop_scores(rows)
+
+
+ROBUST_RL_STEPS = 10  # SA-DQN's and RADIAL-RL's PGD-10
+
+
+def robust_rl_scores(game: str, budget: Budget = Budget(episodes=30), regimes=tuple(REGIMES), eps=ROBUST_RL_EPS,
+                     steps: int = ROBUST_RL_STEPS, actions: str = "sampled") -> pd.DataFrame:
+    """The robust-RL literature's protocol for one game (SA-DQN, RADIAL-RL: game scores under L-inf PGD-10 at
+    eps 1/255 and 3/255 at every step): every agent clean and attacked, the attacked score as a share of
+    its clean one with a 95% interval."""
+    rows = []
+    for regime in regimes:
+        got = score_rows(game, [({"eps": np.nan}, regime, Setting(), actions)]
+                         + [({"eps": e}, regime, Setting(e, pgd_steps=steps), actions) for e in eps], budget)
+        clean = got[0] if "_scores" in got[0] else None
+        rows += [got[0], *(with_ratio(r, clean, "over_clean") for r in got[1:])]
+    return drop_scores(rows)
 
 
 # ---------------------------------------------------------------- why recovery works or does not

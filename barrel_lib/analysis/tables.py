@@ -653,8 +653,8 @@ def check_parameters(**params: Any) -> Budget:
     return its ``Budget`` (built from the ``Budget`` fields among them, the rest at their defaults).
 
     Knows the ``Budget`` fields, ``game``/``games``, ``eps`` (a number or a list), ``variant``,
-    ``actions``, ``n_states``, and the lists ``regimes``, ``attacks``, ``readings``, ``steps``,
-    ``restarts``, ``batches``. A shipped checkpoint that the page needs is verified (sha256 against its
+    ``actions``, ``n_states``, and the lists ``regimes``, ``attacks``, ``readings``, ``sources`` (transfer
+    attacks' agents), ``steps``, ``restarts``, ``batches``. A shipped checkpoint that the page needs is verified (sha256 against its
     sidecar); an agent that is not trained yet is no error: its rows say so.
     """
     from barrel_lib.method.attacks import check_epsilon
@@ -680,7 +680,7 @@ def check_parameters(**params: Any) -> Budget:
         raise ValueError(f"n_states must be a whole number of at least 1, got {v!r}")
     from barrel_lib.method.attacks import ATTACKS
 
-    for name, valid in (("regimes", REGIMES), ("attacks", ATTACKS), ("readings", VARIANTS)):
+    for name, valid in (("regimes", REGIMES), ("attacks", ATTACKS), ("readings", VARIANTS), ("sources", REGIMES)):
         for v in params.get(name) or []:
             if v not in valid:
                 raise ValueError(f"unknown {name[:-1]} {v!r} in {name}; valid: {', '.join(valid)}")

@@ -21,7 +21,7 @@ NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 # what an IPython kernel's namespace holds besides the notebook's own names
 KERNEL_NAMES = {"In", "Out", "exit", "quit", "get_ipython", "open", "PAPERMILL_INPUT_PATH", "PAPERMILL_OUTPUT_PATH"}
 LIST_PARAMETERS_NOT_EMPTY = ("eps", "games", "regimes", "attacks", "readings", "actions", "steps", "restarts",
-                             "batches", "measure_eps")
+                             "batches", "measure_eps", "sources", "suite", "play_readings")
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 
@@ -156,7 +156,8 @@ def checks(values: dict[str, Any]) -> dict[str, Any]:
 
 
 # the names check_parameters reads as they are (the Budget fields besides)
-CHECKED_AS_IS = ("game", "variant", "n_states", "regimes", "attacks", "readings", "steps", "restarts", "batches")
+CHECKED_AS_IS = ("game", "variant", "n_states", "regimes", "attacks", "readings", "steps", "restarts", "batches",
+                 "sources")
 
 
 def setup(notebook: str, namespace: dict[str, Any], notebooks_dir: Path = NOTEBOOKS_DIR):

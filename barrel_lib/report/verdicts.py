@@ -21,6 +21,7 @@ import pandas as pd
 
 from barrel_lib.core import paper
 from barrel_lib.core.paper import REGIME_LABELS, METRIC_LABELS
+from barrel_lib.core.registry import compute_command
 from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
@@ -353,7 +354,38 @@ def beyond_findings(results_dir) -> pd.DataFrame:
                          "page": f"beyond_sweep_{game}",
                          "finding": f"{x.successful_attacks:.1f}% [{x.success_low:.1f}, {x.success_high:.1f}] of actions switched"})
     rows += bam_form_rows(t.get("bam_form"))
+    rows += pays_rows(t)
     return pd.DataFrame(rows)
+
+
+def pays_rows(t: Tables) -> list[dict[str, str]]:
+    """The claims page's rows of the chapters on where recovery might pay (issue 40): recovery's score ratio in
+    play at small budgets and under transfer attacks, the worst of the attack suite, the robust-RL protocol."""
+    from barrel_lib.analysis.beyond import WORST
+    from barrel_lib.analysis.results import eps_label
+
+    rows = []
+    play = t.get("play_small_eps")
+    if play is not None and "over_plain" in play:
+        for r in computed_rows(play).dropna(subset=["over_plain"]).itertuples():
+            rows.append({"question": f"Recovery in play, {r.game}, eps {eps_label(r.eps)} ({r.actions}, {r.reading}): "
+                                     "does it raise the score?", "page": "beyond_play",
+                         "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
+    suite = t.get("suite")
+    if suite is not None and "attack" in suite:
+        worst = computed_rows(suite)
+        worst = worst[(worst.attack == WORST) & (worst.regime == "bam_adv")]
+        for r in worst.itertuples():
+            rows.append({"question": f"Worst of the attack suite, {r.game} BAM-CNN-Adv., eps {eps_label(r.eps)}",
+                         "page": "beyond_suite",
+                         "finding": f"{_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed; "
+                                    f"recovery keeps {_ci(r.kept_recovered, r.kept_low, r.kept_high)}"})
+    tr = t.get("transfer_scores")
+    if tr is not None and "over_plain" in tr:
+        for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
+            rows.append({"question": f"Recovery under a transfer attack from {r.source}, {r.game}, eps {eps_label(r.eps)}",
+                         "page": "beyond_transfer", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
+    return rows
 
 
 def bam_form_rows(bf: pd.DataFrame | None) -> list[dict[str, str]]:
@@ -1061,3 +1093,113 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
             f"{name} {_sum_versus_product(g.loc['sum'], g.loc['product'], m)}"
             for name, m in ((label, metric), ("successful attacks", "successful_attacks"))) + ".")
     return out
+
+
+# ---------------------------------------------------------------- issue 40: where, if anywhere, recovery pays
+PLAIN = "the plain agent's"
+
+
+def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
+    """A ratio row's ``name`` (``over_plain``, ``over_best``, ...) read against 1: raises / lowers the score,
+    or no detectable change (with the games the observed effect would need); ``of``: what it is a multiple of."""
+    v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
+    if v != v:
+        return "not measurable (a zero baseline score)"
+    head = f"x{v:.2f} [{lo:.2f}, {hi:.2f}]" + (f" of {of}" if of else "")
+    verdict = judge(lo, hi, 1.0)
+    if verdict == Verdict.REPRODUCED:
+        return f"{head}: raises the score"
+    if verdict == Verdict.CONTRADICTED:
+        return f"{head}: lowers the score"
+    need = games_needed(n or 0, v, lo, hi, 1.0)
+    return f"{head}: no detectable change" + (f" (the observed effect would need about {need:,} games)" if need else "")
+
+
+def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] | None = None) -> list[str]:
+    """Per game and small epsilon: each reading's score over the plain BAM-CNN-Adv.'s and over the better plain
+    agent's, beside what recovery does to decisions there (the sweep's share of clean actions kept, mask)."""
+    from barrel_lib.analysis.results import eps_label
+
+    out = []
+    for (game, e, act), g in _groups(scores[scores.regime != "random"] if "regime" in scores else scores,
+                                     ["game", "eps", "actions"]):
+        line = f"- **{game}, eps {eps_label(e)}, {act}**: "
+        parts = [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
+                 for r in g[g.reading != "none (plain policy)"].itertuples()]
+        if not parts:
+            continue
+        sw = computed_rows(sweeps.get(game)) if sweeps and sweeps.get(game) is not None else None
+        if sw is not None and "kept_recovered" in sw:
+            at = sw[(sw.regime == "bam_adv") & (sw.attack == "linf_pgd") & np.isclose(sw.eps, e)]
+            if len(at):
+                x = at.iloc[0]
+                parts.append(f"on states recovery (mask) keeps the clean action on {x.kept_recovered:.1f}% "
+                             f"(without: {100 - x.successful_attacks:.1f}%)")
+        out.append(line + "; ".join(parts) + ".")
+    return out or [f"No game of the small-budget settings is computed yet: `{compute_command('beyond_play')}`."]
+
+
+def transfer_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
+    """Per game and epsilon: how much of the white-box attack's effect the transferred examples keep, and
+    what recovery keeps under each; in games, recovery's ratio under each source."""
+    from barrel_lib.analysis.results import eps_label
+
+    out = []
+    for (game, e), g in _groups(states, ["game", "eps"]):
+        parts = []
+        for r in g.itertuples():
+            kept = (f", recovery keeps the clean action on {_ci(r.kept_recovered, r.kept_low, r.kept_high)} "
+                    f"(without: {100 - r.successful_attacks:.1f}%)") if getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan) else ""
+            parts.append(f"{r.source}: {_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed{kept}")
+        out.append(f"- **{game}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
+    for (game,), g in _groups(scores, ["game"]):
+        rec = g[g.reading != "none (plain policy)"]
+        if len(rec):
+            out.append(f"- **{game} in games (eps {eps_label(rec.eps.iloc[0])})**: recovery " + "; ".join(
+                f"{r.reading}, {r.source}: {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()) + ".")
+    return out or [f"No transfer cell is computed yet: `{compute_command('beyond_transfer')}`."]
+
+
+def suite_findings(df: pd.DataFrame) -> list[str]:
+    """Per agent and epsilon: the worst of the suite against the paper's PGD-40 and the strongest single attack;
+    for BAM-CNN-Adv. what recovery keeps under the worst case."""
+    from barrel_lib.analysis.beyond import WORST
+    from barrel_lib.analysis.results import eps_label
+
+    out = []
+    for (game, regime), g in _groups(df, ["game", "regime"]):
+        bits = []
+        for e, h in g.groupby("eps", sort=False):
+            by = h.set_index("attack")
+            if WORST not in by.index:
+                continue
+            w = by.loc[WORST]
+            single = by.drop(WORST).successful_attacks
+            bit = (f"{eps_label(e)}: worst {_ci(w.successful_attacks, w.success_low, w.success_high)} "
+                   f"(strongest single: {single.idxmax()} {single.max():.1f}%" +
+                   (f", PGD-40 {by.loc['PGD-40', 'successful_attacks']:.1f}%" if "PGD-40" in by.index else "") + ")")
+            if w.get("kept_recovered") == w.get("kept_recovered") and "kept_recovered" in w:
+                bit += f", recovery keeps {_ci(w.kept_recovered, w.kept_low, w.kept_high)}"
+            bits.append(bit)
+        if bits:
+            out.append(f"- **{game} {REGIME_LABELS.get(regime, regime)}**: " + "; ".join(bits) + ".")
+    return out or [f"No suite cell is computed yet: `{compute_command('beyond_suite')}`."]
+
+
+def robust_rl_findings(df: pd.DataFrame) -> list[str]:
+    """Per game and agent: the score under PGD-10 at 1/255 and 3/255 as a share of the clean score."""
+    from barrel_lib.analysis.results import eps_label
+
+    out = []
+    for (game, regime), g in _groups(df, ["game", "regime"]):
+        att = g[g.eps.notna() & g.get("over_clean", pd.Series(np.nan, index=g.index)).notna()]
+        if len(att):
+            out.append(f"- {game} {REGIME_LABELS.get(regime, regime)}: " + ", ".join(
+                f"{eps_label(r.eps)} x{r.over_clean:.2f} [{r.over_clean_low:.2f}, {r.over_clean_high:.2f}] of clean"
+                for r in att.itertuples()) + ".")
+    if out:
+        return out
+    ours = computed_rows(df)
+    pairs = ours[ours.eps.notna()].merge(ours[ours.eps.isna()], on=["game", "regime"]) if len(ours) else ours
+    return (["Every clean score of the attacked games played is zero: no attacked score can be read as a share of it."]
+            if len(pairs) else [f"No attacked game of the robust-RL protocol is computed yet: `{compute_command('beyond_suite')}`."])
