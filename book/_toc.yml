@@ -25,7 +25,10 @@ parts:
       - file: pages/beyond_sweep_Breakout
       - file: pages/beyond_sweep_SpaceInvaders
       - file: pages/beyond_strength
+      - file: pages/beyond_suite
+      - file: pages/beyond_transfer
       - file: pages/beyond_ablation
+      - file: pages/beyond_play
       - file: pages/beyond_bam_form
       - file: pages/beyond_inference
   - caption: How we got there

@@ -191,7 +191,8 @@ def test_a_newly_shipped_agent_makes_just_the_pages_that_use_it_stale(tmp_path, 
     shutil.copytree(REPO_ROOT / "book" / "pages", tmp_path / "pages")
     for page in (tmp_path / "pages").glob("*.ipynb"):
         page.write_text(re.sub(rf"`{re.escape(cell)}` sha256 `[0-9a-f]{{64}}`;? ?", "", page.read_text()))
-    expected = {"training_curves", "reward_table", "summary_table", "beyond_sweep_MsPacman", "beyond_strength"}
+    expected = {"training_curves", "reward_table", "summary_table", "beyond_sweep_MsPacman", "beyond_strength",
+                "beyond_suite", "beyond_transfer"}
     assert set(book.stale(tmp_path / "pages")) == expected
     assert all(w == [f"does not include shipped {cell} yet"] for w in book.stale(tmp_path / "pages").values())
     assert book.stale(REPO_ROOT / "book" / "pages") == {}

@@ -108,16 +108,30 @@ NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
     Notebook("bam_form", "BAM's gate", tuple(f"MsPacman/{m}" for m in BAM_FORM_MODELS),  # the notebook's game
              {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1]}, True),
     Notebook("inference_cost", "inference cost", quick={"repeats": 2}),
+    Notebook("recovery_in_play", "recovery in play at small budgets", ("*/bam_adv", "*/nature_adv"),
+             {"episodes": 1, "max_steps": 30, "attacked_max_steps": 20, "pgd_steps": 2, "eps": [0.01],
+              "play_readings": ["mask"], "games": ["MsPacman"]}, True, "-p games '[\"Breakout\"]'"),
+    Notebook("transfer_attack", "transfer attacks", ("*/bam_adv", "*/nature_adv", "*/nature"),
+             {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "score_episodes": 1, "max_steps": 30,
+              "attacked_max_steps": 20, "games": ["Breakout"]}, True),
+    Notebook("attack_suite", "attack suite and the robust-RL protocol", tuple(f"*/{r}" for r in _FOUR),
+             {"episodes": 1, "max_states": 16, "eps": [0.1], "suite": ["PGD-2", "MAD-2", "FGSM"],
+              "robust_eps": [1 / 255], "robust_steps": 2, "score_episodes": 1,
+              "max_steps": 30, "attacked_max_steps": 20, "games": ["SpaceInvaders"]}, True),
 )}
 
 
 @dataclass(frozen=True)
 class Page:
-    """One page of the book: a notebook executed with ``params`` into ``book/pages/<name>.ipynb``."""
+    """One page of the book: a notebook executed with ``params`` into ``book/pages/<name>.ipynb``. ``pending``:
+    its cells are still being computed (hours of attacked games); a full build renders it from the cells
+    committed so far (cached-only, its missing rows say so), and ``python -m barrel_lib.book --only <name>``
+    computes the rest."""
 
     name: str
     notebook: str
     params: dict[str, Any] = field(default_factory=dict)
+    pending: bool = False
 
 
 def _per_game(prefix: str, notebook: str) -> list[Page]:
@@ -131,8 +145,16 @@ PAGES: tuple[Page, ...] = (
     *_per_game("qualitative", "qualitative"), *_per_game("attention", "attention"),
     *_per_game("beyond_sweep", "attack_sweep"), Page("beyond_strength", "attack_strength"),
     Page("beyond_adaptive", "adaptive_attack"), Page("beyond_ablation", "recovery_ablation"),
-    Page("beyond_bam_form", "bam_form"), Page("beyond_inference", "inference_cost"), Page("performance", "performance"),
+    Page("beyond_bam_form", "bam_form"), Page("beyond_inference", "inference_cost"),
+    Page("beyond_suite", "attack_suite", pending=True), Page("beyond_transfer", "transfer_attack", pending=True),
+    Page("beyond_play", "recovery_in_play", pending=True), Page("performance", "performance"),
 )
+PENDING = tuple(p.name for p in PAGES if p.pending)
+
+
+def compute_command(page: str) -> str:
+    """The command that computes a pending page's missing cells (a full build renders it cached-only)."""
+    return f"python -m barrel_lib.book --only {page} (computes the missing cells)"
 PAGE = {p.name: p for p in PAGES}
 
 # the table of contents, in the paper's order: (caption, files under book/); a page of PAGES by its name, the
@@ -144,7 +166,8 @@ TOC: tuple[tuple[str, tuple[str, ...]], ...] = (
                              *(f"pages/attention_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")))),
     ("Beyond the paper", ("pages/findings", "pages/beyond_adaptive",
                           *(f"pages/beyond_sweep_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
-                          "pages/beyond_strength", "pages/beyond_ablation", "pages/beyond_bam_form", "pages/beyond_inference")),
+                          "pages/beyond_strength", "pages/beyond_suite", "pages/beyond_transfer", "pages/beyond_ablation",
+                          "pages/beyond_play", "pages/beyond_bam_form", "pages/beyond_inference")),
     ("How we got there", ("running", "pages/training_curves", "pages/status", "pages/performance")),
 )
 

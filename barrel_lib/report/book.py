@@ -278,11 +278,13 @@ def check_book_dir(book_dir: Path, quick: bool, results_dir: Path | None) -> Non
 
 
 def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path = BOOK_DIR,
-          only: list[str] | None = None, html: bool = True, cached_only: bool = False, all_games: bool = False) -> list[str]:
+          only: list[str] | None = None, html: bool = True, cached_only: bool = False, all_games: bool = False,
+          compute: tuple[str, ...] = ()) -> list[str]:
     """Execute the pages (all, or ``only``) and build the site; returns the failures. A quick build, or one into
     another results folder, never writes into the committed book (``check_book_dir``); a quick build without
     ``only`` executes each notebook once (``registry.quick_pages``: a per-game notebook on one game), or every page
-    with ``all_games``."""
+    with ``all_games``. A pending page (``registry.PENDING``) renders from its cached cells unless it is in
+    ``compute`` (the pages named with ``--only``) or the build is quick."""
     book_dir = Path(book_dir)
     check_book_dir(book_dir, quick, results_dir)
     pages = book_dir / "pages"
@@ -294,8 +296,9 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
     for name, (notebook, params) in PAGES.items():
         if only and name not in only:
             continue
+        pending = name in registry.PENDING and name not in compute and not quick
         p = {**params, **({"quick": True} if quick else {}),
-             **({"cached_only": True} if cached_only and notebook in CACHED_ONLY else {})}
+             **({"cached_only": True} if (cached_only or pending) and notebook in CACHED_ONLY else {})}
         if results_dir is not None:
             p["results_dir"] = str(results_dir)
         print(f"book: executing {name} ({notebook}, {p or 'defaults'})", flush=True)
@@ -398,7 +401,8 @@ def main(argv: list[str] | None = None) -> Path:
         a.only = list(out_of_date)
     if a.all_games and not a.quick:
         raise SystemExit("book: --all-games goes with --quick (a full build executes every page anyway)")
-    failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only, a.all_games)
+    named = tuple(a.only or ()) if not (a.game or a.stale) else ()  # pending pages named with --only are computed
+    failures = build(a.quick, a.results_dir, a.book_dir, a.only, not a.no_html, a.cached_only, a.all_games, named)
     if failures:
         raise SystemExit("book: these pages failed:\n" + "\n".join(failures))
     pages = a.book_dir / "pages"
