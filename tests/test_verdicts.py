@@ -115,3 +115,35 @@ def test_a_table3_not_computed_for_a_shipped_agent_says_so_and_an_unshipped_one_
     monkeypatch.setattr(tables, "shipped", lambda game, regime: game == "MsPacman")
     assert {c.verdict for c in table3_claims("MsPacman", None, {})} == {Verdict.NOT_COMPUTED}
     assert {c.verdict for c in table3_claims("Breakout", None, {})} == {Verdict.NOT_TRAINED}
+
+
+def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_against_one(tmp_path):
+    """pays_rows on synthetic tables: a ratio whose interval lies above 1 raises the score, one that spans 1 is no
+    detectable change (with the games it would need), a zero baseline is not measurable; the suite's worst case
+    and the robust-RL share of clean score each get their row."""
+    from barrel_lib.analysis.beyond import WORST
+    from barrel_lib.analysis.results import Tables
+
+    ours = {"status": "ours", "n": 30}
+    pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "mask",
+                   "mean": 300.0, "over_plain": 1.5, "over_plain_low": 1.2, "over_plain_high": 1.9},
+                  {**ours, "game": "Breakout", "regime": "bam_adv", "eps": 1 / 255, "actions": "sampled", "reading": "mask",
+                   "mean": 10.0, "over_plain": 1.1, "over_plain_low": 0.8, "over_plain_high": 1.4},
+                  {**ours, "game": "SpaceInvaders", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "mask",
+                   "mean": 0.0, "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan}]
+                 ).to_csv(tmp_path / "beyond_play_small_eps.csv", index=False)
+    pd.DataFrame([{"status": "ours", "game": "MsPacman", "regime": "bam_adv", "eps": 0.01, "attack": WORST,
+                   "successful_attacks": 95.0, "success_low": 93.0, "success_high": 97.0, "kept_recovered": 4.0,
+                   "kept_low": 3.0, "kept_high": 5.0}]).to_csv(tmp_path / "beyond_suite.csv", index=False)
+    pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 1 / 255, "attack": "PGD-10", "mean": 400.0,
+                   "over_clean": 0.5, "over_clean_low": 0.4, "over_clean_high": 0.6}]).to_csv(tmp_path / "beyond_robust_rl_scores.csv", index=False)
+    from barrel_lib.report.verdicts import pays_rows
+
+    rows = pays_rows(Tables(tmp_path))
+    by = {r["question"]: r["finding"] for r in rows}
+    assert len(rows) == 4  # the zero-baseline row has no ratio: no row
+    assert by["Recovery in play, MsPacman, eps 0.01 (sampled, mask): does it raise the score?"].endswith("raises the score")
+    breakout = by["Recovery in play, Breakout, eps 1/255 (sampled, mask): does it raise the score?"]
+    assert "no detectable change" in breakout and "games" in breakout
+    assert by["Worst of the attack suite, MsPacman BAM-CNN-Adv., eps 0.01"] == "95.0% [93.0, 97.0] of actions changed; recovery keeps 4.0% [3.0, 5.0]"
+    assert "x0.50 [0.40, 0.60]" in by["Robust-RL protocol (PGD-10), MsPacman BAM-CNN-Adv., eps 1/255: how much of the clean score is left?"]

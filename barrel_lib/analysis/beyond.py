@@ -466,8 +466,8 @@ def robust_rl_scores(game: str, budget: Budget = Budget(episodes=30), regimes=tu
     its clean one with a 95% interval."""
     rows = []
     for regime in regimes:
-        got = score_rows(game, [({"eps": np.nan}, regime, Setting(), actions)]
-                         + [({"eps": e}, regime, Setting(e, pgd_steps=steps), actions) for e in eps], budget)
+        got = score_rows(game, [({"eps": np.nan, "attack": "none (clean)"}, regime, Setting(), actions)]
+                         + [({"eps": e, "attack": f"PGD-{steps}"}, regime, Setting(e, pgd_steps=steps), actions) for e in eps], budget)
         clean = got[0] if "_scores" in got[0] else None
         rows += [got[0], *(with_ratio(r, clean, "over_clean") for r in got[1:])]
     return drop_scores(rows)

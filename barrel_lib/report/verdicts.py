@@ -385,6 +385,13 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
         for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
             rows.append({"question": f"Recovery under a transfer attack from {r.source}, {r.game}, eps {eps_label(r.eps)}",
                          "page": "beyond_transfer", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
+    rl = t.get("robust_rl")
+    if rl is not None and "over_clean" in rl:
+        for r in computed_rows(rl).dropna(subset=["over_clean"]).itertuples():
+            if r.regime == "bam_adv":
+                rows.append({"question": f"Robust-RL protocol ({r.attack}), {r.game} BAM-CNN-Adv., eps {eps_label(r.eps)}: "
+                                         "how much of the clean score is left?", "page": "beyond_suite",
+                             "finding": f"x{r.over_clean:.2f} [{r.over_clean_low:.2f}, {r.over_clean_high:.2f}] of its clean score"})
     return rows
 
 
