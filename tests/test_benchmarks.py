@@ -57,8 +57,6 @@ def test_park_precision_measures_rounding_against_an_unrounded_policy():
 
 
 def test_precision_parity_compares_one_batchs_gradient_in_both_precisions():
-    import torch
-
     from benchmarks.precision_parity import gradient_check, late_scores
     from barrel_lib.training.reference import arm_fifths
     from barrel_lib.training.ppo import make_ppo, make_train_env
