@@ -40,7 +40,8 @@ def test_a_computed_cell_records_its_seconds_and_cell_costs_lists_them(tmp_path)
     path = root / "states" / "MsPacman" / "bam_adv-pgd0.1-n4.json"
     path.parent.mkdir(parents=True)
     cached(path, KEY, slow)
-    assert read_cell(path)["provenance"]["seconds"] >= 0.2
+    prov = read_cell(path)["provenance"]
+    assert prov["seconds"] >= 0.2 and 0 <= prov["cpu_seconds"] < prov["seconds"]  # a sleep waits, it spends no CPU
     costs = cell_costs(root)
     assert costs[["kind", "game", "cell"]].values.tolist() == [["states", "MsPacman", "bam_adv-pgd0.1-n4"]]
     assert costs.seconds.iloc[0] >= 0.2

@@ -146,10 +146,12 @@ def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]
             print(f"{err}; recomputing it", flush=True)
     if not allow_compute:
         return None
-    start = time.perf_counter()
+    start, cpu0 = time.perf_counter(), time.process_time()
     body = compute()
-    # the wall seconds it took on this CPU (beside whatever else ran): what the next run of the cell will cost
-    record = {"key": key, "provenance": {**provenance(key, checkpoints), "seconds": round(time.perf_counter() - start, 1)}, **body}
+    # what the cell cost on this CPU: wall seconds (a paused or crowded process counts its waits too) and this
+    # process's CPU seconds (every thread's, waits not counted)
+    cost = {"seconds": round(time.perf_counter() - start, 1), "cpu_seconds": round(time.process_time() - cpu0, 1)}
+    record = {"key": key, "provenance": {**provenance(key, checkpoints), **cost}, **body}
     if check is not None:
         check(record)
     write_cell(path, record)
@@ -326,9 +328,9 @@ COLUMN_FORMATS: dict[str, Callable[[Any], str | None]] = {
 
 
 def cell_costs(root: Path) -> pd.DataFrame:
-    """What each cached cell under ``root`` took to compute, where it says (``provenance.seconds``, recorded
-    since the cells carry it): one row per cell with its kind (``reward``, ``states``, ...), game, file stem,
-    seconds, CPU and date. The stem without its block seed (``-s1010``) names the kind of block."""
+    """What each cached cell under ``root`` took to compute, where it says (``provenance.seconds`` and
+    ``cpu_seconds``, recorded since the cells carry them): one row per cell with its kind (``reward``,
+    ``states``, ...), game, file stem, wall and CPU seconds, CPU and date. The stem without its block seed (``-s1010``) names the kind of block."""
     rows = []
     for path in sorted(Path(root).rglob("*.json")):
         try:
@@ -338,8 +340,9 @@ def cell_costs(root: Path) -> pd.DataFrame:
         if isinstance(prov, dict) and "seconds" in prov:
             rel = path.relative_to(root).parts
             rows.append({"kind": rel[0], "game": rel[1] if len(rel) > 2 else "", "cell": path.stem,
-                         "seconds": prov["seconds"], "cpu": prov.get("cpu"), "date": prov.get("date")})
-    return pd.DataFrame(rows, columns=["kind", "game", "cell", "seconds", "cpu", "date"])
+                         "seconds": prov["seconds"], "cpu_seconds": prov.get("cpu_seconds"), "cpu": prov.get("cpu"),
+                         "date": prov.get("date")})
+    return pd.DataFrame(rows, columns=["kind", "game", "cell", "seconds", "cpu_seconds", "cpu", "date"])
 
 
 USAGE = ("usage: python -m barrel_lib.analysis.results --seal   (digest every cell under data/results/cells)\n"
