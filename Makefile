@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test book lock benchmark clean-book train train-beside status
+.PHONY: test book lock benchmark clean-book train train-beside status games30
 
 # Two torch processes on two cores: OpenMP threads that spin while waiting starve the other process.
 # Every job started from here waits passively (see README, "Sharing the two cores").
@@ -43,6 +43,11 @@ train: $(STAMP)
 # pinned to core 0; start the job under `taskset -c 1`, and `make train` again (after a save) when it ends.
 train-beside: $(STAMP)
 	OMP_NUM_THREADS=1 taskset -c 0 $(PY) -m barrel_lib.train --all --save-every 20000
+
+# Tables 1 and 2's 30-game cells of GAMES as the one job beside the queue (running page, rule 2)
+GAMES ?= MsPacman SpaceInvaders
+games30: $(STAMP)
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 nice -n 5 $(PY) -m barrel_lib.analysis.tables --episodes 30 $(GAMES)
 
 status: $(STAMP)
 	$(PY) -m barrel_lib.train --status

@@ -262,3 +262,21 @@ def test_committed_state_cells_hold_the_states_that_todays_code_plays(game):
         f"{len(stale)} of {len(cells)} committed {game} state cells ({', '.join(regimes)}) do not hold the states "
         f"today's code plays: {', '.join(stale[:5])}. Delete them and rebuild their pages "
         f"(python -m barrel_lib.book --game {game} --no-html) to recompute them.")
+
+
+def test_precompute_games_fills_every_game_cell_tables_1_and_2_read(tmp_path):
+    """After ``precompute_games``, Tables 1 and 2 and the random floor render from the cache alone (cached-only:
+    a missing cell would be a row "not computed yet")."""
+    from dataclasses import replace
+
+    from barrel_lib.analysis.tables import precompute_games, random_table, summary_table
+
+    b = Budget(episodes=1, max_steps=30, attacked_max_steps=20, pgd_steps=2, results_dir=tmp_path)
+    said = []
+    precompute_games(["Breakout"], b, actions=["argmax"], log=said.append)
+    assert said == ["Breakout: random play", "Breakout: Table 2, argmax", "Breakout: Table 1, argmax"]
+    cached = replace(b, cached_only=True)
+    for table in (reward_table(["Breakout"], cached, actions=["argmax"]), summary_table(["Breakout"], cached, actions="argmax"),
+                  random_table(["Breakout"], cached)):
+        assert (table.status == "ours").all(), table
+    assert (reward_table(["Breakout"], cached, actions=["sampled"]).status == "not computed yet").all()

@@ -699,3 +699,33 @@ def check_parameters(**params: Any) -> Budget:
     return budget
 
 
+
+
+def precompute_games(games, budget: Budget, actions=ACTIONS, log: Callable[[str], None] = print) -> None:
+    """Compute the game cells of Tables 1 and 2 for ``games`` at ``budget`` into its cache and write no table:
+    random play, then per actions choice every regime clean and attacked (Table 2) and BAM-CNN-Adv. recovered
+    (Table 1). A killed run loses at most the block it was playing; a later run goes on from the cache."""
+    for game in games:
+        log(f"{game}: random play")
+        random_table([game], budget)
+        for act in actions:
+            log(f"{game}: Table 2, {act}")
+            reward_table([game], budget, actions=[act])
+            log(f"{game}: Table 1, {act}")
+            summary_table([game], budget, actions=act)
+
+
+if __name__ == "__main__":
+    import argparse
+    import time
+
+    ap = argparse.ArgumentParser(description="Compute Tables 1 and 2's game cells into the cache (no table is written): "
+                                             "python -m barrel_lib.analysis.tables --episodes 30 MsPacman SpaceInvaders")
+    ap.add_argument("games", nargs="+", choices=GAMES)
+    ap.add_argument("--episodes", type=int, default=30, help="games per cell, in blocks of 10 (default 30)")
+    ap.add_argument("--actions", nargs="+", choices=ACTIONS, default=list(ACTIONS))
+    a = ap.parse_args()
+    from barrel_lib.analysis.tables import Budget, precompute_games  # the package's module, not this __main__ copy
+
+    precompute_games(a.games, Budget(episodes=a.episodes), a.actions,
+                     lambda m: print(time.strftime("%H:%M"), m, flush=True))
