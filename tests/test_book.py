@@ -362,3 +362,21 @@ def test_a_page_names_no_absolute_path_and_its_injected_cell_keeps_one_id(tmp_pa
     assert out.cells[0].id == "injected-parameters"
     for page in (REPO_ROOT / "book" / "pages").glob("*.ipynb"):
         assert str(REPO_ROOT) not in page.read_text(), f"{page.name} names the clone's path"
+
+
+def test_a_full_build_renders_the_pending_pages_from_the_cache_and_computes_one_named_with_only(monkeypatch):
+    """``make book`` plays no game: a pending page (hours of attacked games) executes cached-only in a full build,
+    and with its cells computed only when named with ``--only``."""
+    seen = {}
+    monkeypatch.setattr(book, "execute", lambda notebook, page, params: seen.__setitem__(page.stem, params))
+    root = book.scratch_book()
+    try:
+        book.main(["--book-dir", str(root), "--no-html"])
+        assert set(seen) == set(book.PAGES) and registry.PENDING
+        assert all(seen[name].get("cached_only") is True for name in registry.PENDING)
+        assert "cached_only" not in seen["reward_table"]  # a page whose cells are all committed computes what is missing
+        seen.clear()
+        book.main(["--book-dir", str(root), "--no-html", "--only", "beyond_play"])
+        assert list(seen) == ["beyond_play"] and "cached_only" not in seen["beyond_play"]
+    finally:
+        shutil.rmtree(root)
