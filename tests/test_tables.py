@@ -280,3 +280,18 @@ def test_precompute_games_fills_every_game_cell_tables_1_and_2_read(tmp_path):
                   random_table(["Breakout"], cached)):
         assert (table.status == "ours").all(), table
     assert (reward_table(["Breakout"], cached, actions=["sampled"]).status == "not computed yet").all()
+
+
+def test_blocks_join_and_a_block_from_before_lengths_were_recorded_leaves_the_lengths_out():
+    from barrel_lib.analysis.tables import join_blocks
+
+    def block(seed, scores, lengths=True):
+        return {"key": {"seed": seed, "episodes": len(scores)}, "scores": scores, "n_episodes": len(scores), "digest": str(seed),
+                "provenance": {}, "truncated": 1, **({"lengths": [100] * len(scores)} if lengths else {})}
+
+    both = join_blocks([block(1000, [1.0, 3.0]), block(1010, [5.0, 7.0])])
+    assert both["scores"] == [1.0, 3.0, 5.0, 7.0] and both["mean"] == 4.0 and both["lengths"] == [100] * 4
+    assert both["truncated"] == 2 and both["key"]["seed"] == [1000, 1010] and both["blocks"] == ["1000", "1010"]
+    old = join_blocks([block(1000, [1.0, 3.0], lengths=False), block(1010, [5.0, 7.0])])
+    assert old["n_episodes"] == 4 and "lengths" not in old
+    assert join_blocks([block(1000, [1.0]), None]) is None

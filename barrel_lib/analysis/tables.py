@@ -192,9 +192,11 @@ def join_blocks(blocks: list[dict[str, Any] | None]) -> dict[str, Any] | None:
         return blocks[0]
     scores = [s for b in blocks for s in b["scores"]]
     first = blocks[0]
-    return {**{k: v for k, v in first.items() if k not in ("digest", "provenance")},
+    # game lengths where every block kept them (cells computed before lengths were recorded have none)
+    lengths = {"lengths": [n for b in blocks for n in b["lengths"]]} if all("lengths" in b for b in blocks) else {}
+    return {**{k: v for k, v in first.items() if k not in ("digest", "provenance", "lengths")},
             "key": {**first["key"], "episodes": len(scores), "seed": [b["key"]["seed"] for b in blocks]},
-            "scores": scores, "lengths": [n for b in blocks for n in b["lengths"]], "n_episodes": len(scores),
+            "scores": scores, **lengths, "n_episodes": len(scores),
             "mean": float(np.mean(scores)), "std": float(np.std(scores)),
             "truncated": sum(b.get("truncated", 0) for b in blocks), "seed": [b["key"]["seed"] for b in blocks],
             "blocks": [b["digest"] for b in blocks],
