@@ -147,3 +147,27 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
     assert "no detectable change" in breakout and "games" in breakout
     assert by["Worst of the attack suite, MsPacman BAM-CNN-Adv., eps 0.01"] == "95.0% [93.0, 97.0] of actions changed; recovery keeps 4.0% [3.0, 5.0]"
     assert "x0.50 [0.40, 0.60]" in by["Robust-RL protocol (PGD-10), MsPacman BAM-CNN-Adv., eps 1/255: how much of the clean score is left?"]
+
+
+def test_the_claims_table_writes_whole_numbers_exactly_and_never_in_exponent_form():
+    from barrel_lib.report.book import claim_number
+
+    assert [claim_number(x) for x in (1993.0, 2246416.0, 1.394, 0.045, 0.00356, 559.72, 12345.6)] == \
+        ["1,993", "2,246,416", "1.39", "0.045", "0.00356", "560", "12,346"]
+
+
+def test_the_committed_claims_pages_state_the_numbers_the_committed_cells_give(tmp_path):
+    """Rendered again from ``data/results``, the claims and findings pages read as committed: a number on them that
+    its cells no longer give (a rule or a format changed, a cell recomputed) fails here, not in a reader's hands."""
+    import shutil
+
+    from barrel_lib.analysis.results import RESULTS_DIR
+    from barrel_lib.core.paths import REPO_ROOT
+    from barrel_lib.report.book import claims_page
+
+    pages = REPO_ROOT / "book" / "pages"
+    shutil.copytree(pages, tmp_path / "pages")
+    claims_page(tmp_path / "pages" / "claims.md", RESULTS_DIR)
+    for name in ("claims.md", "findings.md"):
+        assert (tmp_path / "pages" / name).read_text() == (pages / name).read_text(), \
+            f"book/pages/{name} is out of date: run `make book` (or `python -m barrel_lib.book --no-html`) and commit it"

@@ -167,6 +167,15 @@ def page_file(pages: Path, name: str) -> str:
     return f"{name}.ipynb" if (Path(pages) / f"{name}.ipynb").exists() or name not in PAGES else f"{name}.md"
 
 
+def claim_number(x: float) -> str:
+    """A number of the claims table as a reader compares it with the paper's: a whole number exactly, with thousands
+    separators (a parameter count: 1,993, not 1.99e+03), a large one rounded to a whole number, anything else to
+    three significant digits."""
+    if float(x).is_integer() or abs(x) >= 1000:
+        return f"{round(x):,}"
+    return f"{x:.3g}"
+
+
 def claims_page(path: Path, results_dir: Path) -> Path:
     """The claims, grouped as the paper makes them, each marked from our numbers; the findings beyond the paper
     on a page of their own (``findings.md`` beside it); the shipped agents the built pages do not include."""
@@ -177,9 +186,9 @@ def claims_page(path: Path, results_dir: Path) -> Path:
     counts = tally(df)
     titles = {p: page_title(path.parent, p) for p in set(df.page)} if len(df) else {}
     shown = df.assign(page=df.page.map(lambda p: f"[{titles[p]}]({page_file(path.parent, p)})"),
-                      ours=[("" if o != o else f"{o:.3g} [{lo:.3g}, {hi:.3g}]" if lo == lo else f"{o:.3g}")
-                            for o, lo, hi in zip(df.ours, df.ci_low, df.ci_high)] if len(df) else [],
-                      paper=[("" if p != p else f"{p:g}") for p in df.paper] if len(df) else [],
+                      ours=[("" if o != o else f"{claim_number(o)} [{claim_number(lo)}, {claim_number(hi)}]" if lo == lo
+                             else claim_number(o)) for o, lo, hi in zip(df.ours, df.ci_low, df.ci_high)] if len(df) else [],
+                      paper=[("" if p != p else claim_number(p)) for p in df.paper] if len(df) else [],
                       section=[section_of(c) for c in df.claim] if len(df) else [])
     lines = ["# The paper's claims, checked", "",
              "Each claim is a quantity with a direction (a difference, a ratio, a rate against its no-recovery "
@@ -198,7 +207,7 @@ def claims_page(path: Path, results_dir: Path) -> Path:
             lines += ["", f"## {heading.get(section, section)}", "",
                       part[["claim", "verdict", "ours", "paper", "paper_in_interval", "counted", "page", "evidence"]]
                       .rename(columns={"ours": "ours [95% interval]", "paper_in_interval": "paper's number in our interval"})
-                      .to_markdown(index=False)]
+                      .to_markdown(index=False, disable_numparse=True)]  # the numbers as written here
     missing = missing_agents(path.parent)
     lines += ["", "Shipped agents this build's pages do not include yet: " + (", ".join(missing) if missing else "none") + "."]
     extra = beyond_findings(results_dir)
