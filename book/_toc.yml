@@ -20,6 +20,7 @@ parts:
   - caption: Beyond the paper
     chapters:
       - file: pages/findings
+      - file: pages/beyond_budget
       - file: pages/beyond_adaptive
       - file: pages/beyond_sweep_MsPacman
       - file: pages/beyond_sweep_Breakout

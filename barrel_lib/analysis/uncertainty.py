@@ -102,3 +102,20 @@ def games_ci(values: ArrayLike, games: ArrayLike, statistic=np.mean, n_boot: int
     parts = [values[games == g] for g in ids]
     draw = np.random.default_rng(seed).integers(0, len(ids), (n_boot, len(ids)))
     return _interval(np.array([statistic(np.concatenate([parts[i] for i in d])) for d in draw]), level)
+
+
+def games_diff_ci(a: ArrayLike, games_a: ArrayLike, b: ArrayLike, games_b: ArrayLike, statistic=np.mean,
+                  n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
+    """Interval of ``statistic(a) - statistic(b)`` for per-state (or per-game) values of two agents, the games of
+    each resampled independently as ``games_ci`` resamples them (two agents' games are not pairs)."""
+    def replicates(values: ArrayLike, games: ArrayLike, rng: np.random.Generator) -> np.ndarray:
+        values, games = np.asarray(values, dtype=float), np.asarray(games)
+        ids = np.unique(games)
+        parts = [values[games == g] for g in ids]
+        draw = rng.integers(0, len(ids), (n_boot, len(ids)))
+        return np.array([statistic(np.concatenate([parts[i] for i in d])) for d in draw])
+
+    if len(np.asarray(a)) == 0 or len(np.asarray(b)) == 0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    return _interval(replicates(a, games_a, rng) - replicates(b, games_b, rng), level)

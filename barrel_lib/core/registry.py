@@ -114,6 +114,9 @@ NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
     Notebook("transfer_attack", "transfer attacks", ("*/bam_adv", "*/nature_adv", "*/nature"),
              {"episodes": 1, "max_states": 16, "pgd_steps": 2, "eps": [0.1], "score_episodes": 1, "max_steps": 30,
               "attacked_max_steps": 20, "games": ["Breakout"]}, True),
+    Notebook("budget", "does it depend on the budget", ("MsPacman/bam_adv", "MsPacman/*-t10000000*"),  # the run's game
+             {"episodes": 1, "state_episodes": 1, "max_states": 16, "map_episodes": 1, "map_states": 16, "kept_states": 4,
+              "pgd_steps": 2, "max_steps": 30, "attacked_max_steps": 20}, True),
     Notebook("attack_suite", "attack suite and the robust-RL protocol", tuple(f"*/{r}" for r in _FOUR),
              {"episodes": 1, "max_states": 16, "eps": [0.1], "suite": ["PGD-2", "MAD-2", "FGSM"],
               "robust_eps": [1 / 255], "robust_steps": 2, "score_episodes": 1,
@@ -147,7 +150,8 @@ PAGES: tuple[Page, ...] = (
     Page("beyond_adaptive", "adaptive_attack"), Page("beyond_ablation", "recovery_ablation"),
     Page("beyond_bam_form", "bam_form"), Page("beyond_inference", "inference_cost"),
     Page("beyond_suite", "attack_suite", pending=True), Page("beyond_transfer", "transfer_attack", pending=True),
-    Page("beyond_play", "recovery_in_play", pending=True), Page("performance", "performance"),
+    Page("beyond_play", "recovery_in_play", pending=True), Page("beyond_budget", "budget", pending=True),
+    Page("performance", "performance"),
 )
 PENDING = tuple(p.name for p in PAGES if p.pending)
 
@@ -164,7 +168,7 @@ TOC: tuple[tuple[str, tuple[str, ...]], ...] = (
                              *(f"pages/defense_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
                              *(f"pages/qualitative_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
                              *(f"pages/attention_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")))),
-    ("Beyond the paper", ("pages/findings", "pages/beyond_adaptive",
+    ("Beyond the paper", ("pages/findings", "pages/beyond_budget", "pages/beyond_adaptive",
                           *(f"pages/beyond_sweep_{g}" for g in ("MsPacman", "Breakout", "SpaceInvaders")),
                           "pages/beyond_strength", "pages/beyond_suite", "pages/beyond_transfer", "pages/beyond_ablation",
                           "pages/beyond_play", "pages/beyond_bam_form", "pages/beyond_inference")),

@@ -111,13 +111,13 @@ def qualitative(game: str, states: torch.Tensor, eps: float = 0.1, variant: str 
 
 
 def perturbation_kept(game: str, states: torch.Tensor, eps: float = 0.1, variant: str = "mask",
-                      batch: int = 64) -> pd.DataFrame:
+                      batch: int = 64, regime: str = "bam_adv") -> pd.DataFrame:
     """Figure 2's claim as a number, per state: the perturbation in conv1's activations relative to their
     clean size, before recovery (||F(s_A) - F(s)|| / ||F(s)||) and after (the same with the recovered
     activations of both states, ||F_rec(s_A) - F_rec(s)|| / ||F_rec(s)||, so that shrinking everything by
     M < 1 does not count as removing perturbation); ``kept`` is after / before (below 1: recovery removed a
     share of the perturbation, relative to what it keeps of the signal)."""
-    policy, _ = load_model(game, "bam_adv")
+    policy, _ = load_model(game, regime)
     fx = policy.features_extractor
     torch.manual_seed(0)  # PGD's random start
     rows = []
@@ -148,11 +148,14 @@ def _unpack(d: dict[str, Any]) -> np.ndarray:
     return np.frombuffer(base64.b64decode(d["b64"]), dtype=d["dtype"]).reshape(d["shape"])
 
 
-def _figure2_key(game: str, eps: float, variant: str, episodes: int, max_states: int) -> dict[str, Any]:
+def _figure2_key(game: str, eps: float, variant: str, episodes: int, max_states: int, regime: str = "bam_adv") -> dict[str, Any]:
+    """A Figure 2 cell's key: BAM-CNN-Adv.'s as it always was; another agent (a snapshot of a longer run) measured
+    on BAM-CNN-Adv.'s states adds its name and whose states they are."""
     from barrel_lib.analysis.tables import EVAL_SEED, STATE_ACTIONS, agent_key
 
-    return {**agent_key(game, "bam_adv"), "eps": eps, "variant": variant, "state_episodes": episodes,
-            "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED, "torch_seed": 0}
+    key = {**agent_key(game, regime), "eps": eps, "variant": variant, "state_episodes": episodes,
+           "max_states": max_states, "state_actions": STATE_ACTIONS, "seed": EVAL_SEED, "torch_seed": 0}
+    return key if regime == "bam_adv" else {**key, "state_regime": "bam_adv"}
 
 
 def figure2_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states) -> dict[str, Any]:
@@ -175,18 +178,20 @@ def figure2_arrays(cell: dict[str, Any]) -> dict[str, Any]:
     return {**{k: _unpack(v) for k, v in cell["arrays"].items()}, "actions": cell["actions"]}
 
 
-def kept_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states) -> dict[str, Any]:
-    """``perturbation_kept`` on ``n_states`` states of two clean games of BAM-CNN-Adv. at one epsilon, cached."""
+def kept_cell(game: str, eps: float, variant: str, n_states: int, results_dir: Path, states, regime: str = "bam_adv",
+              cached_only: bool = False) -> dict[str, Any] | None:
+    """``perturbation_kept`` of ``regime`` (default BAM-CNN-Adv.) on ``n_states`` states of two clean games of
+    BAM-CNN-Adv. at one epsilon, cached (None if ``cached_only`` and it is not computed yet)."""
     from barrel_lib.analysis.results import cached
 
-    key = _figure2_key(game, eps, variant, 2, n_states)
-    path = Path(results_dir) / "cells" / "figure2" / game / f"bam_adv-kept-pgd{eps:g}-{variant}-n{n_states}.json"
+    key = _figure2_key(game, eps, variant, 2, n_states, regime)
+    path = Path(results_dir) / "cells" / "figure2" / game / f"{regime}-kept-pgd{eps:g}-{variant}-n{n_states}.json"
 
     def compute() -> dict[str, Any]:
-        df = perturbation_kept(game, states()[0], eps, variant)
+        df = perturbation_kept(game, states()[0], eps, variant, regime=regime)
         return {"before": df.before.tolist(), "after": df.after.tolist()}
 
-    return cached(path, key, compute, {f"{game}/bam_adv": key["sha256"]}, check=check_figure2_cell)
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only, check=check_figure2_cell)
 
 
 def kept_frame(cell: dict[str, Any]) -> pd.DataFrame:
@@ -321,12 +326,12 @@ HIST_BINS = 50  # the attention histogram's bins over [0, 1]
 
 def attention_cell(game: str, regime: str, eps: float | None, episodes: int, max_states: int, states,
                    results_dir: Path, state_regime: str = "bam_adv", snapshot: tuple[str, int] | None = None,
-                   batch: int = 64) -> dict[str, Any] | None:
+                   batch: int = 64, cached_only: bool = False) -> dict[str, Any] | None:
     """The attention page's cell of one agent (or one of its parked snapshots, ``(commit, steps)``) on the
     clean play of ``state_regime`` (``states``: a callable, called only when the cell is computed), clean or attacked
     at ``eps``: today's polarization row over all values, per state the mean |2M - 1| and the high/low contrast
     (over the screen's areas, and over the whole volume), and the values' histogram.
-    Cached, so a render reads the numbers it showed before on any CPU."""
+    Cached, so a render reads the numbers it showed before on any CPU (None if ``cached_only`` and not computed)."""
     from barrel_lib.method.metrics import polarization_per_state
     from barrel_lib.analysis.results import cached
     from barrel_lib.analysis.tables import EVAL_SEED, STATE_ACTIONS, agent_key
@@ -364,7 +369,7 @@ def attention_cell(game: str, regime: str, eps: float | None, episodes: int, max
                 "contrast_volume_per_state": np.concatenate(vol).tolist(),
                 "game": np.asarray(games).tolist()}
 
-    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, check=check_attention_cell)
+    return cached(path, key, compute, {f"{game}/{regime}": key["sha256"]}, not cached_only, check=check_attention_cell)
 
 
 def check_attention_cell(cell: dict[str, Any]) -> None:
@@ -539,3 +544,42 @@ def shipped_configs(**overrides: Any) -> list[TrainConfig]:
 def shipped_cells(**overrides: Any) -> list[tuple[str, str]]:
     """(game, cell name) of each of ``shipped_configs``."""
     return [(cfg.game, cfg.name) for cfg in shipped_configs(**overrides)]
+
+
+# ---------------------------------------------------------------- does it depend on the budget?
+def budget_figure(df: pd.DataFrame):
+    """The budget chapter's measures against training steps, one panel each: the run's points (snapshots and
+    end) joined, its 2M twin apart, each with its 95% interval; the paper's number as a dashed line, our bar (where
+    the paper gives no number) as a dotted one."""
+    ours = df[df.status == Status.OURS] if "status" in df else df
+    names = list(dict.fromkeys(df.measure))
+    cols = 3
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        g = ours[ours.measure == name]
+        for run, (style, label) in ((True, ("o-", "the 10M run")), (False, ("s", "its 2M twin"))):
+            s = g[g.run.astype(bool) == run].sort_values("steps")
+            if len(s):
+                ax.errorbar(s.steps / 1e6, s.value, yerr=[s.value - s.ci_low, s.ci_high - s.value], fmt=style, capsize=3,
+                            label=label, color="tab:blue" if run else "tab:orange")
+        ref = df[df.measure == name].iloc[0]
+        if ref.paper == ref.paper and ref.paper is not None:
+            ax.axhline(ref.paper, color="k", ls="--", lw=1, label="paper")
+        elif ref.our_bar == ref.our_bar and ref.our_bar is not None:
+            ax.axhline(ref.our_bar, color="0.5", ls=":", lw=1.5, label="our bar")
+        ax.set_xlim(0, max(10.5, float(df.steps.max()) / 1e6 + 0.5))
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("training steps (millions)", fontsize=8)
+        ax.set_ylabel(ref.unit, fontsize=8)
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    handles = {}
+    for ax in axes.flat:
+        for h, l in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(l, h)
+    fig.legend(handles.values(), handles.keys(), fontsize=8, ncol=len(handles), loc="lower center", frameon=False)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return fig

@@ -1210,3 +1210,69 @@ def robust_rl_findings(df: pd.DataFrame) -> list[str]:
     pairs = ours[ours.eps.notna()].merge(ours[ours.eps.isna()], on=["game", "regime"]) if len(ours) else ours
     return (["Every clean score of the attacked games played is zero: no attacked score can be read as a share of it."]
             if len(pairs) else [f"No attacked game of the robust-RL protocol is computed yet: `{compute_command('beyond_suite')}`."])
+
+
+# ---------------------------------------------------------------- issue 35: does it depend on the budget?
+def toward(first: float, paper: float | None, bar: float | None, claimed: str | None) -> tuple[str, str] | None:
+    """The side a measure's change must lie on to move toward the paper: toward the paper's number from the
+    run's first point, or, for a measure the paper gives no number for, toward the claimed side of our bar;
+    with the words for it. None where neither is given."""
+    if paper is not None and paper == paper:
+        return ("above" if paper > first else "below"), f"the paper's {_paper(paper)}"
+    if bar is not None and bar == bar and claimed:
+        return claimed, f"the claimed side of our bar {bar:g} ({claimed})"
+    return None
+
+
+def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
+    """Per measure of the budget chapter, in words: where the run's last point stands against the paper's number
+    (or our bar), whether its change along the run moves toward it (the change's interval on that side: moves
+    toward; on the other: moves away; spanning 0: no clear move), and what the longer schedule alone does at
+    equal steps (the run's point at the twin's steps minus the twin)."""
+    ours = computed_rows(points) if len(points) and "status" in points else points
+    if not len(ours):
+        return ["No point of the run is computed yet: `python -m barrel_lib.book --only beyond_budget`."]
+    out = []
+    for name, g in ours.groupby("measure", sort=False):
+        run = g[g.run.astype(bool)].sort_values("steps")
+        twin = g[~g.run.astype(bool)]
+        parts = []
+        ref = g.iloc[0]
+        d = int(ref.digits)
+        target = ref.paper if ref.paper == ref.paper else None
+        if len(run):
+            last = run.iloc[-1]
+            where = f"at {last.steps / 1e6:g}M steps {_iv(last.value, last.ci_low, last.ci_high, d)}"
+            if target is not None:
+                where += f" (paper {_paper(target)}: {'inside' if in_interval(target, last.ci_low, last.ci_high) == 'yes' else 'outside'} the interval)"
+            elif ref.our_bar == ref.our_bar:
+                v = judge(last.ci_low, last.ci_high, ref.our_bar, ref.claimed or "above")
+                where += " (" + {Verdict.REPRODUCED: "on the claimed side", Verdict.CONTRADICTED: "on the other side"}.get(
+                    v, "its interval spans") + f" of our bar {ref.our_bar:g})"
+            parts.append(where)
+        ch = changes[changes.measure == name] if len(changes) else changes
+        along = ch[ch.comparison == "along the run"] if len(ch) else ch
+        if len(along):
+            c = along.iloc[0]
+            side = toward(c["first"], ref.paper, ref.our_bar, ref.claimed)
+            head = f"from {c.from_steps / 1e6:g}M to {c.to_steps / 1e6:g}M it changes by {_iv(c.change, c.change_low, c.change_high, d)}"
+            if side is None:
+                parts.append(head)
+            else:
+                v = judge(c.change_low, c.change_high, 0.0, side[0])
+                parts.append(head + ": " + {Verdict.REPRODUCED: f"moves toward {side[1]}", Verdict.CONTRADICTED: f"moves away from {side[1]}"}
+                             .get(v, f"no clear move toward {side[1]}"))
+        elif len(run) == 1:
+            parts.append("one point of the run so far")
+        same = ch[ch.comparison != "along the run"] if len(ch) else ch
+        if len(same):
+            c = same.iloc[0]
+            v = judge(c.change_low, c.change_high, 0.0)
+            parts.append(f"at {c.to_steps / 1e6:g}M steps the run's schedules (annealed over 10M) against the twin's (over 2M): "
+                         f"{_iv(c.change, c.change_low, c.change_high, d)} "
+                         + {Verdict.REPRODUCED: "(higher)", Verdict.CONTRADICTED: "(lower)"}.get(v, "(no clear difference)"))
+        elif len(twin) and not len(run):
+            t = twin.iloc[0]
+            parts.append(f"the twin at {t.steps / 1e6:g}M: {_iv(t.value, t.ci_low, t.ci_high, d)}")
+        out.append(f"- **{name}**: " + "; ".join(parts) + ".")
+    return out

@@ -1,0 +1,75 @@
+"""The budget chapter (issue 35): the run's points, the change along it with its own interval, and the words
+that read the change against the paper's number, on synthetic samples."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from barrel_lib.analysis.uncertainty import games_diff_ci
+from barrel_lib.report import budget
+from barrel_lib.report.budget import RUN_SERIES, TWIN_SERIES, Sample, change
+from barrel_lib.report.verdicts import budget_findings
+
+
+def test_the_chapter_follows_the_registrys_run_that_keeps_snapshots_beside_its_2m_twin():
+    pts = budget.points("MsPacman", "bam_adv")
+    assert pts[0] == budget.Point(2_000_000, "bam_adv", TWIN_SERIES)
+    assert [p.steps for p in pts[1:]] == [2_000_000, 4_000_000, 6_000_000, 8_000_000, 10_000_000]
+    assert pts[1].regime == "bam_adv-t10000000-at2000000" and pts[-1].regime == "bam_adv-t10000000"
+    assert {p.series for p in pts[1:]} == {RUN_SERIES}
+    assert "nature_adv-t10000000" in budget.page_agents("MsPacman", "bam_adv")  # Table 1's baselines at 10M
+    with pytest.raises(ValueError, match="keeps snapshots"):
+        budget.run_config("Breakout", "nature")
+
+
+def test_a_change_between_two_agents_has_its_own_interval():
+    rng = np.random.default_rng(0)
+    low = Sample(rng.normal(100, 10, 30), np.arange(30))
+    high = Sample(rng.normal(160, 10, 30), np.arange(30))
+    d, lo, hi = change(low, high)
+    assert 40 < lo < d < hi < 80
+    same = change(low, Sample(low.values.copy(), low.groups))
+    assert same[0] == 0 and same[1] < 0 < same[2]
+    # per-state values resample whole games: one game of outliers widens the interval
+    flags = np.r_[np.zeros(90), np.ones(10)]
+    games = np.repeat(np.arange(10), 10)
+    lo_g, hi_g = games_diff_ci(flags, games, np.zeros(100), games)
+    lo_s, hi_s = games_diff_ci(flags, np.arange(100), np.zeros(100), np.arange(100))
+    assert hi_g - lo_g > hi_s - lo_s
+
+
+def rows(measure, values, paper=np.nan, bar=np.nan, claimed=None, half=5.0):
+    return pd.DataFrame([{"game": "MsPacman", "measure": measure, "steps": s, "agent": a, "series": RUN_SERIES if run else TWIN_SERIES,
+                          "run": run, "value": v, "ci_low": v - half, "ci_high": v + half, "paper": paper, "our_bar": bar,
+                          "claimed": claimed, "digits": 1, "status": "ours"}
+                         for (s, a, run), v in zip([(2_000_000, "twin", False), (2_000_000, "at2M", True), (4_000_000, "at4M", True)], values)])
+
+
+def changes_of(measure, d, lo, hi, paper=np.nan, bar=np.nan, claimed=None, first=100.0):
+    return pd.DataFrame([{"measure": measure, "paper": paper, "our_bar": bar, "claimed": claimed, "digits": 1,
+                          "comparison": "along the run", "from_steps": 2_000_000, "to_steps": 4_000_000, "first": first,
+                          "last": first + d, "change": d, "change_low": lo, "change_high": hi}])
+
+
+def test_a_change_moves_toward_the_papers_number_away_from_it_or_not_clearly():
+    pts = rows("clean score", [90, 100, 150], paper=1800)
+    toward = budget_findings(pts, changes_of("clean score", 50, 30, 70, paper=1800))[0]
+    assert "moves toward the paper's 1800" in toward and "outside the interval" in toward
+    away = budget_findings(pts, changes_of("clean score", -50, -70, -30, paper=1800))[0]
+    assert "moves away from the paper's 1800" in away
+    unclear = budget_findings(pts, changes_of("clean score", 5, -10, 20, paper=1800))[0]
+    assert "no clear move toward the paper's 1800" in unclear
+    below = budget_findings(rows("clean score", [90, 100, 50], paper=20), changes_of("clean score", -50, -70, -30, paper=20))[0]  # the paper's number below
+    assert "moves toward the paper's 20" in below
+
+
+def test_a_measure_without_the_papers_number_moves_toward_the_claimed_side_of_our_bar():
+    pts = rows("kept", [1.2, 1.2, 0.9], bar=0.75, claimed="below", half=0.05)
+    line = budget_findings(pts, changes_of("kept", -0.3, -0.4, -0.2, bar=0.75, claimed="below", first=1.2))[0]
+    assert "moves toward the claimed side of our bar 0.75 (below)" in line and "(on the other side of our bar 0.75)" in line
+
+
+def test_one_point_of_the_run_says_so_and_nothing_computed_names_the_command():
+    pts = rows("clean score", [90, 100, 150], paper=1800).iloc[:2]
+    assert "one point of the run so far" in budget_findings(pts, pd.DataFrame())[0]
+    assert "--only beyond_budget" in budget_findings(pts.assign(status="not computed yet"), pd.DataFrame())[0]
