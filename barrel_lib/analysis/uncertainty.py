@@ -91,31 +91,31 @@ def diff_ci(a: ArrayLike, b: ArrayLike, n_boot: int = N_BOOT, level: float = LEV
     return _interval(ma - mb, level)
 
 
+def _game_replicates(values: ArrayLike, games: ArrayLike, statistic, n_boot: int, rng: np.random.Generator) -> np.ndarray:
+    """``statistic`` of ``n_boot`` replicates of per-state ``values``, each pooling the states of as many games,
+    drawn with replacement, as there are."""
+    values, games = np.asarray(values, dtype=float), np.asarray(games)
+    ids = np.unique(games)
+    parts = [values[games == g] for g in ids]
+    draw = rng.integers(0, len(ids), (n_boot, len(ids)))
+    return np.array([statistic(np.concatenate([parts[i] for i in d])) for d in draw])
+
+
 def games_ci(values: ArrayLike, games: ArrayLike, statistic=np.mean, n_boot: int = N_BOOT, level: float = LEVEL,
              seed: int = 0) -> tuple[float, float]:
     """Interval of ``statistic`` of per-state ``values``, resampling the games the states came from (as
     ``rate_ci``): each replicate pools the states of as many games, drawn with replacement, as there are."""
-    values, games = np.asarray(values, dtype=float), np.asarray(games)
-    if len(values) == 0:
+    if len(np.asarray(values)) == 0:
         return float("nan"), float("nan")
-    ids = np.unique(games)
-    parts = [values[games == g] for g in ids]
-    draw = np.random.default_rng(seed).integers(0, len(ids), (n_boot, len(ids)))
-    return _interval(np.array([statistic(np.concatenate([parts[i] for i in d])) for d in draw]), level)
+    return _interval(_game_replicates(values, games, statistic, n_boot, np.random.default_rng(seed)), level)
 
 
 def games_diff_ci(a: ArrayLike, games_a: ArrayLike, b: ArrayLike, games_b: ArrayLike, statistic=np.mean,
                   n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
     """Interval of ``statistic(a) - statistic(b)`` for per-state (or per-game) values of two agents, the games of
     each resampled independently as ``games_ci`` resamples them (two agents' games are not pairs)."""
-    def replicates(values: ArrayLike, games: ArrayLike, rng: np.random.Generator) -> np.ndarray:
-        values, games = np.asarray(values, dtype=float), np.asarray(games)
-        ids = np.unique(games)
-        parts = [values[games == g] for g in ids]
-        draw = rng.integers(0, len(ids), (n_boot, len(ids)))
-        return np.array([statistic(np.concatenate([parts[i] for i in d])) for d in draw])
-
     if len(np.asarray(a)) == 0 or len(np.asarray(b)) == 0:
         return float("nan"), float("nan")
     rng = np.random.default_rng(seed)
-    return _interval(replicates(a, games_a, rng) - replicates(b, games_b, rng), level)
+    return _interval(_game_replicates(a, games_a, statistic, n_boot, rng) - _game_replicates(b, games_b, statistic, n_boot, rng),
+                     level)
