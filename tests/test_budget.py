@@ -73,3 +73,9 @@ def test_one_point_of_the_run_says_so_and_nothing_computed_names_the_command():
     pts = rows("clean score", [90, 100, 150], paper=1800).iloc[:2]
     assert "one point of the run so far" in budget_findings(pts, pd.DataFrame())[0]
     assert "--only beyond_budget" in budget_findings(pts.assign(status="not computed yet"), pd.DataFrame())[0]
+
+
+def test_a_measure_that_does_not_move_at_all_says_so():
+    pts = rows("Reversed-TOP-1 at eps 0.05", [0.0, 0.0, 0.0], paper=22.44, half=0.0)
+    line = budget_findings(pts, changes_of("Reversed-TOP-1 at eps 0.05", 0.0, 0.0, 0.0, paper=22.44, first=0.0))[0]
+    assert "changes by 0.0 [0.0, 0.0]: no change" in line and "moves away" not in line

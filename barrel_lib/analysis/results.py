@@ -289,7 +289,8 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
     out = pd.DataFrame([{bar(h): bar(cell(r, spec)) for h, spec in columns.items()} for _, r in ours.iterrows()],
                        columns=[bar(h) for h in columns])
     # the cells are formatted here (digits, thousands, dashes): tabulate must not parse them back into numbers
-    text = out.to_markdown(index=False, disable_numparse=True) + f"\n\nEvery column of the table: `data/results/{csv}`."
+    text = (out.to_markdown(index=False, disable_numparse=True) if len(out) else "Nothing computed yet.") + \
+        f"\n\nEvery column of the table: `data/results/{csv}`."
     todo = df[~df.index.isin(ours.index)]
     if len(todo):
         keep = [c for c in ("game", "regime", "eps", "reading", "actions", "status", "command") if c in todo]

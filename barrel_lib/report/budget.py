@@ -225,6 +225,26 @@ def budget_samples(game: str = "MsPacman", budget: Budget = Budget(episodes=30),
     return pd.DataFrame(rows), samples
 
 
+def with_text(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with each point's measure and the paper's number (or our bar) as the page shows them, to the measure's
+    own decimals (a score to one, a map's contrast to three): ``shown`` and ``reference``."""
+    if "value" not in df:
+        return df.assign(shown=None, reference=None)
+
+    def shown(r) -> str | None:
+        if r.value != r.value:
+            return None
+        d = int(r.digits)
+        return f"{r.value:,.{d}f} [{r.ci_low:,.{d}f}, {r.ci_high:,.{d}f}]"
+
+    def reference(r) -> str:
+        if r.paper == r.paper and r.paper is not None:
+            return f"paper {r.paper:g}"
+        return f"our bar {r.our_bar:g} ({r.claimed})" if r.our_bar == r.our_bar and r.our_bar is not None else ""
+
+    return df.assign(shown=[shown(r) for r in df.itertuples()], reference=[reference(r) for r in df.itertuples()])
+
+
 def budget_changes(df: pd.DataFrame, samples: dict[tuple[str, str], Sample]) -> pd.DataFrame:
     """Per measure, its change along the run from the first computed point to the last (with its interval), and
     the twin against the run's point at the same steps: what the budget's schedules change at equal steps."""

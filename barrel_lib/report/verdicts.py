@@ -1258,6 +1258,8 @@ def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
             head = f"from {c.from_steps / 1e6:g}M to {c.to_steps / 1e6:g}M it changes by {_iv(c.change, c.change_low, c.change_high, d)}"
             if side is None:
                 parts.append(head)
+            elif c.change_low == c.change_high == 0:
+                parts.append(head + ": no change")
             else:
                 v = judge(c.change_low, c.change_high, 0.0, side[0])
                 parts.append(head + ": " + {Verdict.REPRODUCED: f"moves toward {side[1]}", Verdict.CONTRADICTED: f"moves away from {side[1]}"}
@@ -1268,9 +1270,10 @@ def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
         if len(same):
             c = same.iloc[0]
             v = judge(c.change_low, c.change_high, 0.0)
+            words = "(the same)" if c.change_low == c.change_high == 0 else \
+                {Verdict.REPRODUCED: "(higher)", Verdict.CONTRADICTED: "(lower)"}.get(v, "(no clear difference)")
             parts.append(f"at {c.to_steps / 1e6:g}M steps the run's schedules (annealed over 10M) against the twin's (over 2M): "
-                         f"{_iv(c.change, c.change_low, c.change_high, d)} "
-                         + {Verdict.REPRODUCED: "(higher)", Verdict.CONTRADICTED: "(lower)"}.get(v, "(no clear difference)"))
+                         f"{_iv(c.change, c.change_low, c.change_high, d)} {words}")
         elif len(twin) and not len(run):
             t = twin.iloc[0]
             parts.append(f"the twin at {t.steps / 1e6:g}M: {_iv(t.value, t.ci_low, t.ci_high, d)}")
