@@ -77,14 +77,16 @@ def test_table2_and_table3_figures_draw_ours_the_papers_and_the_no_recovery_bar(
     from barrel_lib.core.paths import DATA_DIR
     from barrel_lib.analysis.tables import table2_wide
 
-    t3 = pd.read_csv(DATA_DIR / "results" / "table3_defense_MsPacman.csv")
+    from barrel_lib.analysis.results import Tables
+
+    t3 = Tables(DATA_DIR / "results").get("table3", "MsPacman")  # the 2M agent's rows (the table holds each training's)
     fig = table3_figure(t3, "MsPacman")
     top1 = fig.axes[1]
     assert top1.get_title() == "Reversed-TOP-1" and "no recovery" in [l.get_label() for l in top1.get_lines()]
     ok = t3[(t3.metric == "successful_attacks")].sort_values("eps")
     no_recovery = next(l for l in top1.get_lines() if l.get_label() == "no recovery")
     assert np.allclose(no_recovery.get_ydata(), 100 - ok.ours.to_numpy())
-    wide = table2_wide(pd.read_csv(DATA_DIR / "results" / "table2_reward.csv"))
+    wide = table2_wide(Tables(DATA_DIR / "results").get("table2"))
     assert len(table2_figure(wide).axes) == wide.game.nunique() and len(wide) == 12
 
 

@@ -21,6 +21,7 @@ import pandas as pd
 
 from barrel_lib.core.paths import RESULTS_DIR, write_atomic  # noqa: F401 (importers of results read them here too)
 from barrel_lib.core.provenance import cpu_name, git_commit, package_versions
+from barrel_lib.core.registry import Trained
 
 
 
@@ -39,6 +40,14 @@ def computed_rows(df: pd.DataFrame) -> pd.DataFrame:
     return df[df["status"] == Status.OURS] if "status" in df and "game" in df else pd.DataFrame(columns=["game", "regime"])
 
 
+def of_training(df: pd.DataFrame, trained: Trained) -> pd.DataFrame:
+    """The rows of a table that read ``trained`` (``steps`` and ``seed`` columns; a table without them holds the
+    default training only)."""
+    if "steps" not in df or "seed" not in df:
+        return df if trained.is_default else df.iloc[0:0]
+    return df[(df.steps == trained.steps) & (df.seed == trained.seed)].reset_index(drop=True)
+
+
 class Tables:
     """The tables of a results folder, by what they hold: each table's file name is declared here once
     (``NAMES``, ``{game}`` for a per-game table), and the verdicts and findings read their inputs through this
@@ -55,8 +64,9 @@ class Tables:
         "robust_rl": "beyond_robust_rl_scores",
     }
 
-    def __init__(self, root: Path | str) -> None:
+    def __init__(self, root: Path | str, trained: Trained = Trained()) -> None:
         self.root = Path(root)
+        self.trained = trained  # the training whose rows ``get`` reads, in a table that holds several
 
     def path(self, table: str, game: str | None = None) -> Path:
         """``<root>/<name>.csv`` of a table (``game`` for a per-game one)."""
@@ -68,8 +78,14 @@ class Tables:
         return self.root / f"{name.format(game=game)}.csv"
 
     def get(self, table: str, game: str | None = None) -> pd.DataFrame | None:
+        """The table's rows of this object's training (a table with ``steps`` and ``seed`` columns holds several;
+        one without them holds the default training only); None if it is not computed, or holds no row of it."""
         path = self.path(table, game)
-        return pd.read_csv(path) if path.exists() else None
+        if not path.exists():
+            return None
+        df = pd.read_csv(path)
+        part = of_training(df, self.trained)
+        return None if len(df) and not len(part) else part
 
     def parameters(self, table: str, game: str | None = None) -> dict[str, Any]:
         """The parameters a table was computed with (its provenance JSON), {} if it has none."""

@@ -20,19 +20,20 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
 import torch
 
 from barrel_lib.core import paper
+from barrel_lib.core.registry import Trained
 from barrel_lib.training.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
 from barrel_lib.method.decide import PGD_STEPS, Setting, decide
 from barrel_lib.method.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
 from barrel_lib.method.evaluation import Games, evaluate, play_games, policy_actions, random_actions
 from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
-from barrel_lib.analysis.results import RESULTS_DIR, Status, cached
+from barrel_lib.analysis.results import RESULTS_DIR, Status, cached, of_training  # noqa: F401 (notebooks read it here)
 from barrel_lib.analysis.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
 
 EVAL_SEED = 1000
@@ -166,6 +167,12 @@ def missing_row(game: str, regime: str) -> dict[str, Any]:
     return {"game": game, "regime": regime, "status": Status.NOT_TRAINED, "command": train_command(game, regime)}
 
 
+def training_columns(trained: Trained, regime: str) -> dict[str, Any]:
+    """The columns that say which training of a regime a row reads (``Tables`` selects one by them): its budget,
+    its seed and the shipped cell's name (``model``)."""
+    return {"steps": trained.steps, "seed": trained.seed, "model": trained.name(regime)}
+
+
 # ---------------------------------------------------------------- Table 2: rewards
 BLOCK = EVAL_ENVS  # games per reward cell file, played side by side, one per env
 
@@ -293,26 +300,28 @@ def table2_settings(eps: float, budget: Budget) -> dict[str, Setting]:
 
 
 def reward_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
-                 actions=ACTIONS) -> pd.DataFrame:
-    """Table 2: every regime on the default and the attacked env (every step PGD at ``eps``)."""
+                 actions=ACTIONS, trained: Sequence[Trained] = (Trained(),)) -> pd.DataFrame:
+    """Table 2: every regime on the default and the attacked env (every step PGD at ``eps``), for each training
+    in ``trained`` (budget and seed; its rows say which in ``steps`` and ``seed``)."""
     ref = paper.table2().set_index(["game", "regime", "env"])
     rows = []
-    for game in games:
-        for regime in REGIMES:
-            for env, setting in table2_settings(eps, budget).items():
-                p = ref.loc[(game, regime, env)]
-                base = {"game": game, "regime": regime, "env": env, "paper_mean": p["mean"], "paper_std": p["std"]}
-                if not shipped(game, regime):
-                    rows.append({**base, **missing_row(game, regime)})
+    for t, game, regime in ((t, g, r) for t in trained for g in games for r in REGIMES):
+        agent = t.name(regime)
+        for env, setting in table2_settings(eps, budget).items():
+            p = ref.loc[(game, regime, env)]
+            base = {"game": game, "regime": regime, **training_columns(t, regime), "env": env, "paper_mean": p["mean"],
+                    "paper_std": p["std"]}
+            if not shipped(game, agent):
+                rows.append({**base, **missing_row(game, agent), "regime": regime})
+                continue
+            for act in actions:
+                cell = reward_cell(game, agent, setting, act, budget)
+                if cell is None:
+                    rows.append({**base, "actions": act, **NOT_COMPUTED})
                     continue
-                for act in actions:
-                    cell = reward_cell(game, regime, setting, act, budget)
-                    if cell is None:
-                        rows.append({**base, "actions": act, **NOT_COMPUTED})
-                        continue
-                    row = {**base, "actions": act, **score_row(cell), "status": Status.OURS}
-                    row["diff"] = row["mean"] - p["mean"]
-                    rows.append(row)
+                row = {**base, "actions": act, **score_row(cell), "status": Status.OURS}
+                row["diff"] = row["mean"] - p["mean"]
+                rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -528,10 +537,17 @@ def cell_decisions(cell: dict[str, Any], reading: str | None = None) -> Decision
 
 
 def defense_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, variant: str = "mask",
-                  regime: str = "bam_adv") -> pd.DataFrame:
+                  regime: str = "bam_adv", trained: Trained = Trained()) -> pd.DataFrame:
     """Table 3 for one game: each metric at each epsilon, ours (all states, with a 95% interval over games,
-    and over successfully attacked states only) beside the paper's."""
+    and over successfully attacked states only) beside the paper's; ``trained``: which training of ``regime``
+    (its budget and seed, in the rows' ``steps`` and ``seed``)."""
     ref = paper.table3().set_index(["game", "metric", "eps"])
+    return defense_rows(game, budget, eps, variant, trained.name(regime), ref).assign(
+        regime=regime, **training_columns(trained, regime))
+
+
+def defense_rows(game: str, budget: Budget, eps, variant: str, regime: str, ref: pd.DataFrame) -> pd.DataFrame:
+    """``defense_table``'s rows for one shipped cell name (``regime`` with its training's suffixes)."""
     if not shipped(game, regime):
         return pd.DataFrame([{**missing_row(game, regime), "metric": m, "eps": e,
                               "paper": ref.loc[(game, m, e), "value"]} for m in METRICS for e in eps])
@@ -562,11 +578,13 @@ def defense_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, vari
 
 
 def action_shares(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, variant: str = "mask",
-                  regime: str = "bam_adv") -> pd.DataFrame:
+                  regime: str = "bam_adv", trained: Trained = Trained()) -> pd.DataFrame:
     """Which actions Table 3's decisions pick: per epsilon and decision (clean, attacked, recovered) the
     share of states (%) on which each action is the argmax, from the same cells (computed only if Table 3
     would compute them). It shows what a recovery that restores few clean actions does instead."""
     from barrel_lib.method.envs import action_meanings
+
+    regime = trained.name(regime)
 
     if not shipped(game, regime):
         return pd.DataFrame([{**missing_row(game, regime), "eps": e} for e in eps])
@@ -602,18 +620,20 @@ def shares_wide(df: pd.DataFrame) -> pd.DataFrame:
 
 # ---------------------------------------------------------------- Table 1: summary
 def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
-                  variant: str = "mask", actions: str = "sampled") -> pd.DataFrame:
-    """Table 1: per game the best baseline under attack against BAM-CNN-Adv. + recovery under the same attack."""
+                  variant: str = "mask", actions: str = "sampled", trained: Trained = Trained()) -> pd.DataFrame:
+    """Table 1: per game the best baseline under attack against BAM-CNN-Adv. + recovery under the same attack,
+    every agent of one training (``trained``: budget and seed, in the rows' ``steps`` and ``seed``)."""
     ref = paper.table1().set_index(["game", "row"])
     rows = []
     for game in games:
-        base = {"game": game, "actions": actions, "paper_baseline": ref.loc[(game, "best_baseline"), "mean"],
+        base = {"game": game, **training_columns(trained, "bam_adv"), "actions": actions,
+                "paper_baseline": ref.loc[(game, "best_baseline"), "mean"],
                 "paper_recovery": ref.loc[(game, "bam_adv_recovery"), "mean"], "paper_ratio": ref.loc[(game, "ratio"), "mean"]}
-        if not shipped(game, "bam_adv"):
-            rows.append({**base, "regimes_compared": 0, **missing_row(game, "bam_adv")})
+        if not shipped(game, trained.name("bam_adv")):
+            rows.append({**base, "regimes_compared": 0, **missing_row(game, trained.name("bam_adv")), "regime": "bam_adv"})
             continue
-        best, attacked = best_attacked_baseline(game, budget, eps, actions)
-        rec = reward_cell(game, "bam_adv", Setting(eps, variant, budget.pgd_steps), actions, budget)
+        best, attacked = best_attacked_baseline(game, budget, eps, actions, trained)
+        rec = reward_cell(game, trained.name("bam_adv"), Setting(eps, variant, budget.pgd_steps), actions, budget)
         rand = random_cell(game, budget)
         if rec is None or rand is None or best is None:
             rows.append({**base, "regimes_compared": len(attacked), **NOT_COMPUTED})
@@ -629,11 +649,12 @@ def summary_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pa
     return pd.DataFrame(rows)
 
 
-def best_attacked_baseline(game: str, budget: Budget, eps: float, actions: str) -> tuple[str | None, dict[str, Any]]:
-    """Table 1's "existing best": of the shipped regimes' attacked cells (no recovery), the one with the
-    highest mean; returns its regime (None while a cell is not computed) and every regime's cell."""
-    attacked = {r: reward_cell(game, r, Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
-                for r in REGIMES if shipped(game, r)}
+def best_attacked_baseline(game: str, budget: Budget, eps: float, actions: str,
+                           trained: Trained = Trained()) -> tuple[str | None, dict[str, Any]]:
+    """Table 1's "existing best": of the shipped regimes' attacked cells (no recovery) at one training, the one
+    with the highest mean; returns its regime (None while a cell is not computed) and every regime's cell."""
+    attacked = {r: reward_cell(game, trained.name(r), Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
+                for r in REGIMES if shipped(game, trained.name(r))}
     if not attacked or any(c is None for c in attacked.values()):
         return None, attacked
     return max(attacked, key=lambda r: attacked[r]["mean"]), attacked
@@ -656,7 +677,7 @@ def check_parameters(**params: Any) -> Budget:
 
     Knows the ``Budget`` fields, ``game``/``games``, ``eps`` (a number or a list), ``variant``,
     ``actions``, ``n_states``, and the lists ``regimes``, ``attacks``, ``readings``, ``sources`` (transfer
-    attacks' agents), ``steps``, ``restarts``, ``batches``. A shipped checkpoint that the page needs is verified (sha256 against its
+    attacks' agents), ``steps``, ``restarts``, ``batches``, ``budgets`` and ``seeds`` (the trainings a page reads). A shipped checkpoint that the page needs is verified (sha256 against its
     sidecar); an agent that is not trained yet is no error: its rows say so.
     """
     from barrel_lib.method.attacks import check_epsilon
@@ -690,6 +711,10 @@ def check_parameters(**params: Any) -> Budget:
         for v in params.get(name) or []:
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"every entry of {name} must be a whole number of at least 1, got {v!r}")
+    if "budgets" in params or "seeds" in params:  # each pair a valid training (``Trained`` names the fix)
+        from barrel_lib.core.registry import trainings
+
+        trainings(params.get("budgets") or [Trained().steps], params.get("seeds") or [0])
     for g in games:
         for regime in REGIMES:
             path = checkpoint_path(g, regime)

@@ -22,6 +22,43 @@ GAMES = {
 REGIMES = {"nature": ("nature", False), "bam": ("bam", False), "nature_adv": ("nature", True), "bam_adv": ("bam", True)}
 
 _FOUR = tuple(REGIMES)  # the paper's grid
+PAPER_STEPS = 2_000_000  # the budget every page's agents are trained to (``TrainConfig.timesteps``' default)
+PAPER_STRENGTH_STEPS = 10_000_000  # the RL Zoo's budget for these hyperparameters (issue 35)
+
+
+@dataclass(frozen=True, order=True)
+class Trained:
+    """Which training of a regime an agent is: its budget in steps and its seed. ``name`` gives the shipped cell's
+    name as ``TrainConfig.name`` writes it (``bam_adv``, ``bam_adv-t10000000``, ``bam_adv-seed1``), so a page that
+    reads a regime at another budget or seed reads that cell's checkpoint and cache keys, and the 2M seed-0 agent
+    keeps the bare regime name every cell was computed under."""
+
+    steps: int = PAPER_STEPS
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name, least in (("steps", 1), ("seed", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                raise ValueError(f"a training's {name} must be a whole number of at least {least}, got {v!r} "
+                                 f"(budgets: training steps such as {PAPER_STRENGTH_STEPS}; seeds: 0, 1, 2, ...)")
+
+    def name(self, regime: str) -> str:
+        return regime + (f"-seed{self.seed}" if self.seed else "") + (f"-t{self.steps}" if self.steps != PAPER_STEPS else "")
+
+    @property
+    def is_default(self) -> bool:
+        return self == Trained()
+
+    @property
+    def label(self) -> str:
+        return f"{self.steps / 1e6:g}M steps, seed {self.seed}"
+
+
+def trainings(budgets=(PAPER_STEPS,), seeds=(0,)) -> list[Trained]:
+    """Every (budget, seed) pair a page reads, the default training first (a page's verdicts stand on it)."""
+    out = sorted({Trained(int(b) if isinstance(b, float) and b.is_integer() else b, s) for b in budgets for s in seeds})
+    return sorted(out, key=lambda t: (not t.is_default, t.steps, t.seed))
 BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # the BAM-form experiment: model -> BAM form
 
 # ---------------------------------------------------------------- training cells
@@ -62,6 +99,10 @@ TRAINING: list[dict[str, Any]] = [
 
 
 
+# the trainings (budgets and seeds) the pages of Tables 1-3 read by default: their suffixes, as ``uses`` patterns
+_TRAININGS = ("", f"-t{PAPER_STRENGTH_STEPS}")
+
+
 @dataclass(frozen=True)
 class Notebook:
     """One notebook of ``notebooks/``. ``uses``: the shipped cells (``Game/cell name`` patterns, fnmatch;
@@ -79,13 +120,13 @@ class Notebook:
 
 
 NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
-    Notebook("summary_table", "Table 1", tuple(f"*/{r}" for r in _FOUR),
+    Notebook("summary_table", "Table 1", tuple(f"*/{r}{t}" for r in _FOUR for t in _TRAININGS),
              {"episodes": 2, "attacked_max_steps": 50, "pgd_steps": 2, "games": ["Breakout"]}, True),
-    Notebook("reward_table", "Table 2", tuple(f"*/{r}" for r in _FOUR),
+    Notebook("reward_table", "Table 2", tuple(f"*/{r}{t}" for r in _FOUR for t in _TRAININGS),
              {"episodes": 2, "actions": ["sampled"], "max_steps": 200, "attacked_max_steps": 50, "pgd_steps": 2,
               "games": ["MsPacman"]}, True,
              "-p episodes 10 -p eps 0.05"),
-    Notebook("defense_table", "Table 3, one game", ("{game}/bam_adv",), {"episodes": 1, "max_states": 16, "pgd_steps": 2},
+    Notebook("defense_table", "Table 3, one game", tuple(f"{{game}}/bam_adv{t}" for t in _TRAININGS), {"episodes": 1, "max_states": 16, "pgd_steps": 2},
              True, "-p game MsPacman -p variant mask"),
     Notebook("qualitative", "Figure 2", ("{game}/bam_adv",), {"n_states": 2, "n_measure": 4, "measure_eps": [0.1]},
              example="-p game MsPacman -p eps 0.1"),

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from barrel_lib.core import registry
+from barrel_lib.core.registry import PAPER_STRENGTH_STEPS, Trained
 from barrel_lib.training.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.method.envs import GAMES
 from barrel_lib.training.queue import cell_state, cells, committed_state, interim_agents
@@ -184,6 +185,12 @@ def claims_page(path: Path, results_dir: Path) -> Path:
 
     df = claims(results_dir)
     counts = tally(df)
+    # the verdicts at the paper-strength budget, where the pages judge it (Tables 1-3): a column beside the 2M one
+    strength = Trained(PAPER_STRENGTH_STEPS)
+    at = claims(results_dir, strength)
+    at_column = f"at {strength.steps / 1e6:g}M steps"
+    verdict_at = dict(zip(at.claim, at.verdict)) if len(at) else {}
+    df = df.assign(**{at_column: [verdict_at.get(c, "(2M only)") for c in df.claim]}) if len(df) else df
     titles = {p: page_title(path.parent, p) for p in set(df.page)} if len(df) else {}
     shown = df.assign(page=df.page.map(lambda p: f"[{titles[p]}]({page_file(path.parent, p)})"),
                       ours=[("" if o != o else f"{claim_number(o)} [{claim_number(lo)}, {claim_number(hi)}]" if lo == lo
@@ -198,14 +205,17 @@ def claims_page(path: Path, results_dir: Path) -> Path:
              "lies in our interval. Bars that are ours, not the paper's, are declared on [the readings page](../readings.md). "
              "Controls (argmax play, BAM-CNN's maps) are shown and not counted. Generated at build time from the results "
              "folder; what the tests beyond the paper found is on [its own page](findings.md).", "", agents_line(results_dir), "",
-             "Tally of the paper's claims, each counted once: " + (", ".join(f"**{k}** {v}" for k, v in counts.items()) or "none") + "."]
+             "Tally of the paper's claims, each counted once: " + (", ".join(f"**{k}** {v}" for k, v in counts.items()) or "none") + ".",
+             "", f"The column *{at_column}* judges the claims of Tables 1-3 by the same rules on the agents trained "
+             f"{strength.steps:,} steps (the RL Zoo's budget; their pages show them beside the 2M agents); the other "
+             "claims stand on the 2M agents only. Its tally: " + (", ".join(f"**{k}** {v}" for k, v in tally(at).items()) or "none") + "."]
     order = [s for s, _ in SECTIONS] + sorted(set(shown.section) - {s for s, _ in SECTIONS}) if len(df) else []
     heading = dict(SECTIONS)
     for section in order:
         part = shown[shown.section == section]
         if len(part):
             lines += ["", f"## {heading.get(section, section)}", "",
-                      part[["claim", "verdict", "ours", "paper", "paper_in_interval", "counted", "page", "evidence"]]
+                      part[["claim", "verdict", at_column, "ours", "paper", "paper_in_interval", "counted", "page", "evidence"]]
                       .rename(columns={"ours": "ours [95% interval]", "paper_in_interval": "paper's number in our interval"})
                       .to_markdown(index=False, disable_numparse=True)]  # the numbers as written here
     missing = missing_agents(path.parent)

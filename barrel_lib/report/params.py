@@ -21,7 +21,7 @@ NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 # what an IPython kernel's namespace holds besides the notebook's own names
 KERNEL_NAMES = {"In", "Out", "exit", "quit", "get_ipython", "open", "PAPERMILL_INPUT_PATH", "PAPERMILL_OUTPUT_PATH"}
 LIST_PARAMETERS_NOT_EMPTY = ("eps", "games", "regimes", "attacks", "readings", "actions", "steps", "restarts",
-                             "batches", "measure_eps", "sources", "suite", "play_readings")
+                             "batches", "measure_eps", "sources", "suite", "play_readings", "budgets", "seeds")
 
 _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 

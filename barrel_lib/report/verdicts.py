@@ -21,7 +21,7 @@ import pandas as pd
 
 from barrel_lib.core import paper
 from barrel_lib.core.paper import REGIME_LABELS, METRIC_LABELS
-from barrel_lib.core.registry import compute_command
+from barrel_lib.core.registry import Trained, compute_command
 from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
@@ -157,10 +157,10 @@ CLEAN_PAIRS = (("bam", "nature"), ("bam_adv", "nature_adv"), ("nature_adv", "nat
 ADV_PAIRS = (("nature_adv", "nature"), ("bam_adv", "bam"))  # the paper: adversarial training "can improve" clean play
 
 
-def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None) -> list[str]:
+def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None, trained: Trained = Trained()) -> list[str]:
     """Table 2's page: its claims judged as the claims page judges them (``table2_claims``, differences of mean
-    scores from the cells in ``results_dir``), for one way of acting; an agent with one of its two cells missing
-    says which."""
+    scores from the cells in ``results_dir``), for one way of acting and one training (``df``: its rows); an agent
+    with one of its two cells missing says which."""
     from pathlib import Path
 
     from barrel_lib.analysis import tables
@@ -176,8 +176,8 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None
                            f"{'attacked' if 'default' in set(r.env) else 'default'} cell ({actions} actions) is not computed yet.")
     games = sorted(set(ours.game))
     if games:
-        scores = table2_scores(Path(results_dir or RESULTS_DIR))
-        out += [claim_line(c) for c in table2_claims(scores, games, actions, tables.shipped)]
+        scores = table2_scores(Tables(Path(results_dir or RESULTS_DIR), trained))
+        out += [claim_line(c) for c in table2_claims(scores, games, actions, lambda g, r: tables.shipped(g, trained.name(r)))]
     missing = df[df["status"] == Status.NOT_TRAINED][["game", "regime"]].drop_duplicates()
     if len(missing):
         out.append(f"- **Pending:** {len(missing)} of {df[['game', 'regime']].drop_duplicates().shape[0]} agents are "
@@ -185,7 +185,7 @@ def reward_verdicts(df: pd.DataFrame, actions: str = "sampled", results_dir=None
     return out
 
 
-def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
+def defense_verdicts(df: pd.DataFrame, results_dir=None, trained: Trained = Trained()) -> list[str]:
     """Table 3's page: its two claims judged as the claims page judges them (``table3_claims``, recovery's paired
     gain per epsilon from the cells in ``results_dir``), then what decides recovery and how many of the paper's
     cells lie in our intervals."""
@@ -199,7 +199,8 @@ def defense_verdicts(df: pd.DataFrame, results_dir=None) -> list[str]:
     from barrel_lib.analysis.results import RESULTS_DIR
 
     game = ours["game"].iloc[0]
-    out = [claim_line(c) for c in table3_claims(game, df, table3_gains(Path(results_dir or RESULTS_DIR), game))]
+    out = [claim_line(c) for c in table3_claims(game, df, table3_gains(Tables(Path(results_dir or RESULTS_DIR), trained), game),
+                                                trained.name("bam_adv"))]
     same = ours[ours.metric == "successful_attacks"].set_index("eps")["recovered_is_attacked"]
     out.append("- **What decides it:** the recovered action is the attacked action in "
                + ", ".join(f"{_fmt(v)}% of states at eps {e:g}" for e, v in same.items())
@@ -639,7 +640,8 @@ def recovery_gain(cell: dict[str, Any]) -> tuple[float, float, float]:
     return 100.0 * float(flags.mean()), lo, hi
 
 
-def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[float, float, float]]) -> list[Claim]:
+def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[float, float, float]],
+                  agent: str = "bam_adv") -> list[Claim]:
     """Table 3's two claims for one game: attacks switch the action in most states at every epsilon (the caption:
     adversarial training alone gives only marginal robustness), and recovery "can decrease the impact of attacks up to
     a certain level": it restores clearly more clean actions than no recovery at some epsilon (``gains``:
@@ -652,7 +654,7 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
         from barrel_lib.analysis.tables import shipped
 
         # not computed: its cells are missing, or its page has not run (a quick build runs one game per notebook)
-        computed = (t3 is not None and (t3.status == Status.NOT_COMPUTED).any()) or (t3 is None and shipped(game, "bam_adv"))
+        computed = (t3 is not None and (t3.status == Status.NOT_COMPUTED).any()) or (t3 is None and shipped(game, agent))
         v = Verdict.NOT_COMPUTED if computed else Verdict.NOT_TRAINED
         return [Claim(c, page, v, "run `make book`" if computed else "BAM-CNN-Adv. not shipped") for c in (c1, c2)]
     s = ours[ours.metric == "successful_attacks"].set_index("eps")
@@ -813,11 +815,12 @@ def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
     out = {}
     for game in p.get("games", []):
         for regime in paper.REGIME_LABELS:
-            if not tables.shipped(game, regime):
+            agent = t.trained.name(regime)  # the training the ``Tables`` reads: keyed by the regime all the same
+            if not tables.shipped(game, agent):
                 continue
             for env, setting in tables.table2_settings(p.get("eps", paper.TABLE2_EPSILON), budget).items():
                 for act in p.get("actions", tables.ACTIONS):
-                    cell = tables.reward_cell(game, regime, setting, act, budget)
+                    cell = tables.reward_cell(game, agent, setting, act, budget)
                     if cell is not None:
                         out[(game, regime, env, act)] = cell["scores"]
     return out
@@ -829,26 +832,32 @@ def table3_gains(r, game: str) -> dict[float, tuple[float, float, float]]:
     from barrel_lib.method.decide import Setting
 
     t = r if isinstance(r, Tables) else Tables(r)
-    if not t.path("table3", game).with_suffix(".json").exists() or not tables.shipped(game, "bam_adv"):
+    agent = t.trained.name("bam_adv")
+    if not t.path("table3", game).with_suffix(".json").exists() or not tables.shipped(game, agent):
         return {}
     budget, p = _cells_budget(t, "table3", game)
     out = {}
     for e in p.get("eps", []):
-        cell = tables.state_cell(game, "bam_adv", Setting(e, p.get("variant", "mask"), budget.pgd_steps), budget)
+        cell = tables.state_cell(game, agent, Setting(e, p.get("variant", "mask"), budget.pgd_steps), budget)
         if cell is not None:
             out[float(e)] = recovery_gain(cell)
     return out
 
 
-def claims(results_dir) -> pd.DataFrame:
+def claims(results_dir, trained: Trained | None = None) -> pd.DataFrame:
     """The paper's claims, each judged from the cells and tables in ``results_dir`` by the rules above (95% intervals
     over evaluation games, one training seed): reproduced / contradicted / inconclusive, or not yet trained /
-    computed; one row per claim, controls marked as not counted."""
+    computed; one row per claim, controls marked as not counted. ``trained`` (or the ``Tables``' own): the
+    training the agents are read at; at any but the default (2M steps, seed 0) only the claims of Tables 1-3,
+    whose pages show every budget, are judged."""
     from barrel_lib.method.envs import GAMES
 
-    from barrel_lib.analysis.tables import shipped as tables_shipped
+    from barrel_lib.analysis.tables import shipped
 
     t = results_dir if isinstance(results_dir, Tables) else Tables(results_dir)
+    if trained is not None and trained != t.trained:
+        t = Tables(t.root, trained)
+    tables_shipped = lambda game, regime: shipped(game, t.trained.name(regime))  # noqa: E731
     rows: list[Claim] = []
     t1 = t.get("table1")
     t1_params = t.parameters("table1")  # the reading and games Table 1 was computed with
@@ -876,12 +885,16 @@ def claims(results_dir) -> pd.DataFrame:
     t2 = t.get("table2")
     t2_games = [g for g in GAMES if t2 is not None and g in set(t2.game)]
     scores = table2_scores(t)
-    from barrel_lib.analysis.tables import shipped
-
-    rows += table2_claims(scores, t2_games, is_shipped=shipped) if scores else [
-        Claim(f"Table 2, {g}: claims", "reward_table", Verdict.NOT_COMPUTED, "Table 2's cells are not in the results folder") for g in GAMES]
+    if scores:
+        rows += table2_claims(scores, t2_games, is_shipped=tables_shipped)
+    elif t.trained.is_default or any(tables_shipped(g, r) for g in GAMES for r in paper.REGIME_LABELS):
+        rows += [Claim(f"Table 2, {g}: claims", "reward_table", Verdict.NOT_COMPUTED, "Table 2's cells are not in the results folder") for g in GAMES]
+    else:  # no agent of this training is trained: each claim of Table 2 is open, as at the default when none is
+        rows += table2_claims({}, GAMES, is_shipped=tables_shipped)
     for game in GAMES:
-        rows += table3_claims(game, t.get("table3", game), table3_gains(t, game))
+        rows += table3_claims(game, t.get("table3", game), table3_gains(t, game), t.trained.name("bam_adv"))
+    if not t.trained.is_default:
+        return pd.DataFrame([c.row() for c in rows])
     rows.append(scaling_claim(t1, {g: t.get("table3", g) for g in GAMES}))
     ab = t.get("ablation")
     rows += maps_claims(ab)
@@ -907,18 +920,32 @@ def tally(df: pd.DataFrame) -> dict[str, int]:
 
 def agents_line(results_dir) -> str:
     """What the verdicts stand on: budget and seeds of the agents in Table 2, and their clean scores (sampled) as a
-    fraction of the paper's, from the results folder."""
-    t2 = (results_dir if isinstance(results_dir, Tables) else Tables(results_dir)).get("table2")
+    fraction of the paper's, from the results folder; then the same of the paper-strength agents (10M steps)."""
+    from barrel_lib.analysis.tables import shipped
+    from barrel_lib.core.registry import PAPER_STRENGTH_STEPS
+    from barrel_lib.method.envs import GAMES
+
+    root = results_dir.root if isinstance(results_dir, Tables) else results_dir
+    t2 = Tables(root).get("table2")
     if t2 is None:
         return "The agents: Table 2 is not computed yet."
     clean = t2[(t2.status == Status.OURS) & (t2.env == "default") & (t2.actions == "sampled")]
     if clean.empty:
         return "The agents: none of Table 2's cells is computed yet."
     frac = clean["mean"] / clean["paper_mean"]
-    return (f"**The agents:** {len(clean)} of Table 2's agents, each trained 2,000,000 steps with one seed (0); their clean "
+    line = (f"**The agents:** {len(clean)} of Table 2's agents, each trained 2,000,000 steps with one seed (0); their clean "
             f"scores (sampled actions, {int(clean.n.iloc[0])} games) are {frac.median():.0%} of the paper's at the median "
-            f"({frac.min():.0%} to {frac.max():.0%}). A verdict is on these agents: the paper-strength agents (10M steps, "
-            "more seeds) are in the training queue.")
+            f"({frac.min():.0%} to {frac.max():.0%}). The verdicts stand on these agents.")
+    strength = Trained(PAPER_STRENGTH_STEPS)
+    trained = [(g, r) for g in GAMES for r in paper.REGIME_LABELS if shipped(g, strength.name(r))]
+    t10 = Tables(root, strength).get("table2")
+    c10 = t10[(t10.status == Status.OURS) & (t10.env == "default") & (t10.actions == "sampled")] if t10 is not None else t10
+    line += f" At {strength.steps:,} steps (the RL Zoo's budget), {len(trained)} of the {len(GAMES) * len(paper.REGIME_LABELS)} are trained"
+    if c10 is not None and len(c10):
+        f10 = c10["mean"] / c10["paper_mean"]
+        line += (f"; their clean scores are {f10.median():.0%} of the paper's at the median ({f10.min():.0%} to "
+                 f"{f10.max():.0%})")
+    return line + " (the training queue trains the rest: the status page)."
 
 
 def attention_lines(df: pd.DataFrame) -> list[str]:

@@ -16,6 +16,7 @@ from barrel_lib.training.checkpoints import MODELS_DIR, REPO_ROOT, CheckpointErr
 from barrel_lib.method.envs import check_game, fire_after_life_loss, gym_env_id
 from barrel_lib.method.models import BAM_FORMS, check_arch
 from barrel_lib.core.precision import check_precision
+from barrel_lib.core.registry import PAPER_STEPS
 from barrel_lib.training.ppo import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, N_ENVS, PPO_HYPERPARAMS
 
 
@@ -23,7 +24,7 @@ from barrel_lib.training.ppo import ADV_EPSILON, ADV_PERIOD, ADV_STEPS, N_ENVS, 
 RUNS_DIR = Path(os.environ.get("BARREL_RUNS_DIR", Path.home() / ".local" / "share" / "barrel_lib" / "runs"))
 TRAINING_DIR = REPO_ROOT / "data" / "training"
 PARKED_DIR = REPO_ROOT / "data" / "partial"
-DEFAULT_TIMESTEPS = 2_000_000
+DEFAULT_TIMESTEPS = PAPER_STEPS
 RESUME_FILE = "latest.safetensors"  # a run's resume point: policy weights and Adam's state, no pickle
 OLD_RESUME_FILE = "latest.zip"  # SB3's zip, as runs saved before: loading it unpickles code (``convert_zip``)
 PARKED_FILES = (RESUME_FILE, "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
