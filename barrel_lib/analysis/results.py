@@ -310,7 +310,10 @@ def reader_table(df: pd.DataFrame, columns: dict[str, Any], csv: str, d: int = 2
     todo = df[~df.index.isin(ours.index)]
     if len(todo):
         keep = [c for c in ("game", "regime", "eps", "reading", "actions", "status", "command") if c in todo]
-        todo = todo[keep].assign(**({"eps": todo["eps"].map(eps_label)} if "eps" in keep else {}))
+        # an agent not trained yet has no epsilon of its own (a NaN there is not the clean setting)
+        eps = [("" if e != e and st == Status.NOT_TRAINED else eps_label(e)) for e, st in zip(todo["eps"], todo["status"])] \
+            if "eps" in keep else None
+        todo = todo[keep].assign(**({"eps": eps} if eps is not None else {}))
         text += "\n\nNot yet:\n\n" + todo.drop_duplicates().to_markdown(index=False, disable_numparse=True)
     return text
 

@@ -99,7 +99,7 @@ TRAINING: list[dict[str, Any]] = [
 
 
 
-# the trainings (budgets and seeds) the pages of Tables 1-3 read by default: their suffixes, as ``uses`` patterns
+# the trainings (budgets and seeds) the pages of Tables 1-3, Figure 2 and the attention maps read by default: their suffixes, as ``uses`` patterns
 _TRAININGS = ("", f"-t{PAPER_STRENGTH_STEPS}")
 
 
@@ -128,9 +128,10 @@ NOTEBOOKS: dict[str, Notebook] = {n.name: n for n in (
              "-p episodes 10 -p eps 0.05"),
     Notebook("defense_table", "Table 3, one game", tuple(f"{{game}}/bam_adv{t}" for t in _TRAININGS), {"episodes": 1, "max_states": 16, "pgd_steps": 2},
              True, "-p game MsPacman -p variant mask"),
-    Notebook("qualitative", "Figure 2", ("{game}/bam_adv",), {"n_states": 2, "n_measure": 4, "measure_eps": [0.1]},
+    Notebook("qualitative", "Figure 2", tuple(f"{{game}}/bam_adv{t}" for t in _TRAININGS), {"n_states": 2, "n_measure": 4, "measure_eps": [0.1]},
              example="-p game MsPacman -p eps 0.1"),
-    Notebook("attention", "attention", ("{game}/bam", "{game}/bam_adv"), {"episodes": 1, "max_states": 16},
+    Notebook("attention", "attention", tuple(f"{{game}}/{r}{t}" for r in ("bam", "bam_adv") for t in _TRAININGS),
+             {"episodes": 1, "max_states": 16},
              example="-p game MsPacman"),
     Notebook("architecture", "Figure 1"),
     Notebook("training_curves", "learning curves", ("*/*",)),  # every shipped cell, experiments beyond the grid too

@@ -954,12 +954,14 @@ def attention_lines(df: pd.DataFrame) -> list[str]:
     BAM-CNN-Adv.'s clean measures over its training snapshots."""
     if not len(df):
         return []
-    final = df[(df.states == "clean") & (df.regime == "bam_adv")].sort_values("steps")
+    at = "at_steps" if "at_steps" in df else "steps"  # the agent's steps (a table of before the training columns: ``steps``)
+    run = df[df.model == df.regime] if "model" in df else df  # the 2M agents and the snapshots of their runs
+    final = run[(run.states == "clean") & (run.regime == "bam_adv")].sort_values(at)
     lines = []
     for _, r in df[df.snapshot.isna() if "snapshot" in df else slice(None)].iterrows():
         c = judge(r["contrast_ci_low"], r["contrast_ci_high"], CONTRAST)
         p = judge(r["polarization_ci_low"], r["polarization_ci_high"], POLARIZED)
-        lines.append(f"- **{r['regime']} ({r['states']}): high contrast between high- and low-attention areas (median "
+        lines.append(f"- **{r.get('model', r['regime'])} ({r['states']}): high contrast between high- and low-attention areas (median "
                      f"contrast > {CONTRAST:g}, our bar): {c.value}.** Median contrast "
                      f"{_iv(r['contrast'], r['contrast_ci_low'], r['contrast_ci_high'], 3)}; mean |2M - 1| "
                      f"{_iv(r['polarization'], r['polarization_ci_low'], r['polarization_ci_high'], 3)} ({p.value} against "
@@ -967,7 +969,7 @@ def attention_lines(df: pd.DataFrame) -> list[str]:
                      f"{_fmt(100 * r['share_above_0.9'])}% above 0.9.")
     if len(final) > 1:
         lines.append("- **Over training (bam_adv, clean), median contrast:** " + ", ".join(
-            f"{int(s):,} steps {_fmt(c, 3)}" for s, c in zip(final.steps, final.contrast)) + ".")
+            f"{int(s):,} steps {_fmt(c, 3)}" for s, c in zip(final[at], final.contrast)) + ".")
     return lines
 
 
