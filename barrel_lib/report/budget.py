@@ -28,11 +28,11 @@ import numpy as np
 import pandas as pd
 
 from barrel_lib.analysis.results import Status
-from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, cell_decisions, defense_cell, missing_row, reward_cell,
-                                        shipped, state_source)
-from barrel_lib.analysis.uncertainty import games_ci, games_diff_ci, ratio_ci
+from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, defense_cell,
+                                        missing_row, reward_cell, shipped, state_source, summary_table)
+from barrel_lib.analysis.uncertainty import games_ci, games_diff_ci
 from barrel_lib.core import paper
-from barrel_lib.core.registry import REGIMES, TRAINING
+from barrel_lib.core.registry import REGIMES, TRAINING, Trained
 from barrel_lib.method.decide import Setting
 from barrel_lib.method.metrics import METRICS
 from barrel_lib.report.figures import attention_cell, kept_cell, kept_frame
@@ -272,34 +272,25 @@ def budget_changes(df: pd.DataFrame, samples: dict[tuple[str, str], Sample]) -> 
 
 def table1_at_budget(game: str = "MsPacman", budget: Budget = Budget(episodes=30), regime: str = "bam_adv",
                      eps: float = paper.TABLE2_EPSILON, actions: str = "sampled") -> pd.DataFrame:
-    """Table 1's ratio at the run's end: the run's final agent with ``mask`` recovery under PGD at ``eps``, over the
-    best attacked score among the game's four regimes trained to the same budget (those shipped; a regime not
-    trained yet is a row saying so)."""
+    """Table 1 at the run's budget (``tables.summary_table`` at the run's training): each of the game's four regimes
+    trained to that budget under attack (a regime not trained yet is a row saying so), then the run's final agent
+    with ``mask`` recovery and its ratio over the best of them."""
     cfg = run_config(game, regime)
-    suffix = cfg.name[len(cfg.regime):]  # what names the run's budget: -t10000000
-    rows, attacked = [], {}
+    trained = Trained(cfg.timesteps, cfg.seed)
+    _, attacked = best_attacked_baseline(game, budget, eps, actions, trained)
+    rows = []
     for r in REGIMES:
-        name = f"{r}{suffix}"
-        if not shipped(game, name):
-            rows.append({"game": game, "agent": name, "setting": "attacked", **missing_row(game, name)})
-            continue
-        cell = reward_cell(game, name, Setting(eps, pgd_steps=budget.pgd_steps), actions, budget)
-        if cell is None:
-            rows.append({"game": game, "agent": name, "setting": "attacked", **NOT_COMPUTED})
-            continue
-        attacked[name] = np.asarray(cell["scores"], float)
-        rows.append({"game": game, "agent": name, "setting": "attacked", "value": float(np.mean(attacked[name])), "status": Status.OURS})
-    final = cfg.name
-    rec = reward_cell(game, final, Setting(eps, "mask", budget.pgd_steps), actions, budget) if shipped(game, final) else None
-    if shipped(game, final) and rec is None:
-        rows.append({"game": game, "agent": final, "setting": "attacked, mask recovery", **NOT_COMPUTED})
-    if rec is not None and attacked:
-        best = max(attacked, key=lambda k: attacked[k].mean())
-        scores = np.asarray(rec["scores"], float)
-        lo, hi = ratio_ci(scores, attacked[best])
-        ratio = scores.mean() / attacked[best].mean() if attacked[best].mean() > 0 else np.nan
-        p = paper.table1().set_index(["game", "row"])["mean"]
-        rows.append({"game": game, "agent": final, "setting": "attacked, mask recovery", "value": float(scores.mean()),
-                     "best_baseline": best, "ratio": ratio, "ratio_low": lo, "ratio_high": hi,
-                     "paper_ratio": float(p.get((game, "ratio"), np.nan)), "baselines": len(attacked), "status": Status.OURS})
+        name = trained.name(r)
+        base = {"game": game, "agent": name, "setting": "attacked"}
+        cell = attacked.get(r)
+        rows.append({**base, **missing_row(game, name)} if not shipped(game, name) else {**base, **NOT_COMPUTED} if cell is None
+                    else {**base, "value": float(np.mean(cell["scores"])), "status": Status.OURS})
+    s = summary_table([game], budget, eps, "mask", actions, trained).iloc[0]
+    if s.status == Status.OURS:
+        rows.append({"game": game, "agent": cfg.name, "setting": "attacked, mask recovery", "value": s.recovery_mean,
+                     "best_baseline": trained.name(s.best_baseline), "ratio": s.ratio, "ratio_low": s.ratio_ci_low,
+                     "ratio_high": s.ratio_ci_high, "paper_ratio": s.paper_ratio, "baselines": int(s.regimes_compared),
+                     "status": Status.OURS})
+    elif shipped(game, cfg.name):
+        rows.append({"game": game, "agent": cfg.name, "setting": "attacked, mask recovery", **NOT_COMPUTED})
     return pd.DataFrame(rows)
