@@ -30,7 +30,8 @@ def test_the_committed_table_of_contents_and_intro_commands_are_the_registrys():
 
 def test_the_book_reads_its_pages_uses_and_profiles_from_the_registry(tmp_path):
     assert list(book.PAGES) == [p.name for p in registry.PAGES]
-    assert book.page_uses("defense_Breakout") == ("Breakout/bam_adv", "Breakout/bam_adv-t10000000")  # 2M and 10M
+    assert book.page_uses("defense_Breakout")[:2] == ("Breakout/bam_adv", "Breakout/bam_adv-seed1")  # every training it reads
+    assert "Breakout/bam_adv-t10000000" in book.page_uses("defense_Breakout")
     assert set(book.CACHED_ONLY) == {n for n, nb in registry.NOTEBOOKS.items() if nb.cached_only}
     profile = registry.quick_profile("defense_table", str(tmp_path))
     assert profile == {"episodes": 1, "max_states": 16, "pgd_steps": 2, "results_dir": str(tmp_path)}

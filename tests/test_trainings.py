@@ -62,8 +62,11 @@ def test_the_committed_tables_hold_each_training_the_pages_read():
         df = Tables(RESULTS).get(table)
         assert (df.steps == PAPER_STEPS).all() and (df.seed == 0).all()
         params = Tables(RESULTS).parameters(table)
+        from barrel_lib.analysis.tables import planned
+
         for t in trainings(params["budgets"], params["seeds"]):
-            assert Tables(RESULTS, t).get(table) is not None, (table, t)
+            # a training with an agent shipped or queued has its rows; one with neither is named in a line, not rows
+            assert (Tables(RESULTS, t).get(table) is not None) == (t.is_default or planned(params["games"], t)), (table, t)
 
 
 def test_table3_and_its_verdicts_at_another_training_read_that_agents_cells(monkeypatch):
@@ -96,3 +99,55 @@ def test_claims_at_another_training_are_a_subset_of_the_default_claims():
     default, other = claims(RESULTS), claims(RESULTS, Trained(3_000_000, 7))
     assert set(other.claim) <= set(default.claim) and len(other) >= 20
     assert (other.verdict == Verdict.NOT_TRAINED.value).all()
+
+
+def test_the_pages_read_the_trainings_the_registry_says_they_read():
+    from barrel_lib.core.registry import DEFAULT_BUDGETS, DEFAULT_SEEDS, NOTEBOOKS
+    from barrel_lib.report.params import defaults
+
+    for name in ("reward_table", "summary_table", "defense_table", "attention", "qualitative"):
+        d = defaults(name)
+        assert d["budgets"] == list(DEFAULT_BUDGETS) and d["seeds"] == list(DEFAULT_SEEDS), name
+        # a newly shipped agent of any of those trainings makes the page stale (its ``uses`` match it)
+        names = {t.name("bam_adv") for t in trainings(d["budgets"], d["seeds"])}
+        assert names <= {u.split("/")[1] for u in NOTEBOOKS[name].uses}, name
+
+
+def test_an_interval_over_seeds_covers_the_spread_between_seeds():
+    import numpy as np
+
+    from barrel_lib.analysis.uncertainty import mean_ci, seed_spread, seeds_ci
+
+    rng = np.random.default_rng(1)
+    alike = [rng.normal(100, 20, 30) for _ in range(3)]
+    apart = [rng.normal(m, 20, 30) for m in (60, 100, 140)]
+    lo_a, hi_a = seeds_ci(alike)
+    lo_b, hi_b = seeds_ci(apart)
+    assert lo_a < 100 < hi_a and (hi_b - lo_b) > 2 * (hi_a - lo_a)  # seeds that disagree widen it
+    assert lo_b < 70 and hi_b > 130  # it reaches toward the extreme seeds' means
+    one = rng.normal(50, 10, 30)
+    assert np.allclose(seeds_ci([one]), mean_ci(one), atol=1.0)  # one seed: the interval over games
+    s = seed_spread(apart)
+    assert 30 < s["between_seeds_sd"] < 50 and 15 < s["between_games_sd"] < 25
+    assert np.isnan(seed_spread([one])["between_seeds_sd"])
+    assert np.isnan(seeds_ci([one, []])[0])
+
+
+def test_the_table_over_seeds_pools_an_agents_seeds_and_only_where_it_has_two(monkeypatch):
+    """The 10M run's 2M snapshot stands in for a second seed of MsPacman BAM-CNN-Adv. (shipped, clean cells committed)."""
+    import numpy as np
+
+    from barrel_lib.analysis.tables import reward_cell, seeds_table
+    from barrel_lib.method.decide import Setting
+
+    standin, second = "bam_adv-t10000000-at2000000", Trained(seed=1)
+    name = Trained.name
+    monkeypatch.setattr(Trained, "name", lambda self, regime: standin if self == second and regime == "bam_adv" else name(self, regime))
+    budget = Budget(cached_only=True)
+    df = seeds_table(["MsPacman"], budget, actions=["sampled"], trained=[Trained(), second])
+    assert len(df) == 1  # the attacked cell of the stand-in is not computed, and no other agent has a second seed
+    row = df.iloc[0]
+    assert (row.regime, row.env, row.n_seeds, row.seeds) == ("bam_adv", "default", 2, "0 1")
+    a, b = (np.mean(reward_cell("MsPacman", n, Setting(), "sampled", budget)["scores"]) for n in ("bam_adv", standin))
+    assert np.isclose(row["mean"], (a + b) / 2) and row.ci_low < min(a, b) + 1 and row.ci_high > max(a, b) - 1
+    assert seeds_table(["MsPacman"], budget, actions=["sampled"], trained=[Trained()]).empty  # one seed: nothing to pool

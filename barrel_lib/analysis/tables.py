@@ -34,7 +34,7 @@ from barrel_lib.method.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_los
 from barrel_lib.method.evaluation import Games, evaluate, play_games, policy_actions, random_actions
 from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.analysis.results import RESULTS_DIR, Status, cached, of_training  # noqa: F401 (notebooks read it here)
-from barrel_lib.analysis.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, stratified_ci
+from barrel_lib.analysis.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, seed_spread, seeds_ci, stratified_ci
 
 EVAL_SEED = 1000
 ACTIONS = ("sampled", "argmax")
@@ -171,6 +171,38 @@ def training_columns(trained: Trained, regime: str) -> dict[str, Any]:
     """The columns that say which training of a regime a row reads (``Tables`` selects one by them): its budget,
     its seed and the shipped cell's name (``model``)."""
     return {"steps": trained.steps, "seed": trained.seed, "model": trained.name(regime)}
+
+
+def _queued(games, trained: Trained, regimes) -> list:
+    from barrel_lib.core.registry import TRAINING
+    from barrel_lib.training.config import TrainConfig
+
+    names = {(g, trained.name(r)) for g in games for r in regimes}
+    return [c for c in (TrainConfig(**e) for e in TRAINING) if (c.game, c.name) in names]
+
+
+def planned(games, trained: Trained, regimes=tuple(REGIMES)) -> bool:
+    """Whether an agent of ``games`` and ``regimes`` at ``trained`` is shipped or in the training queue: a page shows
+    a panel for such a training, and names the others in one line (``absent_line``)."""
+    return any(shipped(g, trained.name(r)) for g in games for r in regimes) or bool(_queued(games, trained, regimes))
+
+
+def untrained_note(games, trained: Trained, regimes=tuple(REGIMES)) -> str | None:
+    """A page's one line for a training none of whose agents (of ``games`` and ``regimes``) is shipped yet: which of
+    them the training queue trains (``registry.TRAINING``); None if one is shipped."""
+    if any(shipped(g, trained.name(r)) for g in games for r in regimes):
+        return None
+    queued = _queued(games, trained, regimes)
+    return (f"No agent here is trained {trained.steps:,} steps with seed {trained.seed} yet; the training queue trains "
+            + ", ".join(f"{c.game} `{c.name}`" for c in queued) + " (`make train`; the status page shows how far)."
+            if queued else f"No agent here is trained {trained.steps:,} steps with seed {trained.seed}, and the training "
+            "queue has none: `registry.TRAINING` takes a line for each cell to train.")
+
+
+def absent_line(trainings_: Sequence[Trained]) -> str:
+    """One line for the trainings a page reads that have no agent here, shipped or in the training queue."""
+    return ("Not trained here and not in the training queue (`registry.TRAINING` takes a line for each cell to train): "
+            + ", ".join(f"{t.steps:,} steps with seed {t.seed}" for t in trainings_) + ".")
 
 
 # ---------------------------------------------------------------- Table 2: rewards
@@ -322,6 +354,33 @@ def reward_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pap
                 row = {**base, "actions": act, **score_row(cell), "status": Status.OURS}
                 row["diff"] = row["mean"] - p["mean"]
                 rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def seeds_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON, actions=ACTIONS,
+                trained: Sequence[Trained] = (Trained(),)) -> pd.DataFrame:
+    """Table 2 over training seeds: for each budget of ``trained`` that has two seeds or more, per game, regime, env
+    and way of acting whose cells exist for two seeds or more, each seed's mean, the mean over seeds with its
+    interval over seeds and games (``seeds_ci``), and the spread between seeds beside the spread between games
+    (``seed_spread``). Empty while no agent has a second seed."""
+    rows = []
+    for steps in sorted({t.steps for t in trained}):
+        same = [t for t in trained if t.steps == steps]
+        if len(same) < 2:
+            continue
+        for game, regime, (env, setting), act in ((g, r, e, a) for g in games for r in REGIMES
+                                                  for e in table2_settings(eps, budget).items() for a in actions):
+            cells = {t.seed: reward_cell(game, t.name(regime), setting, act, budget) for t in same if shipped(game, t.name(regime))}
+            runs = {s: np.asarray(c["scores"], float) for s, c in cells.items() if c is not None}
+            if len(runs) < 2:
+                continue
+            lo, hi = seeds_ci(list(runs.values()))
+            rows.append({"game": game, "regime": regime, "steps": steps, "env": env, "actions": act,
+                         "seeds": " ".join(map(str, runs)), "n_seeds": len(runs),
+                         "seed_means": "; ".join(f"seed {s}: {v.mean():.1f}" for s, v in runs.items()),
+                         "mean": float(np.mean([v.mean() for v in runs.values()])), "ci_low": lo, "ci_high": hi,
+                         **seed_spread(list(runs.values())), "games_per_seed": min(len(v) for v in runs.values()),
+                         "status": Status.OURS})
     return pd.DataFrame(rows)
 
 

@@ -2,8 +2,8 @@
 
 The states of one game are correlated, so rates over states resample whole games, never states: each
 replicate draws as many games as there are, with replacement, and pools the states of the drawn games.
-Scores are one number per game, so their bootstrap is the plain one. Every verdict in the book holds for
-one training seed; these intervals are over evaluation games only.
+Scores are one number per game, so their bootstrap is the plain one. These intervals are over evaluation
+games of one training seed; ``seeds_ci`` covers several seeds of one cell (seeds, and games within each).
 """
 
 from __future__ import annotations
@@ -119,3 +119,27 @@ def games_diff_ci(a: ArrayLike, games_a: ArrayLike, b: ArrayLike, games_b: Array
     rng = np.random.default_rng(seed)
     return _interval(_game_replicates(a, games_a, statistic, n_boot, rng) - _game_replicates(b, games_b, statistic, n_boot, rng),
                      level)
+
+
+def seeds_ci(per_seed: list[ArrayLike], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
+    """Interval of the mean over training seeds of each seed's mean score, covering seeds and games: each
+    replicate draws as many seeds as there are, with replacement, and resamples the games of each drawn seed
+    within it (the two-level bootstrap of runs and their episodes; with one seed it is ``mean_ci``). Few seeds
+    make a coarse interval: three seeds have ten distinct draws."""
+    runs = [np.asarray(s, dtype=float) for s in per_seed]
+    if not runs or any(len(r) == 0 for r in runs):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(runs), (n_boot, len(runs)))
+    means = np.stack([r[rng.integers(0, len(r), (n_boot, len(r)))].mean(axis=1) for r in runs], axis=1)  # (n_boot, seeds)
+    return _interval(np.take_along_axis(means, picks, axis=1).mean(axis=1), level)
+
+
+def seed_spread(per_seed: list[ArrayLike]) -> dict[str, float]:
+    """How much the score varies between training seeds beside how much it varies between games of one seed:
+    the standard deviation of the seeds' means, and the mean over seeds of the standard deviation of its games."""
+    runs = [np.asarray(s, dtype=float) for s in per_seed]
+    means = np.array([r.mean() for r in runs])
+    return {"between_seeds_sd": float(means.std(ddof=1)) if len(runs) > 1 else float("nan"),
+            "between_games_sd": float(np.mean([r.std(ddof=1) for r in runs if len(r) > 1])) if any(len(r) > 1 for r in runs)
+            else float("nan")}

@@ -99,8 +99,11 @@ TRAINING: list[dict[str, Any]] = [
 
 
 
-# the trainings (budgets and seeds) the pages of Tables 1-3, Figure 2 and the attention maps read by default: their suffixes, as ``uses`` patterns
-_TRAININGS = ("", f"-t{PAPER_STRENGTH_STEPS}")
+# the trainings (budgets and seeds) the pages of Tables 1-3, Figure 2 and the attention maps read by default (their
+# notebooks' ``budgets`` and ``seeds``), and their cell names' suffixes as ``uses`` patterns
+DEFAULT_BUDGETS = (PAPER_STEPS, PAPER_STRENGTH_STEPS)
+DEFAULT_SEEDS = (0, 1, 2)
+_TRAININGS = tuple(t.name("") for t in trainings(DEFAULT_BUDGETS, DEFAULT_SEEDS))
 
 
 @dataclass(frozen=True)
