@@ -151,3 +151,28 @@ def test_the_table_over_seeds_pools_an_agents_seeds_and_only_where_it_has_two(mo
     a, b = (np.mean(reward_cell("MsPacman", n, Setting(), "sampled", budget)["scores"]) for n in ("bam_adv", standin))
     assert np.isclose(row["mean"], (a + b) / 2) and row.ci_low < min(a, b) + 1 and row.ci_high > max(a, b) - 1
     assert seeds_table(["MsPacman"], budget, actions=["sampled"], trained=[Trained()]).empty  # one seed: nothing to pool
+
+
+def test_table2s_claims_judge_an_agent_with_several_seeds_on_seeds_and_games():
+    """Synthetic scores: BAM-CNN-Adv. clean with three seeds whose means disagree. One seed of it clears the
+    adversarial-training claim; over all three the interval spans 0: inconclusive where one seed looked clear."""
+    import numpy as np
+
+    from barrel_lib.analysis.uncertainty import Runs, diff_ci, diff_interval
+    from barrel_lib.report.verdicts import table2_claims
+
+    rng = np.random.default_rng(3)
+    games = lambda m: rng.normal(m, 30, 30)  # noqa: E731
+    base = {("MsPacman", r, e, "sampled"): games(400) for r in REGIMES for e in ("default", "attacked")}
+    one = {**base, ("MsPacman", "bam_adv", "default", "sampled"): games(600)}
+    many = {**base, ("MsPacman", "bam_adv", "default", "sampled"): Runs([games(600), games(250), games(380)])}
+    claim = "Results, MsPacman: adversarial training can improve clean performance"
+    v_one = {c.claim: c for c in table2_claims(one, ["MsPacman"])}[claim]
+    v_many = {c.claim: c for c in table2_claims(many, ["MsPacman"])}[claim]
+    assert v_one.verdict == Verdict.REPRODUCED and v_many.verdict == Verdict.INCONCLUSIVE
+    assert "bam_adv (3 seeds) - bam" in v_many.evidence
+    # one seed on each side: the interval is the plain one over games, draw for draw
+    a, b = games(10), games(5)
+    assert diff_interval(a, b) == diff_ci(a, b)
+    with pytest.raises(ValueError, match="at least one seed"):
+        Runs([])

@@ -124,15 +124,20 @@ def games_diff_ci(a: ArrayLike, games_a: ArrayLike, b: ArrayLike, games_b: Array
 def seeds_ci(per_seed: list[ArrayLike], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
     """Interval of the mean over training seeds of each seed's mean score, covering seeds and games: each
     replicate draws as many seeds as there are, with replacement, and resamples the games of each drawn seed
-    within it (the two-level bootstrap of runs and their episodes; with one seed it is ``mean_ci``). Few seeds
-    make a coarse interval: three seeds have ten distinct draws."""
+    within it (the two-level bootstrap of runs and their episodes). Few seeds make a coarse interval: three
+    seeds have ten distinct draws."""
     runs = [np.asarray(s, dtype=float) for s in per_seed]
     if not runs or any(len(r) == 0 for r in runs):
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
+    return _interval(_seed_replicates(runs, n_boot, np.random.default_rng(seed)), level)
+
+
+def _seed_replicates(runs: list[np.ndarray], n_boot: int, rng: np.random.Generator) -> np.ndarray:
+    """``n_boot`` replicates of the mean over seeds of each seed's mean: seeds drawn with replacement, the games of
+    each drawn seed resampled within it."""
     picks = rng.integers(0, len(runs), (n_boot, len(runs)))
     means = np.stack([r[rng.integers(0, len(r), (n_boot, len(r)))].mean(axis=1) for r in runs], axis=1)  # (n_boot, seeds)
-    return _interval(np.take_along_axis(means, picks, axis=1).mean(axis=1), level)
+    return np.take_along_axis(means, picks, axis=1).mean(axis=1)
 
 
 def seed_spread(per_seed: list[ArrayLike]) -> dict[str, float]:
@@ -143,3 +148,42 @@ def seed_spread(per_seed: list[ArrayLike]) -> dict[str, float]:
     return {"between_seeds_sd": float(means.std(ddof=1)) if len(runs) > 1 else float("nan"),
             "between_games_sd": float(np.mean([r.std(ddof=1) for r in runs if len(r) > 1])) if any(len(r) > 1 for r in runs)
             else float("nan")}
+
+
+class Runs:
+    """One agent's scores over several training seeds (one array of game scores per seed), where a claim's
+    quantity is the mean over seeds of each seed's mean: ``mean`` is that, ``len`` the games of its smallest seed
+    (what ``games_needed`` scales). ``diff_interval`` takes it wherever it takes one seed's array."""
+
+    def __init__(self, per_seed: list[ArrayLike]) -> None:
+        self.per_seed = [np.asarray(s, dtype=float) for s in per_seed]
+        if len(self.per_seed) < 1 or any(len(s) == 0 for s in self.per_seed):
+            raise ValueError("Runs needs at least one seed, each with at least one game")
+
+    def mean(self) -> float:
+        return float(np.mean([s.mean() for s in self.per_seed]))
+
+    def __len__(self) -> int:
+        return min(len(s) for s in self.per_seed)
+
+    def __repr__(self) -> str:
+        return f"Runs({len(self.per_seed)} seeds, mean {self.mean():.3g})"
+
+
+def seeds_diff_ci(a: list[ArrayLike], b: list[ArrayLike], n_boot: int = N_BOOT, level: float = LEVEL,
+                  seed: int = 0) -> tuple[float, float]:
+    """Interval of (mean over seeds of ``a``) - (mean over seeds of ``b``), each side resampled as ``seeds_ci``
+    resamples it (seeds, then games within each), the two apart."""
+    ra, rb = ([np.asarray(r, dtype=float) for r in side] for side in (a, b))
+    if not ra or not rb or any(len(r) == 0 for r in ra + rb):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    return _interval(_seed_replicates(ra, n_boot, rng) - _seed_replicates(rb, n_boot, rng), level)
+
+
+def diff_interval(a, b, **kw) -> tuple[float, float]:
+    """``diff_ci`` of two agents' scores, or ``seeds_diff_ci`` where either side is ``Runs`` (several seeds)."""
+    if isinstance(a, Runs) or isinstance(b, Runs):
+        runs = lambda x: x.per_seed if isinstance(x, Runs) else [np.asarray(x, dtype=float)]  # noqa: E731
+        return seeds_diff_ci(runs(a), runs(b), **kw)
+    return diff_ci(a, b, **kw)

@@ -25,6 +25,7 @@ from barrel_lib.core.registry import Trained, compute_command
 from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
+from barrel_lib.analysis.uncertainty import Runs
 
 
 def _fmt(x: float, d: int = 1) -> str:
@@ -561,21 +562,28 @@ def _missing(regimes, game: str, is_shipped) -> Verdict:
     return Verdict.NOT_COMPUTED if all(is_shipped(game, r) for r in regimes) else Verdict.NOT_TRAINED
 
 
+def _seeds(x) -> str:
+    """`` (3 seeds)`` after an agent judged on several training seeds, nothing after one."""
+    return f" ({len(x.per_seed)} seeds)" if isinstance(x, Runs) else ""
+
+
 def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: str = "sampled",
                   is_shipped=lambda game, regime: False) -> list[Claim]:
-    """Table 2's claims per game from the raw scores of its cells (``scores[(game, regime, env, actions)]``), each on
-    the interval of a difference of mean scores (bootstrap over games, the two agents' games resampled apart):
+    """Table 2's claims per game from the raw scores of its cells (``scores[(game, regime, env, actions)]``: one
+    seed's games, or ``Runs`` of several seeds), each on the interval of a difference of mean scores (bootstrap over
+    games, and over seeds where an agent has several, the two agents resampled apart):
 
     - every agent scores noticeably worse under attack (attacked - default below 0, for every agent);
     - neither the BAM layer (1) nor adversarial training (2) drops clean performance (with - without, no cost
       within ``NO_COST_MARGIN`` of the one without, for both pairs of each);
     - adversarial training can improve clean performance (adversarial - plain above 0, for either pair)."""
-    from barrel_lib.analysis.uncertainty import diff_ci
+    from barrel_lib.analysis.uncertainty import diff_interval as diff_ci
 
     ref = paper.table2().set_index(["game", "regime", "env"])["mean"]
     out = []
     for game in games:
-        have = {(rg, env): np.asarray(v, dtype=float) for (g, rg, env, a), v in scores.items() if g == game and a == actions}
+        have = {(rg, env): v if isinstance(v, Runs) else np.asarray(v, dtype=float)
+                for (g, rg, env, a), v in scores.items() if g == game and a == actions}
         agents = [rg for rg in paper.REGIME_LABELS if (rg, "default") in have and (rg, "attacked") in have]
 
         def clean_diffs(pairs):
@@ -591,7 +599,7 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
             lo, hi = diff_ci(a, d)
             v = judge(lo, hi, 0.0, "below")
             vs.append(v)
-            parts.append(f"{rg} {_iv(a.mean() - d.mean(), lo, hi)} (paper {ref[(game, rg, 'attacked')] - ref[(game, rg, 'default')]:+.1f}): {v.value}")
+            parts.append(f"{rg}{_seeds(a)} {_iv(a.mean() - d.mean(), lo, hi)} (paper {ref[(game, rg, 'attacked')] - ref[(game, rg, 'default')]:+.1f}): {v.value}")
         out.append(Claim(f"Table 2 and Results, {game}: every agent scores noticeably worse under attack", "reward_table",
                          all_of(vs) if vs else _missing(paper.REGIME_LABELS, game, is_shipped), "attacked - default mean score: " + "; ".join(parts) + f" ({len(agents)} of 4 agents)"
                          if agents else "no agent with both cells", "attacked - default mean score, each agent"))
@@ -609,7 +617,7 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
                 if v == Verdict.INCONCLUSIVE:
                     n = games_needed(len(x), x.mean() - y.mean(), lo, hi, -margin)
                     more = f", about {n} games would decide it" if n else ""
-                parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} against a margin of -{_fmt(margin)} "
+                parts.append(f"{x_}{_seeds(x)} - {y_}{_seeds(y)} {_iv(x.mean() - y.mean(), lo, hi)} against a margin of -{_fmt(margin)} "
                              f"(paper {paper_diff:+.1f}): {v.value}{more}")
             out.append(Claim(f"Inference, {game}: {what} does not drop clean performance", "reward_table",
                              all_of(vs) if vs else _missing({r for pair in pairs for r in pair}, game, is_shipped),
@@ -620,7 +628,7 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
         for x_, y_, x, y, lo, hi, paper_diff in clean_diffs(ADV_PAIRS):
             v = judge(lo, hi, 0.0)
             vs.append(v)
-            parts.append(f"{x_} - {y_} {_iv(x.mean() - y.mean(), lo, hi)} (paper {paper_diff:+.1f}): {v.value}")
+            parts.append(f"{x_}{_seeds(x)} - {y_}{_seeds(y)} {_iv(x.mean() - y.mean(), lo, hi)} (paper {paper_diff:+.1f}): {v.value}")
         out.append(Claim(f"Results, {game}: adversarial training can improve clean performance", "reward_table",
                          any_of(vs) if vs else _missing({r for pair in ADV_PAIRS for r in pair}, game, is_shipped),
                          "clean mean score, adversarial - plain: " + "; ".join(parts) if parts else
@@ -812,17 +820,21 @@ def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
     if not t.path("table2").with_suffix(".json").exists():
         return {}
     budget, p = _cells_budget(t, "table2")
+    # the training the ``Tables`` reads, with the other seeds of its budget the table was computed with: an agent
+    # whose cells exist for several seeds is judged on them all (``Runs``), one with one seed on its games
+    seeds = [t.trained.seed] + [s for s in p.get("seeds", []) if s != t.trained.seed]
     out = {}
     for game in p.get("games", []):
         for regime in paper.REGIME_LABELS:
-            agent = t.trained.name(regime)  # the training the ``Tables`` reads: keyed by the regime all the same
-            if not tables.shipped(game, agent):
+            agents = [Trained(t.trained.steps, s).name(regime) for s in seeds]
+            if not tables.shipped(game, agents[0]):
                 continue
             for env, setting in tables.table2_settings(p.get("eps", paper.TABLE2_EPSILON), budget).items():
                 for act in p.get("actions", tables.ACTIONS):
-                    cell = tables.reward_cell(game, agent, setting, act, budget)
-                    if cell is not None:
-                        out[(game, regime, env, act)] = cell["scores"]
+                    runs = [c["scores"] for c in (tables.reward_cell(game, a, setting, act, budget) for a in agents
+                                                  if tables.shipped(game, a)) if c is not None]
+                    if runs:  # keyed by the paper's regime, whatever the training
+                        out[(game, regime, env, act)] = runs[0] if len(runs) == 1 else Runs(runs)
     return out
 
 
