@@ -97,7 +97,8 @@ def test_pages_show_ours_beside_the_paper_with_verdicts_and_missing_agents(built
     t3 = text(pages / "defense_MsPacman.html")
     assert "Reversed-TOP-1" in t3 and "34.627" in t3 and re.search(r"(reproduced|contradicted|inconclusive|not computed yet)\.", t3)  # the paper's digits
     t2 = text(pages / "reward_table.html")
-    assert ("not trained yet" in t2) == bool(UNSHIPPED)
+    at_2m = t2.split("At other budgets and seeds")[0]  # the paper's budget; the other trainings' rows follow
+    assert "At other budgets and seeds" in t2 and ("not trained yet" in at_2m) == bool(UNSHIPPED)
     assert all(names(t2, g, r) for g, r in UNSHIPPED)
     assert "1,826.0" in t2  # the paper's MsPacman BAM-CNN-Adv. score beside ours
     t1 = text(pages / "summary_table.html")

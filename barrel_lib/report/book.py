@@ -119,10 +119,21 @@ def page_checkpoints(page: Path) -> dict[str, str]:
     return found
 
 
+def shipped_agents() -> dict[str, str]:
+    """Every shipped agent of the queue's cells, ``Game/name`` -> sha256: each finished cell's checkpoint and the
+    snapshot agents a run exported on the way (``-at<step>``), in the queue's order."""
+    out = {}
+    for c in cells():
+        for path in (*(c.snapshot_checkpoint(s) for s in c.snapshots), c.checkpoint):
+            if path.exists():
+                out[f"{c.game}/{path.stem}"] = read_sidecar(path)["sha256"]
+    return out
+
+
 def stale(pages: Path) -> dict[str, list[str]]:
     """Each page (of ``PAGES``) that is out of date, with why: computed from a checkpoint that has changed since,
     or without a shipped agent it uses (``page_uses``), such as one the queue has just exported."""
-    shipped = {f"{c.game}/{c.name}": read_sidecar(c.checkpoint)["sha256"] for c in cells() if c.checkpoint.exists()}
+    shipped = shipped_agents()
     out: dict[str, list[str]] = {}
     for page in sorted(Path(pages).glob("*.ipynb")):
         if page.stem not in PAGES:
@@ -147,7 +158,7 @@ def missing_agents(pages: Path) -> list[str]:
     used = set()
     for page in Path(pages).glob("*.ipynb"):
         used |= set(page_checkpoints(page))
-    return [f"{c.game}/{c.name}" for c in cells() if c.checkpoint.exists() and f"{c.game}/{c.name}" not in used]
+    return [key for key in shipped_agents() if key not in used]
 
 
 def page_title(pages: Path, name: str) -> str:

@@ -546,6 +546,15 @@ def shipped_cells(**overrides: Any) -> list[tuple[str, str]]:
     return [(cfg.game, cfg.name) for cfg in shipped_configs(**overrides)]
 
 
+def snapshot_cells(**overrides: Any) -> list[tuple[str, str]]:
+    """(game, agent name) of each snapshot agent a queue run has exported on its way (``<cell>-at<step>``), finished
+    or not: the run's state at that step, shipped as an agent is."""
+    from barrel_lib.training.queue import cells
+
+    return [(cfg.game, cfg.snapshot_checkpoint(s).stem) for cfg in cells(**overrides) for s in cfg.snapshots
+            if cfg.snapshot_checkpoint(s).exists()]
+
+
 # ---------------------------------------------------------------- does it depend on the budget?
 def budget_figure(df: pd.DataFrame):
     """The budget chapter's measures against training steps, one panel each: the run's points (snapshots and
