@@ -176,3 +176,78 @@ def test_table2s_claims_judge_an_agent_with_several_seeds_on_seeds_and_games():
     assert diff_interval(a, b) == diff_ci(a, b)
     with pytest.raises(ValueError, match="at least one seed"):
         Runs([])
+
+
+def test_table1_over_seeds_pools_the_recovered_agents_seeds_and_its_claim_judges_on_them(monkeypatch):
+    """Synthetic cells: BAM-CNN-Adv. recovered under attack with three seeds whose means disagree (300, 100, 320),
+    the baselines with seed 0 only (Nature-CNN the best, 150). Seed 0 alone clears Table 1's claim; over the three
+    seeds the ratio's interval reaches below 1 (a draw of seed 1 thrice has ratio 0.67): inconclusive."""
+    import numpy as np
+
+    from barrel_lib.analysis import tables
+    from barrel_lib.analysis.uncertainty import ratio_ci, ratio_interval
+    from barrel_lib.report.verdicts import table1_claim
+
+    rng = np.random.default_rng(5)
+    games = lambda m: rng.normal(m, 20, 30)  # noqa: E731
+    seeds = [Trained(seed=s) for s in (0, 1, 2)]
+    recovered = {t.name("bam_adv"): games(m) for t, m in zip(seeds, (300, 100, 320))}
+    attacked = {Trained().name(r): games(m) for r, m in zip(REGIMES, (150, 120, 90, 60))}
+    monkeypatch.setattr(tables, "shipped", lambda game, name: name in recovered or name in attacked)
+    cell = lambda x: {"scores": x, "mean": x.mean(), "std": x.std()}  # noqa: E731
+    monkeypatch.setattr(tables, "random_cell", lambda game, budget: cell(games(50)))
+    monkeypatch.setattr(tables, "reward_cell", lambda game, name, setting, actions, budget:
+                        cell(recovered[name] if setting.recovery else attacked.get(name, games(40))))
+    row = tables.summary_seeds_row("MsPacman", Budget(cached_only=True), 0.05, "mask", "sampled", seeds)
+    assert (row["n_seeds"], row["seeds"], row["best_baseline"], row["baseline_seeds"]) == (3, "0 1 2", "nature", "0")
+    means = [v.mean() for v in recovered.values()]
+    assert np.isclose(row["recovery_mean"], np.mean(means)) and np.isclose(row["ratio"], np.mean(means) / attacked["nature"].mean())
+    assert row["ratio_ci_low"] < 1 < row["ratio"] < row["ratio_ci_high"]
+    assert 80 < row["recovery_between_seeds_sd"] < 140 and "seed 1: x0.6" in row["seed_ratios"]
+    assert tables.summary_seeds_row("MsPacman", Budget(cached_only=True), 0.05, "mask", "sampled", seeds[:1]) is None
+    one = tables.summary_table(["MsPacman"], Budget(cached_only=True)).iloc[0]  # seed 0: its own games only
+    c_one, c_many = table1_claim(one), table1_claim(pd.Series(row))
+    assert c_one.verdict == Verdict.REPRODUCED and c_many.verdict == Verdict.INCONCLUSIVE
+    assert "over 3 seeds" in c_many.evidence and "seeds" not in c_one.evidence
+    a, b = games(10), games(10)
+    assert ratio_interval(a, b) == ratio_ci(a, b)  # one seed each: the plain interval over games, draw for draw
+
+
+def test_table3_over_seeds_averages_each_seeds_rate_and_its_claims_say_so(monkeypatch):
+    """Synthetic state cells: three seeds of BAM-CNN-Adv. whose attacks switch 90%, 50% and 100% of the actions
+    (10 games of 20 states each). Over seeds the rate is their mean and its interval reaches the extreme seeds; the
+    successful-attacks claim is then inconclusive where each seed's own interval is not."""
+    import numpy as np
+
+    from barrel_lib.analysis import tables
+    from barrel_lib.analysis.uncertainty import rate_ci, seeds_rate_ci
+
+    rng = np.random.default_rng(2)
+
+    def state_cell(switched, restored):
+        n = 200
+        clean = np.zeros(n, int)
+        attacked = np.where(rng.random(n) < switched, 1, 0)
+        recovered = np.where((attacked == 1) & (rng.random(n) < restored), 0, attacked)
+        return {"clean": clean, "attacked": attacked, "recovered": recovered, "clean_top2": np.stack([clean, clean + 2], 1),
+                "game": np.repeat(np.arange(10), 20)}
+
+    seeds = [Trained(seed=s) for s in (0, 1, 2)]
+    cells = {t.name("bam_adv"): state_cell(p, 0.2) for t, p in zip(seeds, (0.9, 0.5, 1.0))}
+    monkeypatch.setattr(tables, "shipped", lambda game, name: name in cells)
+    monkeypatch.setattr(tables, "state_cell", lambda game, name, setting, budget: cells[name])
+    df = tables.defense_seeds_table("MsPacman", Budget(), [0.05], "mask", seeds)
+    assert set(df.metric) == set(tables.METRICS) and (df.n_seeds == 3).all() and (df.seeds == "0 1 2").all()
+    hit = df.set_index("metric").loc["successful_attacks"]
+    each = [100 * np.mean(c["attacked"] != c["clean"]) for c in cells.values()]
+    assert np.isclose(hit.ours, np.mean(each)) and hit.ci_low < 60 and hit.ci_high > 95 and hit.between_seeds_sd > 20
+    alone = rate_ci(cells[seeds[0].name("bam_adv")]["attacked"] != 0, cells[seeds[0].name("bam_adv")]["game"])
+    assert alone[0] > 50  # seed 0 alone: clearly "most"
+    assert seeds_rate_ci([(np.ones(20), np.repeat(np.arange(4), 5))] * 2) == (100.0, 100.0)
+    gains = tables.defense_seeds_gains("MsPacman", Budget(), [0.05], "mask", seeds)
+    restored = [100 * np.mean((c["recovered"] == 0) & (c["attacked"] == 1)) for c in cells.values()]
+    assert np.isclose(gains[0.05][0], np.mean(restored)) and gains[0.05][1] > 0  # every seed restores some
+    most, gain = table3_claims("MsPacman", df, gains)
+    assert most.verdict == Verdict.INCONCLUSIVE and gain.verdict == Verdict.REPRODUCED
+    assert all("over 3 seeds" in c.evidence for c in (most, gain))
+    assert tables.defense_seeds_table("MsPacman", Budget(), [0.05], "mask", seeds[:1]).empty

@@ -54,7 +54,8 @@ class Tables:
     object rather than by file name. ``get`` is None for a table not computed in that folder."""
 
     NAMES = {
-        "table1": "table1_summary", "table2": "table2_reward", "table2_seeds": "table2_seeds", "table3": "table3_defense_{game}",
+        "table1": "table1_summary", "table1_seeds": "table1_seeds", "table2": "table2_reward", "table2_seeds": "table2_seeds",
+        "table3": "table3_defense_{game}", "table3_seeds": "table3_seeds_{game}",
         "figure2": "figure2_perturbation_{game}", "attention": "attention_{game}", "parameter_counts": "parameter_counts",
         "adaptive_states": "beyond_adaptive_states", "ablation": "beyond_ablation",
         "ablation_attacked_scores": "beyond_ablation_attacked_scores", "sweep": "beyond_sweep_{game}",

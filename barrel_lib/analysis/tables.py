@@ -32,9 +32,10 @@ from barrel_lib.training.checkpoints import REGIMES, checkpoint_path, load_model
 from barrel_lib.method.decide import PGD_STEPS, Setting, decide
 from barrel_lib.method.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
 from barrel_lib.method.evaluation import Games, evaluate, play_games, policy_actions, random_actions
-from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
+from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics, recovery_gain
 from barrel_lib.analysis.results import RESULTS_DIR, Status, cached, of_training  # noqa: F401 (notebooks read it here)
-from barrel_lib.analysis.uncertainty import iqm, mean_ci, pooled_mean, rate_ci, ratio_ci, seed_spread, seeds_ci, stratified_ci
+from barrel_lib.analysis.uncertainty import (Runs, iqm, mean_ci, mean_of, pooled_mean, rate_ci, ratio_ci, ratio_interval, seed_spread,
+                                             seeds_ci, seeds_rate_ci, stratified_ci)
 
 EVAL_SEED = 1000
 ACTIONS = ("sampled", "argmax")
@@ -636,6 +637,57 @@ def defense_rows(game: str, budget: Budget, eps, variant: str, regime: str, ref:
     return df
 
 
+def defense_seeds_table(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, variant: str = "mask",
+                        trained: Sequence[Trained] = (Trained(),)) -> pd.DataFrame:
+    """Table 3 over training seeds for one game: for each budget of ``trained``, epsilon and metric where
+    BAM-CNN-Adv.'s state cells exist for two seeds or more (each seed's states are its own clean play), each seed's
+    rate, the mean over seeds with its interval over seeds and games (``seeds_rate_ci``), and the spread between
+    seeds; ``defense_table``'s columns, so a verdict reads either. Reads the cache only (the page's per-seed
+    tables compute the cells); empty while no BAM-CNN-Adv. has a second seed."""
+    ref = paper.table3().set_index(["game", "metric", "eps"])
+    rows = []
+    for steps, e, flags in _seed_flags(game, budget, eps, variant, trained, METRICS):
+        for name, per in flags.items():
+            each = {s: 100.0 * float(np.mean(f)) for s, (f, _) in per.items()}
+            lo, hi = seeds_rate_ci(list(per.values()))
+            rows.append({"game": game, "regime": "bam_adv", "steps": steps, "metric": name, "eps": e,
+                         "ours": float(np.mean(list(each.values()))), "ci_low": lo, "ci_high": hi,
+                         "paper": ref.loc[(game, name, e), "value"] if (game, name, e) in ref.index else np.nan,
+                         "seeds": " ".join(map(str, per)), "n_seeds": len(per),
+                         "seed_values": "; ".join(f"seed {s}: {v:.1f}" for s, v in each.items()),
+                         "between_seeds_sd": float(np.std(list(each.values()), ddof=1)), "status": Status.OURS})
+    return pd.DataFrame(rows)
+
+
+def defense_seeds_gains(game: str, budget: Budget, eps, variant: str,
+                        same: Sequence[Trained]) -> dict[float, tuple[float, float, float]]:
+    """Table 3's gain of recovery per epsilon over the seeds of one budget (``same``): per state recovered-is-clean
+    minus attacked-is-clean, the mean over seeds of each seed's mean in points, with its interval over seeds and
+    games; only epsilons with state cells for two seeds or more."""
+    out = {}
+    for _, e, flags in _seed_flags(game, budget, eps, variant, same, {"gain": recovery_gain}):
+        per = flags["gain"]
+        out[float(e)] = (float(np.mean([100.0 * np.mean(f) for f, _ in per.values()])), *seeds_rate_ci(list(per.values())))
+    return out
+
+
+def _seed_flags(game: str, budget: Budget, eps, variant: str, trained: Sequence[Trained], measures: dict[str, Callable]):
+    """Per budget of ``trained`` and epsilon where BAM-CNN-Adv.'s state cells exist for two seeds or more (cache
+    only): ``(steps, eps, {measure: {seed: (per-state values, games)}})``."""
+    cached = replace(budget, cached_only=True)
+    for steps in sorted({t.steps for t in trained}):
+        same = [t for t in trained if t.steps == steps and shipped(game, t.name("bam_adv"))]
+        if len(same) < 2:
+            continue
+        for e in eps:
+            cells = {t.seed: state_cell(game, t.name("bam_adv"), Setting(e, variant, budget.pgd_steps), cached) for t in same}
+            cells = {s: c for s, c in cells.items() if c is not None}
+            if len(cells) < 2:
+                continue
+            decided = {s: (cell_decisions(c), np.asarray(c["game"])) for s, c in cells.items()}
+            yield steps, e, {m: {s: (fn(d), g) for s, (d, g) in decided.items()} for m, fn in measures.items()}
+
+
 def action_shares(game: str, budget: Budget = Budget(), eps=paper.EPSILONS, variant: str = "mask",
                   regime: str = "bam_adv", trained: Trained = Trained()) -> pd.DataFrame:
     """Which actions Table 3's decisions pick: per epsilon and decision (clean, attacked, recovered) the
@@ -719,13 +771,59 @@ def best_attacked_baseline(game: str, budget: Budget, eps: float, actions: str,
     return max(attacked, key=lambda r: attacked[r]["mean"]), attacked
 
 
+def summary_seeds_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = paper.TABLE2_EPSILON,
+                        variant: str = "mask", actions: str = "sampled",
+                        trained: Sequence[Trained] = (Trained(),)) -> pd.DataFrame:
+    """Table 1 over training seeds: for each budget of ``trained`` and game where BAM-CNN-Adv.'s recovered cells
+    exist for two seeds or more, ``summary_seeds_row``. Empty while no BAM-CNN-Adv. has a second seed."""
+    rows = []
+    for steps in sorted({t.steps for t in trained}):
+        same = [t for t in trained if t.steps == steps]
+        rows += [r for r in (summary_seeds_row(g, budget, eps, variant, actions, same) for g in games) if r is not None]
+    return pd.DataFrame(rows)
+
+
+def summary_seeds_row(game: str, budget: Budget, eps: float, variant: str, actions: str,
+                      same: Sequence[Trained]) -> dict[str, Any] | None:
+    """Table 1's row for one game over the seeds of one budget (``same``): each side the mean over its seeds of
+    each seed's mean score, the recovered BAM-CNN-Adv. over every seed whose cell exists, each baseline over the
+    seeds it has (the best: the highest mean over its seeds), and the ratio's interval over seeds and games
+    (``seeds_ratio_ci``). The columns are ``summary_table``'s, so a verdict reads either; None where fewer than two
+    seeds of the recovered agent have a cell (then the one-seed row is the whole story)."""
+    def runs(regime: str, setting: Setting) -> dict[int, np.ndarray]:
+        cells = {t.seed: reward_cell(game, t.name(regime), setting, actions, budget) for t in same
+                 if shipped(game, t.name(regime))}
+        return {s: np.asarray(c["scores"], dtype=float) for s, c in cells.items() if c is not None}
+
+    rec = runs("bam_adv", Setting(eps, variant, budget.pgd_steps))
+    if len(rec) < 2:
+        return None
+    base = {r: b for r in REGIMES if (b := runs(r, Setting(eps, pgd_steps=budget.pgd_steps)))}
+    rand = random_cell(game, budget)
+    ref = paper.table1().set_index(["game", "row"])
+    row = {"game": game, "steps": same[0].steps, "actions": actions, "seeds": " ".join(map(str, rec)), "n_seeds": len(rec),
+           "paper_ratio": ref.loc[(game, "ratio"), "mean"], "regimes_compared": len(base)}
+    if not base or rand is None:
+        return {**row, **NOT_COMPUTED}
+    best = max(base, key=lambda r: Runs(list(base[r].values())).mean())
+    r_runs, b_runs = Runs(list(rec.values())), Runs(list(base[best].values()))
+    lo, hi = ratio_interval(r_runs, b_runs)
+    b_mean = b_runs.mean()
+    each = "; ".join(f"seed {s}: x{v.mean() / b_mean:.2f}" if b_mean > 0 else f"seed {s}: {v.mean():.1f}" for s, v in rec.items())
+    return {**row, "best_baseline": best, "baseline_seeds": " ".join(map(str, base[best])), "baseline_mean": b_mean,
+            "recovery_mean": r_runs.mean(), "ratio": r_runs.mean() / b_mean if b_mean > 0 else np.nan,
+            "ratio_ci_low": lo, "ratio_ci_high": hi, "seed_ratios": each,
+            **{f"recovery_{k}": v for k, v in seed_spread(r_runs.per_seed).items()},
+            **random_columns(r_runs, b_runs, rand), "status": Status.OURS}
+
+
 def random_columns(recovered, baseline, rand: dict[str, Any]) -> dict[str, Any]:
     """Table 1's floor: random play's mean and std, and the recovered and baseline rows each as a multiple
-    of it with 95% intervals (games resampled)."""
+    of it with 95% intervals (games resampled; seeds too where a side is ``Runs``)."""
     out = {"random_mean": rand["mean"], "random_std": rand["std"]}
     for name, scores in (("recovery", recovered), ("baseline", baseline)):
-        lo, hi = ratio_ci(scores, rand["scores"])
-        out.update({f"{name}_over_random": np.mean(scores) / rand["mean"] if rand["mean"] > 0 else np.nan,
+        lo, hi = ratio_interval(scores, rand["scores"])
+        out.update({f"{name}_over_random": mean_of(scores) / rand["mean"] if rand["mean"] > 0 else np.nan,
                     f"{name}_over_random_low": lo, f"{name}_over_random_high": hi})
     return out
 

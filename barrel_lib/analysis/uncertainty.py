@@ -32,14 +32,33 @@ def mean_ci(scores: ArrayLike, n_boot: int = N_BOOT, level: float = LEVEL, seed:
 def rate_ci(flags: ArrayLike, games: ArrayLike, n_boot: int = N_BOOT, level: float = LEVEL,
             seed: int = 0) -> tuple[float, float]:
     """Interval of a pooled rate in percent (``flags`` per state), resampling the games the states came from."""
-    flags, games = np.asarray(flags, dtype=float), np.asarray(games)
-    if len(flags) == 0:
+    if len(np.asarray(flags)) == 0:
         return float("nan"), float("nan")
+    return _interval(_rate_replicates(flags, games, n_boot, np.random.default_rng(seed)), level)
+
+
+def _rate_replicates(flags: ArrayLike, games: ArrayLike, n_boot: int, rng: np.random.Generator) -> np.ndarray:
+    """``n_boot`` replicates of a pooled rate in percent, each pooling the states of as many games, drawn with
+    replacement, as there are."""
+    flags, games = np.asarray(flags, dtype=float), np.asarray(games)
     ids = np.unique(games)
     hits = np.array([flags[games == g].sum() for g in ids])
     sizes = np.array([(games == g).sum() for g in ids])
-    draw = np.random.default_rng(seed).integers(0, len(ids), (n_boot, len(ids)))
-    return _interval(100.0 * hits[draw].sum(axis=1) / sizes[draw].sum(axis=1), level)
+    draw = rng.integers(0, len(ids), (n_boot, len(ids)))
+    return 100.0 * hits[draw].sum(axis=1) / sizes[draw].sum(axis=1)
+
+
+def seeds_rate_ci(per_seed: list[tuple[ArrayLike, ArrayLike]], n_boot: int = N_BOOT, level: float = LEVEL,
+                  seed: int = 0) -> tuple[float, float]:
+    """Interval of the mean over training seeds of each seed's pooled rate in percent (per seed: ``flags`` per
+    state and the games the states came from), covering seeds and games: seeds drawn with replacement, the games
+    of each drawn seed resampled within it as ``rate_ci`` resamples them (each seed's states are its own agent's)."""
+    if not per_seed or any(len(np.asarray(f)) == 0 for f, _ in per_seed):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(per_seed), (n_boot, len(per_seed)))
+    rates = np.stack([_rate_replicates(f, g, n_boot, rng) for f, g in per_seed], axis=1)  # (n_boot, seeds)
+    return _interval(np.take_along_axis(rates, picks, axis=1).mean(axis=1), level)
 
 
 def ratio_ci(a: ArrayLike, b: ArrayLike, n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
@@ -181,9 +200,39 @@ def seeds_diff_ci(a: list[ArrayLike], b: list[ArrayLike], n_boot: int = N_BOOT, 
     return _interval(_seed_replicates(ra, n_boot, rng) - _seed_replicates(rb, n_boot, rng), level)
 
 
+def seeds_ratio_ci(a: list[ArrayLike], b: list[ArrayLike], n_boot: int = N_BOOT, level: float = LEVEL,
+                   seed: int = 0) -> tuple[float, float]:
+    """Interval of (mean over seeds of ``a``) / (mean over seeds of ``b``), each side resampled as ``seeds_ci``
+    resamples it, the two apart (the sides may have different seeds: a baseline trained once beside an agent
+    trained three times)."""
+    ra, rb = ([np.asarray(r, dtype=float) for r in side] for side in (a, b))
+    if not ra or not rb or any(len(r) == 0 for r in ra + rb):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    ma, mb = _seed_replicates(ra, n_boot, rng), _seed_replicates(rb, n_boot, rng)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _interval(np.where(mb > 0, ma / mb, np.nan), level)
+
+
+def _per_seed(x) -> list[np.ndarray]:
+    return x.per_seed if isinstance(x, Runs) else [np.asarray(x, dtype=float)]
+
+
+def mean_of(x) -> float:
+    """The claim's mean of one side: the mean over seeds of each seed's mean (``Runs``), or the mean of one seed's
+    games."""
+    return x.mean() if isinstance(x, Runs) else float(np.mean(np.asarray(x, dtype=float)))
+
+
+def ratio_interval(a, b, **kw) -> tuple[float, float]:
+    """``ratio_ci`` of two agents' scores, or ``seeds_ratio_ci`` where either side is ``Runs`` (several seeds)."""
+    if isinstance(a, Runs) or isinstance(b, Runs):
+        return seeds_ratio_ci(_per_seed(a), _per_seed(b), **kw)
+    return ratio_ci(a, b, **kw)
+
+
 def diff_interval(a, b, **kw) -> tuple[float, float]:
     """``diff_ci`` of two agents' scores, or ``seeds_diff_ci`` where either side is ``Runs`` (several seeds)."""
     if isinstance(a, Runs) or isinstance(b, Runs):
-        runs = lambda x: x.per_seed if isinstance(x, Runs) else [np.asarray(x, dtype=float)]  # noqa: E731
-        return seeds_diff_ci(runs(a), runs(b), **kw)
+        return seeds_diff_ci(_per_seed(a), _per_seed(b), **kw)
     return diff_ci(a, b, **kw)

@@ -61,6 +61,12 @@ def reversed_any(d: Decisions) -> np.ndarray:
     return (d.recovered != d.attacked) | (d.recovered == d.clean)
 
 
+def recovery_gain(d: Decisions) -> np.ndarray:
+    """Per state: +1 where recovery restored a clean action the attack switched, -1 where it lost one the attack
+    left, else 0 (a_R == a* minus a_A == a*): its mean is Reversed-TOP-1 minus what it is without recovery."""
+    return reversed_top1(d).astype(float) - (~successful(d)).astype(float)
+
+
 def _percent(flags: np.ndarray, over: np.ndarray) -> float:
     """Percentage of ``flags`` among the states selected by ``over``; NaN when none is selected."""
     n = int(over.sum())

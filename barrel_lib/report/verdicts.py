@@ -536,6 +536,9 @@ def table1_claim(row, episodes: int = 10) -> Claim:
                      "recovered / best baseline mean score", paper=row.paper_ratio, counted=not control)
     verdict = judge(row.ratio_ci_low, row.ratio_ci_high, 1.0)
     ev = f"ratio {_iv(row.ratio, row.ratio_ci_low, row.ratio_ci_high, 2)} against the paper's x{row.paper_ratio:.2f}; {baselines}"
+    if row.get("n_seeds", 1) > 1:  # a ``summary_seeds_row``: the interval covers seeds and games
+        ev += (f"; BAM-CNN-Adv. over {int(row.n_seeds)} seeds ({row.seed_ratios}), the best baseline over seed"
+               f"{'s' if len(str(row.baseline_seeds).split()) > 1 else ''} {row.baseline_seeds}")
     if verdict == Verdict.INCONCLUSIVE:
         n = games_needed(episodes, row.ratio, row.ratio_ci_low, row.ratio_ci_high, 1.0)
         ev += f"; at this ratio about {n} games per cell would decide it" if n else "; the ratio is 1: no number of games decides it"
@@ -641,9 +644,10 @@ def recovery_gain(cell: dict[str, Any]) -> tuple[float, float, float]:
     the attack left clean), in points, with its 95% interval (per state recovered-is-clean minus attacked-is-clean,
     resampling games: the same states on both sides)."""
     from barrel_lib.analysis.uncertainty import rate_ci
+    from barrel_lib.method import metrics
 
-    clean, attacked, recovered = (np.asarray(cell[k]) for k in ("clean", "attacked", "recovered"))
-    flags = (recovered == clean).astype(float) - (attacked == clean).astype(float)
+    d = metrics.Decisions(*(np.asarray(cell[k]) for k in ("clean", "attacked", "recovered")), np.asarray(cell.get("clean_top2", [])))
+    flags = metrics.recovery_gain(d)
     lo, hi = rate_ci(flags, np.asarray(cell["game"]))
     return 100.0 * float(flags.mean()), lo, hi
 
@@ -683,6 +687,9 @@ def table3_claims(game: str, t3: pd.DataFrame | None, gains: dict[float, tuple[f
     out.append(Claim(c2, page, any_of(vs) if vs else Verdict.NOT_COMPUTED,
                      "Reversed-TOP-1 minus no recovery's: " + "; ".join(parts) if parts else "state cells not in the results folder",
                      "Reversed-TOP-1 - (100 - % successful attacks), at some epsilon"))
+    if "n_seeds" in ours and ours.n_seeds.max() > 1:  # ``defense_seeds_table``'s rows: intervals over seeds and games
+        for c in out:
+            c.evidence += f"; over {int(ours.n_seeds.max())} seeds of BAM-CNN-Adv. (seeds {ours.seeds.iloc[0]}), seeds and games resampled"
     return out
 
 
@@ -838,6 +845,44 @@ def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
     return out
 
 
+def table1_seeds(r) -> dict[tuple[str, str], pd.Series]:
+    """Table 1's rows over seeds per (game, actions) (``tables.summary_seeds_row``) at the training the ``Tables``
+    reads, where its table was computed with several seeds and BAM-CNN-Adv.'s recovered cells exist for two or
+    more; from the cache only. A claim with such a row is judged on it."""
+    from barrel_lib.analysis import tables
+
+    t = r if isinstance(r, Tables) else Tables(r)
+    if not t.path("table1").with_suffix(".json").exists():
+        return {}
+    budget, p = _cells_budget(t, "table1")
+    same = [Trained(t.trained.steps, s) for s in [t.trained.seed] + [s for s in p.get("seeds", []) if s != t.trained.seed]]
+    if len(same) < 2:
+        return {}
+    out = {}
+    for game in p.get("games", []):
+        for act in p.get("actions", tables.ACTIONS):
+            row = tables.summary_seeds_row(game, budget, p.get("eps", paper.TABLE2_EPSILON), p.get("variant", "mask"), act, same)
+            if row is not None and row["status"] == Status.OURS:
+                out[(game, act)] = pd.Series(row)
+    return out
+
+
+def table3_seeds(r, game: str) -> tuple[pd.DataFrame, dict[float, tuple[float, float, float]]] | None:
+    """Table 3's rows and recovery's gains for one game over seeds (``tables.defense_seeds_table`` and
+    ``defense_seeds_gains``) at the training the ``Tables`` reads, where its table was computed with several seeds
+    and BAM-CNN-Adv.'s state cells exist for two or more; None otherwise. A claim with such rows is judged on them."""
+    from barrel_lib.analysis import tables
+
+    t = r if isinstance(r, Tables) else Tables(r)
+    if not t.path("table3", game).with_suffix(".json").exists():
+        return None
+    budget, p = _cells_budget(t, "table3", game)
+    same = [Trained(t.trained.steps, s) for s in [t.trained.seed] + [s for s in p.get("seeds", []) if s != t.trained.seed]]
+    eps, variant = p.get("eps", paper.EPSILONS), p.get("variant", "mask")
+    df = tables.defense_seeds_table(game, budget, eps, variant, same) if len(same) > 1 else pd.DataFrame()
+    return (df, tables.defense_seeds_gains(game, budget, eps, variant, same)) if len(df) else None
+
+
 def table3_gains(r, game: str) -> dict[float, tuple[float, float, float]]:
     """``recovery_gain`` per epsilon of Table 3's cells for one game (from its table's provenance)."""
     from barrel_lib.analysis import tables
@@ -858,8 +903,8 @@ def table3_gains(r, game: str) -> dict[float, tuple[float, float, float]]:
 
 def claims(results_dir, trained: Trained | None = None) -> pd.DataFrame:
     """The paper's claims, each judged from the cells and tables in ``results_dir`` by the rules above (95% intervals
-    over evaluation games, one training seed): reproduced / contradicted / inconclusive, or not yet trained /
-    computed; one row per claim, controls marked as not counted. ``trained`` (or the ``Tables``' own): the
+    over evaluation games; over seeds and games where the agents of Tables 1-3 have several seeds): reproduced /
+    contradicted / inconclusive, or not yet trained / computed; one row per claim, controls marked as not counted. ``trained`` (or the ``Tables``' own): the
     training the agents are read at; at any but the default (2M steps, seed 0) only the claims of Tables 1-3,
     whose pages show every budget, are judged."""
     from barrel_lib.method.envs import GAMES
@@ -874,10 +919,11 @@ def claims(results_dir, trained: Trained | None = None) -> pd.DataFrame:
     t1 = t.get("table1")
     t1_params = t.parameters("table1")  # the reading and games Table 1 was computed with
     readings_scores = t.get("ablation_attacked_scores")
+    over_seeds = table1_seeds(t)
     for game in GAMES:
         for actions in ("sampled", "argmax"):
             sel = t1[(t1.game == game) & (t1.actions == actions)] if t1 is not None and "actions" in t1 else None
-            row = sel.iloc[0] if sel is not None and len(sel) else None
+            row = over_seeds.get((game, actions), sel.iloc[0] if sel is not None and len(sel) else None)
             claim = f"Table 1, {game}: BAM-CNN-Adv. + recovery beats the best baseline under attack"
             if row is None and actions == "argmax":
                 continue
@@ -904,7 +950,8 @@ def claims(results_dir, trained: Trained | None = None) -> pd.DataFrame:
     else:  # no agent of this training is trained: each claim of Table 2 is open, as at the default when none is
         rows += table2_claims({}, GAMES, is_shipped=tables_shipped)
     for game in GAMES:
-        rows += table3_claims(game, t.get("table3", game), table3_gains(t, game), t.trained.name("bam_adv"))
+        t3_and_gains = table3_seeds(t, game) or (t.get("table3", game), table3_gains(t, game))
+        rows += table3_claims(game, *t3_and_gains, t.trained.name("bam_adv"))
     if not t.trained.is_default:
         return pd.DataFrame([c.row() for c in rows])
     rows.append(scaling_claim(t1, {g: t.get("table3", g) for g in GAMES}))
