@@ -251,3 +251,33 @@ def test_table3_over_seeds_averages_each_seeds_rate_and_its_claims_say_so(monkey
     assert most.verdict == Verdict.INCONCLUSIVE and gain.verdict == Verdict.REPRODUCED
     assert all("over 3 seeds" in c.evidence for c in (most, gain))
     assert tables.defense_seeds_table("MsPacman", Budget(), [0.05], "mask", seeds[:1]).empty
+
+
+def test_attention_over_seeds_averages_the_seeds_maps_and_the_claim_judges_on_them():
+    """Synthetic attention cells on the same screens: one seed whose maps have high contrast (0.8) and two whose
+    maps are flat (0.1). Seed 0 alone clears the contrast bar; over the three seeds the mean (~0.33) does not."""
+    import numpy as np
+
+    from barrel_lib.report.figures import HIST_BINS, attention_row, attention_seeds_row
+    from barrel_lib.report.verdicts import CONTRAST, attention_claims
+
+    rng = np.random.default_rng(4)
+    games = np.repeat(np.arange(8), 16)
+
+    def cell(contrast):
+        c = np.clip(rng.normal(contrast, 0.05, len(games)), 0, 1)
+        return {"contrast_per_state": c, "contrast_volume_per_state": c, "polarization_per_state": c / 2, "game": games,
+                "polarization": 0.4, "share_below_0.1": 0.1, "share_above_0.9": 0.01, "median": 0.2,
+                "hist": [1] * HIST_BINS, "n_values": HIST_BINS}
+
+    cells = {0: cell(0.8), 1: cell(0.1), 2: cell(0.1)}
+    row = attention_seeds_row(cells)
+    each = [attention_row(c)["contrast"] for c in cells.values()]
+    assert np.isclose(row["contrast"], np.mean(each)) and row["n_seeds"] == 3 and row["seeds"] == "0 1 2"
+    assert row["contrast_ci_low"] < 0.15 and row["contrast_ci_high"] > 0.7  # it reaches the extreme seeds
+    base = {"game": "MsPacman", "regime": "bam_adv", "states": "clean"}
+    one = pd.DataFrame([{**base, **attention_row(cells[0])}])
+    pooled = pd.DataFrame([{**base, "steps": PAPER_STEPS, **row}])
+    alone, over = attention_claims("MsPacman", one)[0], attention_claims("MsPacman", one, pooled)[0]
+    assert CONTRAST < 0.75 and alone.verdict == Verdict.REPRODUCED and over.verdict != Verdict.REPRODUCED
+    assert "over 3 seeds" in over.evidence and "seeds" not in alone.evidence

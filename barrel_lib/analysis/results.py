@@ -56,7 +56,8 @@ class Tables:
     NAMES = {
         "table1": "table1_summary", "table1_seeds": "table1_seeds", "table2": "table2_reward", "table2_seeds": "table2_seeds",
         "table3": "table3_defense_{game}", "table3_seeds": "table3_seeds_{game}",
-        "figure2": "figure2_perturbation_{game}", "attention": "attention_{game}", "parameter_counts": "parameter_counts",
+        "figure2": "figure2_perturbation_{game}", "attention": "attention_{game}", "attention_seeds": "attention_seeds_{game}",
+        "parameter_counts": "parameter_counts",
         "adaptive_states": "beyond_adaptive_states", "ablation": "beyond_ablation",
         "ablation_attacked_scores": "beyond_ablation_attacked_scores", "sweep": "beyond_sweep_{game}",
         "bam_form": "beyond_bam_form_MsPacman", "inference_by_cpu": "beyond_inference_by_cpu",

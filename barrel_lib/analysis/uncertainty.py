@@ -56,9 +56,26 @@ def seeds_rate_ci(per_seed: list[tuple[ArrayLike, ArrayLike]], n_boot: int = N_B
     if not per_seed or any(len(np.asarray(f)) == 0 for f, _ in per_seed):
         return float("nan"), float("nan")
     rng = np.random.default_rng(seed)
-    picks = rng.integers(0, len(per_seed), (n_boot, len(per_seed)))
-    rates = np.stack([_rate_replicates(f, g, n_boot, rng) for f, g in per_seed], axis=1)  # (n_boot, seeds)
-    return _interval(np.take_along_axis(rates, picks, axis=1).mean(axis=1), level)
+    return _interval(_pick_seeds(np.stack([_rate_replicates(f, g, n_boot, rng) for f, g in per_seed], axis=1), rng), level)
+
+
+def seeds_games_ci(per_seed: list[tuple[ArrayLike, ArrayLike]], statistic=np.mean, n_boot: int = N_BOOT, level: float = LEVEL,
+                   seed: int = 0) -> tuple[float, float]:
+    """Interval of the mean over training seeds of each seed's ``statistic`` of per-state values (per seed: the
+    values and the games the states came from), covering seeds and games: seeds drawn with replacement, the games of
+    each drawn seed resampled within it as ``games_ci`` resamples them."""
+    if not per_seed or any(len(np.asarray(v)) == 0 for v, _ in per_seed):
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    return _interval(_pick_seeds(np.stack([_game_replicates(v, g, statistic, n_boot, rng) for v, g in per_seed], axis=1), rng),
+                     level)
+
+
+def _pick_seeds(per_seed: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Replicates of the mean over seeds from replicates of each seed's statistic (``(n_boot, seeds)``): each
+    replicate draws as many seeds as there are, with replacement, and averages their replicates."""
+    picks = rng.integers(0, per_seed.shape[1], per_seed.shape)
+    return np.take_along_axis(per_seed, picks, axis=1).mean(axis=1)
 
 
 def ratio_ci(a: ArrayLike, b: ArrayLike, n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
@@ -154,9 +171,7 @@ def seeds_ci(per_seed: list[ArrayLike], n_boot: int = N_BOOT, level: float = LEV
 def _seed_replicates(runs: list[np.ndarray], n_boot: int, rng: np.random.Generator) -> np.ndarray:
     """``n_boot`` replicates of the mean over seeds of each seed's mean: seeds drawn with replacement, the games of
     each drawn seed resampled within it."""
-    picks = rng.integers(0, len(runs), (n_boot, len(runs)))
-    means = np.stack([r[rng.integers(0, len(r), (n_boot, len(r)))].mean(axis=1) for r in runs], axis=1)  # (n_boot, seeds)
-    return np.take_along_axis(means, picks, axis=1).mean(axis=1)
+    return _pick_seeds(np.stack([r[rng.integers(0, len(r), (n_boot, len(r)))].mean(axis=1) for r in runs], axis=1), rng)
 
 
 def seed_spread(per_seed: list[ArrayLike]) -> dict[str, float]:

@@ -407,6 +407,26 @@ def attention_row(cell: dict[str, Any]) -> dict[str, Any]:
         "contrast_volume": float(np.median(cell["contrast_volume_per_state"])), "states_n": len(con), "games_n": len(set(cell["game"]))}
 
 
+def attention_seeds_row(cells: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """``attention_row`` over training seeds of one agent (``cells``: seed -> its cell, every seed on the same
+    screens): each measure the mean over seeds of each seed's, the per-state ones (mean |2M - 1|, the median
+    contrast) with 95% intervals over seeds and games (``seeds_games_ci``), each seed's median contrast and their
+    spread."""
+    from barrel_lib.analysis.uncertainty import seeds_games_ci
+
+    rows = {s: attention_row(c) for s, c in cells.items()}
+    per = lambda k: [(np.asarray(c[k]), c["game"]) for c in cells.values()]  # noqa: E731
+    (pl, ph), (cl, ch) = seeds_games_ci(per("polarization_per_state"), np.mean), seeds_games_ci(per("contrast_per_state"), np.median)
+    contrasts = [r["contrast"] for r in rows.values()]
+    return {**{k: float(np.mean([r[k] for r in rows.values()]))
+               for k in ("polarization", "share_below_0.1", "share_above_0.9", "median", "contrast", "contrast_volume")},
+            "polarization_ci_low": pl, "polarization_ci_high": ph, "contrast_ci_low": cl, "contrast_ci_high": ch,
+            "states_n": min(r["states_n"] for r in rows.values()), "games_n": min(r["games_n"] for r in rows.values()),
+            "seeds": " ".join(map(str, cells)), "n_seeds": len(cells),
+            "seed_contrasts": "; ".join(f"seed {s}: {r['contrast']:.3f}" for s, r in rows.items()),
+            "between_seeds_sd": float(np.std(contrasts, ddof=1))}
+
+
 def attention_histogram(cells: dict[str, dict[str, Any]]):
     """The attention values' densities (log scale) of each labelled cell, from the cells' histograms."""
     fig, ax = plt.subplots(figsize=(7, 3.5))

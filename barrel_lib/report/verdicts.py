@@ -779,18 +779,23 @@ def figure2_claims(game: str, f2: pd.DataFrame | None, ab: pd.DataFrame | None) 
     return out
 
 
-def attention_claims(game: str, a: pd.DataFrame | None) -> list[Claim]:
+def attention_claims(game: str, a: pd.DataFrame | None, over_seeds: pd.DataFrame | None = None) -> list[Claim]:
     """"This scenario produces highly polarized attention maps (i.e., very high contrast between high- and
     low-attention areas)": the median over clean states of each map's contrast between its areas (the map
     averaged over channels, as Figure 2 draws it; ``figures.contrast_per_state``)
     against ``CONTRAST``, with its interval over games; mean |2M - 1| (values near 0 or 1) beside it, against
     ``POLARIZED``. BAM-CNN-Adv.'s maps are those Algorithm 1 uses and carry the verdict; BAM-CNN's are shown as a
-    control. A table computed before the contrast existed is judged on mean |2M - 1| as a point."""
+    control. A table computed before the contrast existed is judged on mean |2M - 1| as a point. ``over_seeds``
+    (``figures.attention_seeds_row``'s rows at the same training): an agent with a clean row there is judged on it,
+    its intervals over seeds and games."""
     if a is None or a.empty:
         return []
     final = a[(a.states == "clean") & a.get("snapshot", pd.Series(index=a.index, dtype=object)).isna()]
+    pooled = {} if over_seeds is None or over_seeds.empty else \
+        {x.regime: x for _, x in over_seeds[over_seeds.states == "clean"].iterrows()}
     out = []
     for _, x in final.iterrows():
+        x = pooled.get(x.regime, x)
         claim = f"Method, {game} {x.regime}: the attention maps are highly polarized (high contrast between high- and low-attention areas)" + \
             ("" if x.regime == "bam_adv" else " (BAM-CNN: maps Algorithm 1 does not use, the control)")
         if "contrast" in x and x.contrast == x.contrast:
@@ -801,12 +806,24 @@ def attention_claims(game: str, a: pd.DataFrame | None) -> list[Claim]:
                              f"median map value {x['median']:.3f}, {100 * x['share_above_0.9']:.1f}% of values above 0.9, median contrast "
                              f"over the (channels, height, width) volume {_fmt(x.get('contrast_volume', float('nan')), 3)}; {int(x.states_n)} states of {int(x.games_n)} games", "median contrast of a map (top - bottom 10%)",
                              x.contrast, x.contrast_ci_low, x.contrast_ci_high, counted=x.regime == "bam_adv"))
+            if x.get("n_seeds", 1) > 1:
+                out[-1].evidence += f"; over {int(x.n_seeds)} seeds ({x.seed_contrasts}), seeds and games resampled"
         else:
             out.append(Claim(claim, f"attention_{game}", Verdict.REPRODUCED if x.polarization > POLARIZED else Verdict.CONTRADICTED,
                              f"polarization {x.polarization:.3f}, median map value {x['median']:.3f}, {100 * x['share_above_0.9']:.1f}% of values "
                              f"above 0.9 (1 = binary; our bar {POLARIZED:g}, a point without an interval)", "mean |2M - 1|",
                              x.polarization, counted=x.regime == "bam_adv"))
     return out
+
+
+def attention_seeds(t: Tables, game: str) -> pd.DataFrame | None:
+    """The attention page's rows over seeds (``attention_seeds_<game>``) at the budget the ``Tables`` reads; None
+    where the page has written none (no agent with two seeds)."""
+    path = t.path("attention_seeds", game)
+    if not path.exists():
+        return None
+    df = pd.read_csv(path)
+    return df[df.steps == t.trained.steps].reset_index(drop=True)
 
 
 def _cells_budget(t: Tables, table: str, game: str | None = None):
@@ -967,7 +984,7 @@ def claims(results_dir, trained: Trained | None = None) -> pd.DataFrame:
     if cost is not None and len(cost):
         rows.append(inference_claim(cost, counts))
     for game in GAMES:
-        rows += attention_claims(game, t.get("attention", game))
+        rows += attention_claims(game, t.get("attention", game), attention_seeds(t, game))
     return pd.DataFrame([c.row() for c in rows])
 
 
