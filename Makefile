@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test book lock benchmark clean-book train train-beside status games30
+.PHONY: test book lock benchmark clean-book train train-beside status games30 park-every
 
 # Two torch processes on two cores: OpenMP threads that spin while waiting starve the other process.
 # Every job started from here waits passively (see README, "Sharing the two cores").
@@ -48,6 +48,12 @@ train-beside: $(STAMP)
 GAMES ?= MsPacman SpaceInvaders
 games30: $(STAMP)
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 nice -n 5 $(PY) -m barrel_lib.analysis.tables --episodes 30 $(GAMES)
+
+# Park the queue's unfinished runs into data/partial every PARK_MINUTES beside `make train` (running page, rule 6):
+# the working tree then holds a park at most that old; commit one park at the end of a session.
+PARK_MINUTES ?= 30
+park-every: $(STAMP)
+	while sleep $$(( $(PARK_MINUTES) * 60 )); do OMP_NUM_THREADS=1 nice -n 5 $(PY) -m barrel_lib.train --all --park; done
 
 status: $(STAMP)
 	$(PY) -m barrel_lib.train --status

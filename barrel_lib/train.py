@@ -48,7 +48,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--all", action="store_true", help="train every unfinished cell of the queue, in order")
     p.add_argument("--status", action="store_true", help="print the queue: done / partial / not started")
     p.add_argument("--resume", action="store_true", help="continue the run folder's resume point, or the parked copy")
-    p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it), "
+    p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it; with --all: "
+                   "every unfinished cell's that has one), "
                    "without its Adam moments and with float16 weights (a sixth the size; see training.compact_resume_point)")
     p.add_argument("--full-park", action="store_true", help="with --park: copy the resume point as it is (Adam's state, float32 weights)")
     p.add_argument("--convert-zip", type=Path, metavar="FOLDER", help="convert a run folder's or park's SB3 latest.zip "
@@ -87,6 +88,14 @@ def main(argv: list[str] | None = None) -> None:
     if a.status:
         print(status(**overrides))
         return
+    if a.all and a.park:
+        parked = park_queue(**overrides)
+        print("\n".join(f"wrote {p}" for p in parked) or "train: no unfinished queue cell has a resume point to park")
+        if parked:
+            from barrel_lib.training.queue import write_models_readme
+
+            print(f"wrote {write_models_readme(**overrides)}")  # the queue's cells, with the overrides the park applied to them
+        return
     if a.all:
         for line in run_queue(**overrides):
             print(line)
@@ -109,6 +118,15 @@ def main(argv: list[str] | None = None) -> None:
         from barrel_lib.training.queue import write_models_readme
 
         print(f"wrote {write_models_readme(**{k: v for k, v in overrides.items() if k in FOLDERS})}")
+
+
+def park_queue(**overrides) -> list[Path]:
+    """Park every queue cell that is not shipped yet and has a resume point in its run folder (compact, as
+    ``--park``): what ``make park-every`` does every half hour while the queue trains."""
+    from barrel_lib.training.config import RESUME_FILE
+    from barrel_lib.training.queue import cells
+
+    return [park(c.run_dir, c.parked) for c in cells(**overrides) if not c.checkpoint.exists() and (c.run_dir / RESUME_FILE).exists()]
 
 
 if __name__ == "__main__":

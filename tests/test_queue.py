@@ -1,5 +1,6 @@
 """The training queue: order, is-it-done, resume, one queue at a time, bf16 runs deferred on CPUs without bf16."""
 
+import json
 import shutil
 
 import pytest
@@ -150,7 +151,6 @@ def test_the_models_readme_says_what_git_holds_of_a_partial_cell_and_a_park_rewr
 
 
 def test_a_parked_cell_is_shown_with_the_steps_and_throughput_of_its_park_not_of_this_machines_run(tmp_path):
-    import json
 
     cfg = q.cells(**folders(tmp_path))[0]
     for folder, end, seconds in ((cfg.run_dir, 3000, 10.0), (cfg.parked, 2000, 20.0)):
@@ -165,7 +165,6 @@ def test_a_parked_cell_is_shown_with_the_steps_and_throughput_of_its_park_not_of
 
 
 def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
-    import json
 
     import pandas as pd
 
@@ -194,7 +193,6 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
 def test_a_shipped_experiment_keeps_its_curve_in_the_figure_after_its_park_is_gone(tmp_path):
     """The export deletes a cell's park; a shipped cell beyond the paper's grid (the BAM-form agent) must then be
     drawn from its shipped curve, as the paper's cells are, not vanish from the training-curves page."""
-    import json
 
     import matplotlib
     import pandas as pd
@@ -252,6 +250,20 @@ def test_on_a_cpu_without_bf16_the_queue_trains_a_bf16_partial_run_last_and_says
     assert "trained last on this CPU" in table[1] and "trained last" not in table[2]
     monkeypatch.setattr(q, "cpu_has_bf16", lambda flags=None: True)
     assert "trained last" not in q.status(**kw)
+
+
+def test_parking_the_queue_parks_each_unfinished_run_and_says_so_when_there_is_none(tmp_path, monkeypatch, capsys):
+    kw, cfg = partial_cell(tmp_path, monkeypatch)
+    argv = ["--all", "--park", "--timesteps", "2048"]
+    for k in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
+        argv += [f"--{k.replace('_', '-')}", str(kw[k])]
+    cli.main(argv)
+    assert json.loads((cfg.parked / "latest.json").read_text())["num_timesteps"] == 1024
+    assert f"wrote {cfg.parked}" in capsys.readouterr().out
+    assert "| partial, parked" in (tmp_path / "models" / "README.md").read_text()
+    shutil.rmtree(cfg.run_dir)
+    cli.main(argv)  # nothing to park: the park stays as it was
+    assert "no unfinished queue cell has a resume point" in capsys.readouterr().out and (cfg.parked / "latest.json").exists()
 
 
 def test_parking_a_cell_with_a_model_option_rewrites_the_models_readme_of_the_whole_queue(tmp_path, monkeypatch):
