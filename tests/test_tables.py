@@ -280,6 +280,11 @@ def test_precompute_games_fills_every_game_cell_tables_1_and_2_read(tmp_path):
                   random_table(["Breakout"], cached)):
         assert (table.status == "ours").all(), table
     assert (reward_table(["Breakout"], cached, actions=["sampled"]).status == "not computed yet").all()
+    from barrel_lib.analysis.tables import missing_games
+
+    assert missing_games(["Breakout"], b, actions=["argmax"]) == {"Breakout": 0}
+    shipped = reward_table(["Breakout"], cached, actions=["sampled"])
+    assert missing_games(["Breakout"], b, actions=["sampled"]) == {"Breakout": len(shipped) + 1}  # Table 2's rows and Table 1's
 
 
 def test_blocks_join_and_a_block_from_before_lengths_were_recorded_leaves_the_lengths_out():

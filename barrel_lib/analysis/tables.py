@@ -899,6 +899,18 @@ def precompute_games(games, budget: Budget, actions=ACTIONS, log: Callable[[str]
             summary_table([game], budget, actions=act)
 
 
+def missing_games(games, budget: Budget, actions=ACTIONS) -> dict[str, int]:
+    """Per game, how many of ``precompute_games``' cells are not in the cache at ``budget`` yet (Table 2's rows of
+    shipped agents, Table 1's rows and random play, every ``actions`` choice), from the cache only."""
+    cached = replace(budget, cached_only=True)
+    out = {}
+    for game in games:
+        rows = [random_table([game], cached)] + [t for act in actions for t in
+                                                 (reward_table([game], cached, actions=[act]), summary_table([game], cached, actions=act))]
+        out[game] = int(sum((t.status == Status.NOT_COMPUTED).sum() for t in rows if "status" in t))
+    return out
+
+
 if __name__ == "__main__":
     import argparse
     import time
@@ -908,8 +920,14 @@ if __name__ == "__main__":
     ap.add_argument("games", nargs="+", choices=GAMES)
     ap.add_argument("--episodes", type=int, default=30, help="games per cell, in blocks of 10 (default 30)")
     ap.add_argument("--actions", nargs="+", choices=ACTIONS, default=list(ACTIONS))
+    ap.add_argument("--missing", action="store_true", help="only count each game's cells not in the cache yet")
     a = ap.parse_args()
-    from barrel_lib.analysis.tables import Budget, precompute_games  # the package's module, not this __main__ copy
+    from barrel_lib.analysis.tables import Budget, missing_games, precompute_games  # the package's module, not this __main__ copy
+
+    if a.missing:
+        for game, n in missing_games(a.games, Budget(episodes=a.episodes), a.actions).items():
+            print(f"{game}: {n} cells of Tables 1 and 2 not computed at {a.episodes} games" if n else f"{game}: complete at {a.episodes} games")
+        raise SystemExit(0)
 
     precompute_games(a.games, Budget(episodes=a.episodes), a.actions,
                      lambda m: print(time.strftime("%H:%M"), m, flush=True))
