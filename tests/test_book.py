@@ -362,7 +362,8 @@ def test_a_page_names_no_absolute_path_and_its_injected_cell_keeps_one_id(tmp_pa
     assert out.metadata.papermill == {"input_path": "notebooks/x.ipynb", "output_path": "book/pages/.x.running.ipynb"}
     assert out.cells[0].id == "injected-parameters"
     for page in (REPO_ROOT / "book" / "pages").glob("*.ipynb"):
-        assert str(REPO_ROOT) not in page.read_text(), f"{page.name} names the clone's path"
+        text = page.read_text()  # any clone's path: a page rendered in another clone names that one
+        assert str(REPO_ROOT) not in text and "PosixPath('/" not in text, f"{page.name} names the clone's path"
 
 
 def test_a_full_build_renders_the_pending_pages_from_the_cache_and_computes_one_named_with_only(monkeypatch):
