@@ -6,7 +6,7 @@ import pytest
 
 from barrel_lib.analysis.results import Status, Tables, of_training
 from barrel_lib.analysis.tables import Budget, defense_table, reward_table, shipped, summary_table
-from barrel_lib.core.registry import PAPER_STEPS, PAPER_STRENGTH_STEPS, REGIMES, Trained, trainings
+from barrel_lib.core.registry import PAPER_STEPS, PAPER_STRENGTH_STEPS, REGIMES, Trained, by_budget, trainings
 from barrel_lib.core.paths import REPO_ROOT
 from barrel_lib.report.verdicts import JUDGED, Verdict, claims, defense_verdicts, table3_claims, table3_gains
 from barrel_lib.training.config import TrainConfig
@@ -27,6 +27,13 @@ def test_bad_budgets_and_seeds_say_what_a_training_is():
             Trained(**bad)
     assert trainings([PAPER_STRENGTH_STEPS, PAPER_STEPS], [1, 0])[0] == Trained()  # the default first: verdicts stand on it
     assert len(trainings([PAPER_STEPS, PAPER_STEPS], [0])) == 1
+
+
+def test_seeds_are_pooled_within_a_budget_and_only_where_two_remain():
+    a, b, c = Trained(PAPER_STEPS, 0), Trained(PAPER_STEPS, 2), Trained(PAPER_STRENGTH_STEPS, 0)
+    assert by_budget([c, a, b]) == [[a, b]]  # the 10M budget has one seed: nothing to pool
+    assert by_budget([c, a, b, Trained(PAPER_STRENGTH_STEPS, 1)])[1] == [c, Trained(PAPER_STRENGTH_STEPS, 1)]
+    assert by_budget([a, b, c], keep=lambda t: t.seed != 2) == []  # the filter leaves one seed of 2M
 
 
 def test_the_table_reader_selects_one_training_and_reads_old_tables_as_the_default(tmp_path):

@@ -27,7 +27,7 @@ import pandas as pd
 import torch
 
 from barrel_lib.core import paper
-from barrel_lib.core.registry import Trained
+from barrel_lib.core.registry import Trained, by_budget
 from barrel_lib.training.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
 from barrel_lib.method.decide import PGD_STEPS, Setting, decide
 from barrel_lib.method.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
@@ -365,10 +365,8 @@ def seeds_table(games=tuple(GAMES), budget: Budget = Budget(), eps: float = pape
     interval over seeds and games (``seeds_ci``), and the spread between seeds beside the spread between games
     (``seed_spread``). Empty while no agent has a second seed."""
     rows = []
-    for steps in sorted({t.steps for t in trained}):
-        same = [t for t in trained if t.steps == steps]
-        if len(same) < 2:
-            continue
+    for same in by_budget(trained):
+        steps = same[0].steps
         for game, regime, (env, setting), act in ((g, r, e, a) for g in games for r in REGIMES
                                                   for e in table2_settings(eps, budget).items() for a in actions):
             cells = {t.seed: reward_cell(game, t.name(regime), setting, act, budget) for t in same if shipped(game, t.name(regime))}
@@ -675,10 +673,8 @@ def _seed_flags(game: str, budget: Budget, eps, variant: str, trained: Sequence[
     """Per budget of ``trained`` and epsilon where BAM-CNN-Adv.'s state cells exist for two seeds or more (cache
     only): ``(steps, eps, {measure: {seed: (per-state values, games)}})``."""
     cached = replace(budget, cached_only=True)
-    for steps in sorted({t.steps for t in trained}):
-        same = [t for t in trained if t.steps == steps and shipped(game, t.name("bam_adv"))]
-        if len(same) < 2:
-            continue
+    for same in by_budget(trained, lambda t: shipped(game, t.name("bam_adv"))):
+        steps = same[0].steps
         for e in eps:
             cells = {t.seed: state_cell(game, t.name("bam_adv"), Setting(e, variant, budget.pgd_steps), cached) for t in same}
             cells = {s: c for s, c in cells.items() if c is not None}
@@ -777,8 +773,7 @@ def summary_seeds_table(games=tuple(GAMES), budget: Budget = Budget(), eps: floa
     """Table 1 over training seeds: for each budget of ``trained`` and game where BAM-CNN-Adv.'s recovered cells
     exist for two seeds or more, ``summary_seeds_row``. Empty while no BAM-CNN-Adv. has a second seed."""
     rows = []
-    for steps in sorted({t.steps for t in trained}):
-        same = [t for t in trained if t.steps == steps]
+    for same in by_budget(trained):
         rows += [r for r in (summary_seeds_row(g, budget, eps, variant, actions, same) for g in games) if r is not None]
     return pd.DataFrame(rows)
 

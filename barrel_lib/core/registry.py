@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from typing import Any
 
 # ---------------------------------------------------------------- the paper's grid
@@ -59,6 +60,13 @@ def trainings(budgets=(PAPER_STEPS,), seeds=(0,)) -> list[Trained]:
     """Every (budget, seed) pair a page reads, the default training first (a page's verdicts stand on it)."""
     out = sorted({Trained(int(b) if isinstance(b, float) and b.is_integer() else b, s) for b in budgets for s in seeds})
     return sorted(out, key=lambda t: (not t.is_default, t.steps, t.seed))
+
+
+def by_budget(trained: Sequence[Trained], keep: Callable[[Trained], bool] = lambda t: True) -> list[list[Trained]]:
+    """The trainings of ``trained`` that ``keep`` accepts, grouped by budget (fewest steps first, seeds in the order
+    given), only the budgets with two seeds or more: what every "over training seeds" row pools."""
+    groups = [[t for t in trained if t.steps == steps and keep(t)] for steps in sorted({t.steps for t in trained})]
+    return [g for g in groups if len(g) >= 2]
 BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # the BAM-form experiment: model -> BAM form
 
 # ---------------------------------------------------------------- training cells

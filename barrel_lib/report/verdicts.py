@@ -835,6 +835,12 @@ def _cells_budget(t: Tables, table: str, game: str | None = None):
     return Budget(**fields, results_dir=t.root, cached_only=True), p
 
 
+def _same_budget(t: Tables, p: dict[str, Any]) -> list[Trained]:
+    """The training ``t`` reads, then the other seeds of its budget that the table (provenance ``p``) was computed
+    with: the seeds a claim over seeds pools."""
+    return [Trained(t.trained.steps, s) for s in dict.fromkeys([t.trained.seed, *p.get("seeds", [])])]
+
+
 def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
     """Table 2's raw scores per (game, regime, env, actions), from the cells its table was computed from
     (``r``: a results folder or its ``Tables``)."""
@@ -844,13 +850,12 @@ def table2_scores(r) -> dict[tuple[str, str, str, str], list[float]]:
     if not t.path("table2").with_suffix(".json").exists():
         return {}
     budget, p = _cells_budget(t, "table2")
-    # the training the ``Tables`` reads, with the other seeds of its budget the table was computed with: an agent
-    # whose cells exist for several seeds is judged on them all (``Runs``), one with one seed on its games
-    seeds = [t.trained.seed] + [s for s in p.get("seeds", []) if s != t.trained.seed]
+    # an agent whose cells exist for several seeds is judged on them all (``Runs``), one with one seed on its games
+    same = _same_budget(t, p)
     out = {}
     for game in p.get("games", []):
         for regime in paper.REGIME_LABELS:
-            agents = [Trained(t.trained.steps, s).name(regime) for s in seeds]
+            agents = [x.name(regime) for x in same]
             if not tables.shipped(game, agents[0]):
                 continue
             for env, setting in tables.table2_settings(p.get("eps", paper.TABLE2_EPSILON), budget).items():
@@ -872,7 +877,7 @@ def table1_seeds(r) -> dict[tuple[str, str], pd.Series]:
     if not t.path("table1").with_suffix(".json").exists():
         return {}
     budget, p = _cells_budget(t, "table1")
-    same = [Trained(t.trained.steps, s) for s in [t.trained.seed] + [s for s in p.get("seeds", []) if s != t.trained.seed]]
+    same = _same_budget(t, p)
     if len(same) < 2:
         return {}
     out = {}
@@ -894,7 +899,7 @@ def table3_seeds(r, game: str) -> tuple[pd.DataFrame, dict[float, tuple[float, f
     if not t.path("table3", game).with_suffix(".json").exists():
         return None
     budget, p = _cells_budget(t, "table3", game)
-    same = [Trained(t.trained.steps, s) for s in [t.trained.seed] + [s for s in p.get("seeds", []) if s != t.trained.seed]]
+    same = _same_budget(t, p)
     eps, variant = p.get("eps", paper.EPSILONS), p.get("variant", "mask")
     df = tables.defense_seeds_table(game, budget, eps, variant, same) if len(same) > 1 else pd.DataFrame()
     return (df, tables.defense_seeds_gains(game, budget, eps, variant, same)) if len(df) else None
