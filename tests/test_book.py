@@ -371,6 +371,7 @@ def test_a_full_build_renders_the_pending_pages_from_the_cache_and_computes_one_
     and with its cells computed only when named with ``--only``."""
     seen = {}
     monkeypatch.setattr(book, "execute", lambda notebook, page, params: seen.__setitem__(page.stem, params))
+    monkeypatch.setattr(book, "record_time", lambda *a, **k: None)  # no page ran: keep data/results' build times
     root = book.scratch_book()
     try:
         book.main(["--book-dir", str(root), "--no-html"])
