@@ -4,11 +4,16 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test book lock benchmark clean-book train train-beside status games30 park-every
+.PHONY: test book lock benchmark clean-book train train-beside status games30 park-every side
 
 # Two torch processes on two cores: OpenMP threads that spin while waiting starve the other process.
 # Every job started from here waits passively (see README, "Sharing the two cores").
 export OMP_WAIT_POLICY := PASSIVE
+
+# A job beside the queue: one thread, and the lowest priority, so it runs on what the queue leaves idle (its
+# env steps are single-threaded) rather than taking a core from it (running page, rule 2). Prefix your own
+# with it: `make side CMD="python -m barrel_lib.book --only beyond_suite --no-html"`.
+SIDE := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 nice -n 19
 
 # The lock is installed by uv (pinned in it): 28 s on a 2-core machine without a cache, where pip takes about
 # 2.5 min. uv reads no pip.conf, so pip's find-links (where this machine keeps its CPU torch) are passed on;
@@ -47,13 +52,17 @@ train-beside: $(STAMP)
 # Tables 1 and 2's 30-game cells of GAMES as the one job beside the queue (running page, rule 2)
 GAMES ?= MsPacman SpaceInvaders
 games30: $(STAMP)
-	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 nice -n 5 $(PY) -m barrel_lib.analysis.tables --episodes 30 $(GAMES)
+	$(SIDE) $(PY) -m barrel_lib.analysis.tables --episodes 30 $(GAMES)
 
 # Park the queue's unfinished runs into data/partial every PARK_MINUTES beside `make train` (running page, rule 6):
 # the working tree then holds a park at most that old; commit one park at the end of a session.
 PARK_MINUTES ?= 30
 park-every: $(STAMP)
-	while sleep $$(( $(PARK_MINUTES) * 60 )); do OMP_NUM_THREADS=1 nice -n 5 $(PY) -m barrel_lib.train --all --park; done
+	while sleep $$(( $(PARK_MINUTES) * 60 )); do $(SIDE) $(PY) -m barrel_lib.train --all --park; done
+
+# Any command as the one job beside the queue (CMD's `python` is the venv's).
+side: $(STAMP)
+	PATH=$(CURDIR)/$(VENV)/bin:$$PATH $(SIDE) $(CMD)
 
 status: $(STAMP)
 	$(PY) -m barrel_lib.train --status
