@@ -182,3 +182,22 @@ def test_draw_variation_pairs_recomputed_attacked_cells_and_flags_other_states(t
     assert not df.loc["MsPacman/b-pgd0.05-mask"].same_states
     text = summary(df.reset_index())
     assert "the states replay in 1" in text and "MsPacman/b-pgd0.05-mask" in text and "largest difference 50.00" in text
+
+
+def test_side_priority_reads_the_queues_last_step_and_a_processs_cpu_seconds(tmp_path):
+    import os
+
+    import pytest
+
+    from benchmarks.side_priority import cpu_seconds, queue_step
+
+    log = tmp_path / "train.log"
+    log.write_bytes(b"resuming at step 3060000\n 31%|###| 3060064/10000000 [00:00<3:05:40, 622.97step/s]\r"
+                    b" 31%|###| 3073440/10000000 [03:20<36:32:40, 52.65step/s, score=956]")
+    assert queue_step(log) == 3073440  # the last count, not the first
+    log.write_text("no progress bar here\n")
+    with pytest.raises(SystemExit, match="make train"):
+        queue_step(log)
+    before = cpu_seconds(os.getpid())
+    sum(i * i for i in range(2_000_000))
+    assert cpu_seconds(os.getpid()) > before  # about 0.1 s of work, ten ticks
