@@ -300,3 +300,19 @@ def test_blocks_join_and_a_block_from_before_lengths_were_recorded_leaves_the_le
     old = join_blocks([block(1000, [1.0, 3.0], lengths=False), block(1010, [5.0, 7.0])])
     assert old["n_episodes"] == 4 and "lengths" not in old
     assert join_blocks([block(1000, [1.0]), None]) is None
+
+
+def test_tables_1_and_2_are_committed_at_their_notebooks_default_of_30_games():
+    """Issue 36: Tables 1 and 2 play 30 games a cell by default; the committed tables are computed so, every row."""
+    import pandas as pd
+
+    from barrel_lib.analysis.results import Status, Tables
+    from barrel_lib.report.params import defaults
+
+    t = Tables(RESULTS_DIR)
+    for notebook, table in (("reward_table", "table2"), ("summary_table", "table1")):
+        assert defaults(notebook)["episodes"] == 30
+        assert t.parameters(table)["episodes"] == 30, f"{table} was computed at another count: re-render {notebook}"
+    t2 = pd.read_csv(RESULTS_DIR / "table2_reward.csv")
+    ours = t2[t2.status == Status.OURS.value]
+    assert len(ours) and (ours.n == 30).all()
