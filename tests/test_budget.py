@@ -61,6 +61,10 @@ def test_a_change_moves_toward_the_papers_number_away_from_it_or_not_clearly():
     assert "no clear move toward the paper's 1800" in unclear
     below = budget_findings(rows("clean score", [90, 100, 50], paper=20), changes_of("clean score", -50, -70, -30, paper=20))[0]  # the paper's number below
     assert "moves toward the paper's 20" in below
+    past = budget_findings(rows("Reversed-TOP-1", [20, 25, 60], paper=30.73), changes_of("Reversed-TOP-1", 35, 20, 50, paper=30.73, first=25))[0]
+    assert "moves past the paper's 30.73 (the last point's interval lies above it)" in past and "moves toward" not in past
+    near = budget_findings(rows("Reversed-TOP-1", [20, 25, 32], paper=30.73), changes_of("Reversed-TOP-1", 7, 2, 12, paper=30.73, first=25))[0]
+    assert "moves toward the paper's 30.73" in near  # its last interval [27, 37] holds the paper's number
 
 
 def test_a_measure_without_the_papers_number_moves_toward_the_claimed_side_of_our_bar():

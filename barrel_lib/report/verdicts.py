@@ -1337,7 +1337,8 @@ def toward(first: float, paper: float | None, bar: float | None, claimed: str | 
 def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
     """Per measure of the budget chapter, in words: where the run's last point stands against the paper's number
     (or our bar), whether its change along the run moves toward it (the change's interval on that side: moves
-    toward; on the other: moves away; spanning 0: no clear move), and what the longer schedule alone does at
+    toward, or past the paper's number where the last point's interval lies beyond it; on the other: moves away;
+    spanning 0: no clear move), and what the longer schedule alone does at
     equal steps (the run's point at the twin's steps minus the twin)."""
     ours = computed_rows(points) if len(points) and "status" in points else points
     if not len(ours):
@@ -1372,8 +1373,12 @@ def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
                 parts.append(head + ": no change")
             else:
                 v = judge(c.change_low, c.change_high, 0.0, side[0])
-                parts.append(head + ": " + {Verdict.REPRODUCED: f"moves toward {side[1]}", Verdict.CONTRADICTED: f"moves away from {side[1]}"}
-                             .get(v, f"no clear move toward {side[1]}"))
+                words = {Verdict.REPRODUCED: f"moves toward {side[1]}", Verdict.CONTRADICTED: f"moves away from {side[1]}"} \
+                    .get(v, f"no clear move toward {side[1]}")
+                if v == Verdict.REPRODUCED and target is not None and len(run) and \
+                        judge(run.iloc[-1].ci_low, run.iloc[-1].ci_high, target, side[0]) == Verdict.REPRODUCED:
+                    words = f"moves past {side[1]} (the last point's interval lies {side[0]} it)"
+                parts.append(head + ": " + words)
         elif len(run) == 1:
             parts.append("one point of the run so far")
         same = ch[ch.comparison != "along the run"] if len(ch) else ch
