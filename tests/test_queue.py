@@ -324,3 +324,39 @@ def test_status_says_corrupted_with_the_fix_and_a_missing_sidecar_is_a_line_not_
     assert "corrupted" in line and "has no sidecar" in line
     assert not first.is_done() and not second.is_done()
     assert [s.split(":")[0] for s in q.run_queue(**kw)] == ["skipped MsPacman nature-t1024", "skipped Breakout nature-t1024"]
+
+
+def test_the_models_readme_and_the_status_page_list_each_exported_snapshot_below_its_run(tmp_path, monkeypatch):
+    """A cell that keeps snapshots at 1M, 2M and 3M of a 4M budget, with the first two exported: both appear below
+    the cell's row, in step order, with their own evaluations and the zoo near their own step; the third does not."""
+    import json
+
+    from barrel_lib.report import book
+    from barrel_lib.training.reference import zoo_at
+
+    monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="bam", adversarial=True, timesteps=4_000_000,
+                                          snapshots=(1_000_000, 2_000_000, 3_000_000))])
+    kw = folders(tmp_path)
+    cfg = q.cells(**kw)[0]
+    for step, score in ((2_000_000, 222.0), (1_000_000, 111.0)):
+        path = cfg.snapshot_checkpoint(step)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"weights")
+        path.with_suffix(".json").write_text(json.dumps({
+            "timesteps": step, "snapshot_step": step, "precision": "float32",
+            "evaluation": {"mean": score, "std": 1.0}, "evaluation_argmax": {"mean": score / 2, "std": 0.0},
+            "training": {"wall_seconds": 3600.0, "last_steps_per_s": 70.0, "last_cpu": "AMD EPYC"}}))
+    assert [s for s, _ in q.shipped_snapshots(cfg)] == [1_000_000, 2_000_000]
+    lines = q.models_readme(**kw).splitlines()
+    rows = [l for l in lines if l.startswith("| MsPacman")]
+    assert [r.split(" | ")[1] for r in rows] == [cfg.name, f"{cfg.name}-at1000000", f"{cfg.name}-at2000000"]
+    assert f"snapshot of `{cfg.name}` at 1,000,000 | 1,000,000 | float32 | 111.0 +- 1.0 | 55.5 +- 0.0 | " \
+           f"{zoo_at('MsPacman', 0.9e6, 1.1e6):.0f} |" in rows[1]
+    assert f"| {zoo_at('MsPacman', 3.9e6, 4.1e6):.0f} |" in rows[0]  # the unfinished cell: the zoo at its budget
+    assert all(r.count("|") == 13 for r in rows)
+    monkeypatch.setattr(book, "cells", lambda: [cfg])
+    monkeypatch.setattr(book, "interim_agents", lambda: [])
+    page = book.status_page(tmp_path / "status.md").read_text()
+    snap = [l for l in page.splitlines() if "-at" in l]
+    assert snap == [f"| MsPacman | {cfg.name}-at1000000 | snapshot of `{cfg.name}` at 1,000,000 | 1,000,000 |  | float32 | 111.0 |",
+                    f"| MsPacman | {cfg.name}-at2000000 | snapshot of `{cfg.name}` at 2,000,000 | 2,000,000 |  | float32 | 222.0 |"]

@@ -25,7 +25,7 @@ from barrel_lib.core import registry
 from barrel_lib.core.registry import PAPER_STRENGTH_STEPS, Trained
 from barrel_lib.training.checkpoints import REPO_ROOT, read_sidecar
 from barrel_lib.method.envs import GAMES
-from barrel_lib.training.queue import cell_state, cells, committed_state, interim_agents
+from barrel_lib.training.queue import cell_state, cells, committed_state, interim_agents, shipped_snapshots, snapshot_state
 from barrel_lib.analysis.results import RESULTS_DIR, write_atomic
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
@@ -244,15 +244,20 @@ def claims_page(path: Path, results_dir: Path) -> Path:
 
 def status_page(path: Path) -> Path:
     """The training status as a Markdown page, from the queue (computed at build time)."""
-    lines = ["# Training status", "", "The twelve agents of the paper's grid, in the training queue's order "
-             "(`python -m barrel_lib.train --status` prints the same). A page whose agent is not trained shows a "
-             "row saying so.", "", "| game | regime | state | steps | last run | precision | evaluation (sampled) |",
+    lines = ["# Training status", "", "Every cell of the training queue, in its order (`python -m barrel_lib.train --status` "
+             "prints the same): the paper's twelve agents at 2M steps first, then the experiments and the "
+             "paper-strength cells; a run that keeps snapshots lists each one it has exported below its own row. "
+             "A page whose agent is not trained shows a row saying so.", "",
+             "| game | regime | state | steps | last run | precision | evaluation (sampled) |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for cfg in cells():
         state, steps, s = committed_state(cfg, cell_state(cfg))
         rate = f"{s['steps_per_s']} steps/s on {s.get('cpu')}" if s.get("steps_per_s") else ""
         ev = f"{s['evaluation']:.1f}" if s["state"] == "done" else ""
         lines.append(f"| {cfg.game} | {cfg.name} | {state} | {steps:,} | {rate} | {s.get('precision', '')} | {ev} |")
+        for step, meta in shipped_snapshots(cfg):
+            lines.append(f"| {cfg.game} | {cfg.snapshot_checkpoint(step).stem} | {snapshot_state(cfg, step)} | "
+                         f"{meta['timesteps']:,} |  | {meta.get('precision', 'float32')} | {meta['evaluation']['mean']:.1f} |")
     lines += [""] + [f"- {line}" for line in interim_agents()]
     left = [c for c in cells() if cell_state(c)["state"] != "done"]
     lines += ["", f"{len(left)} of {len(cells())} cells are not done yet: `make train` trains them in this order "
