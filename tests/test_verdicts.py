@@ -171,3 +171,22 @@ def test_the_committed_claims_pages_state_the_numbers_the_committed_cells_give(t
     for name in ("claims.md", "findings.md"):
         assert (tmp_path / "pages" / name).read_text() == (pages / name).read_text(), \
             f"book/pages/{name} is out of date: run `make book` (or `python -m barrel_lib.book --no-html`) and commit it"
+
+
+def test_the_suite_findings_name_pgd40_once_where_it_is_strongest_and_count_where_the_suite_beats_it():
+    """Two synthetic agent-epsilon pairs: one where PGD-40 is the strongest attack (no gap, named once as the
+    paper's), one where PGD-100 changes 9 points more actions (counted, named as the largest gap)."""
+    from barrel_lib.analysis.beyond import WORST
+    from barrel_lib.report.verdicts import suite_findings
+
+    def pair(eps, values):
+        return [{"status": "ours", "game": "MsPacman", "regime": "bam_adv", "eps": eps, "attack": a, "successful_attacks": v,
+                 "success_low": v - 1, "success_high": v + 1} for a, v in values.items()]
+
+    df = pd.DataFrame(pair(0.01, {"PGD-10": 60.0, "PGD-40": 89.0, "PGD-100": 98.0, WORST: 98.0})
+                      + pair(0.05, {"PGD-10": 90.0, "PGD-40": 100.0, "PGD-100": 100.0, WORST: 100.0}))
+    lines = suite_findings(df)
+    assert lines[0].startswith("- **The paper's PGD-40 against the worst of the suite**: in 1 of 2 agent-epsilon pairs")
+    assert "MsPacman BAM-CNN-Adv. at 0.01, 89.0% against 98.0%" in lines[0] and "PGD-100 in 1" in lines[0]
+    assert "(strongest single: PGD-100 98.0%, PGD-40 89.0%)" in lines[1]
+    assert "(strongest single: PGD-40, the paper's, 100.0%)" in lines[1] and "PGD-40 100.0%, PGD-40" not in lines[1]

@@ -1283,7 +1283,7 @@ def suite_findings(df: pd.DataFrame) -> list[str]:
     from barrel_lib.analysis.beyond import WORST
     from barrel_lib.analysis.results import eps_label
 
-    out = []
+    out, gaps = [], []
     for (game, regime), g in _groups(df, ["game", "regime"]):
         bits = []
         for e, h in g.groupby("eps", sort=False):
@@ -1292,15 +1292,37 @@ def suite_findings(df: pd.DataFrame) -> list[str]:
                 continue
             w = by.loc[WORST]
             single = by.drop(WORST).successful_attacks
-            bit = (f"{eps_label(e)}: worst {_ci(w.successful_attacks, w.success_low, w.success_high)} "
-                   f"(strongest single: {single.idxmax()} {single.max():.1f}%" +
-                   (f", PGD-40 {by.loc['PGD-40', 'successful_attacks']:.1f}%" if "PGD-40" in by.index else "") + ")")
+            strongest = single.idxmax()
+            bit = f"{eps_label(e)}: worst {_ci(w.successful_attacks, w.success_low, w.success_high)} "
+            if "PGD-40" in by.index and single["PGD-40"] == single.max():
+                bit += f"(strongest single: PGD-40, the paper's, {single.max():.1f}%)"
+            else:
+                bit += (f"(strongest single: {strongest} {single.max():.1f}%" +
+                        (f", PGD-40 {single['PGD-40']:.1f}%" if "PGD-40" in by.index else "") + ")")
+            if "PGD-40" in by.index:
+                gaps.append((w.successful_attacks - single["PGD-40"], game, regime, e, single["PGD-40"], w.successful_attacks,
+                             strongest if single[strongest] > single["PGD-40"] else None))
             if w.get("kept_recovered") == w.get("kept_recovered") and "kept_recovered" in w:
                 bit += f", recovery keeps {_ci(w.kept_recovered, w.kept_low, w.kept_high)}"
             bits.append(bit)
         if bits:
             out.append(f"- **{game} {REGIME_LABELS.get(regime, regime)}**: " + "; ".join(bits) + ".")
+    if gaps:
+        over = [g for g in gaps if g[0] > SUITE_GAP]
+        head = (f"- **The paper's PGD-40 against the worst of the suite**: in {len(over)} of {len(gaps)} agent-epsilon "
+                f"pairs the worst case changes more actions than PGD-40, by more than {SUITE_GAP:g} "
+                f"percentage point{'' if SUITE_GAP == 1 else 's'}")
+        if over:
+            d, game, regime, e, pgd40, worst, _ = max(over, key=lambda g: g[0])
+            by_attack = pd.Series([g[6] for g in over if g[6]]).value_counts()
+            head += (f" (the largest gap: {game} {REGIME_LABELS.get(regime, regime)} at {eps_label(e)}, {pgd40:.1f}% against "
+                     f"{worst:.1f}%); the strongest single attack there: " +
+                     ", ".join(f"{a} in {n}" for a, n in by_attack.items()))
+        out.insert(0, head + ".")
     return out or [f"No suite cell is computed yet: `{compute_command('beyond_suite')}`."]
+
+
+SUITE_GAP = 1.0  # points of actions changed by which the worst of the suite must exceed PGD-40 to count as stronger
 
 
 def robust_rl_findings(df: pd.DataFrame) -> list[str]:
