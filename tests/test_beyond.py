@@ -441,6 +441,19 @@ def test_small_budget_scores_put_each_recovered_row_over_the_plain_agent_and_the
     assert df.iloc[-1].regime == "random" and "_scores" not in df
 
 
+def test_small_budget_scores_play_any_shipped_bam_agent_alone(tiny_games):
+    snap = "bam_adv-t10000000-at4000000"  # the budget chapter's 4M snapshot: no baseline, no random row
+    df = beyond.small_budget_scores("MsPacman", tiny_games, eps=(0.01,), readings=("mask",), control_eps=None,
+                                    agent=snap, baseline=None, random=False)
+    assert list(zip(df.regime, df.reading)) == [(snap, "none (plain policy)"), (snap, "mask")]
+    rec = df.iloc[1]
+    if df.iloc[0]["mean"] > 0:
+        assert rec.over_plain == pytest.approx(rec["mean"] / df.iloc[0]["mean"])
+    assert "over_best" not in df or rec.over_best != rec.over_best  # no other agent: no Table 1 ratio
+    key = tables.reward_cell("MsPacman", snap, tables.Setting(0.01, "mask", 2), "sampled", tiny_games)["key"]
+    assert key["regime"] == snap and key["sha256"] == tables.sha("MsPacman", snap)
+
+
 def test_the_best_reading_is_the_ablations_and_mask_without_one():
     ab = pd.DataFrame({"game": ["Breakout"] * 2, "regime": ["bam_adv"] * 2, "eps": [0.01, 0.01],
                        "reading": ["mask", "literal-skip"], "reversed_top1": [0.0, 28.6], "status": ["ours", "ours"]})

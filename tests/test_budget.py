@@ -8,7 +8,7 @@ import pytest
 from barrel_lib.analysis.uncertainty import games_diff_ci
 from barrel_lib.report import budget
 from barrel_lib.report.budget import RUN_SERIES, TWIN_SERIES, Sample, change
-from barrel_lib.report.verdicts import budget_findings
+from barrel_lib.report.verdicts import budget_findings, budget_play_findings
 
 
 def test_the_chapter_follows_the_registrys_run_that_keeps_snapshots_beside_its_2m_twin():
@@ -83,3 +83,39 @@ def test_a_measure_that_does_not_move_at_all_says_so():
     pts = rows("Reversed-TOP-1 at eps 0.05", [0.0, 0.0, 0.0], paper=22.44, half=0.0)
     line = budget_findings(pts, changes_of("Reversed-TOP-1 at eps 0.05", 0.0, 0.0, 0.0, paper=22.44, first=0.0))[0]
     assert "changes by 0.0 [0.0, 0.0]: no change" in line and "moves away" not in line
+
+
+def _play_rows(steps, series, agent, plain, rec):
+    base = {"game": "MsPacman", "regime": agent, "eps": 0.01, "actions": "sampled", "steps": steps, "series": series,
+            "status": "ours", "n": 30}
+    return [{**base, "reading": "none (plain policy)", "mean": plain, "ci_low": plain - 50, "ci_high": plain + 50},
+            {**base, "reading": "mask", "mean": rec[0], "ci_low": rec[0] - 50, "ci_high": rec[0] + 50,
+             "over_plain": rec[0] / plain, "over_plain_low": rec[1], "over_plain_high": rec[2]}]
+
+
+def test_recovery_in_play_along_the_run_reads_each_points_ratio_against_one_beside_its_reversed_top1():
+    play = pd.DataFrame(_play_rows(2_000_000, TWIN_SERIES, "bam_adv", 500.0, (510.0, 0.9, 1.2))
+                        + _play_rows(4_000_000, RUN_SERIES, "bam_adv-t10000000-at4000000", 400.0, (600.0, 1.2, 1.9)))
+    points = pd.DataFrame([{"game": "MsPacman", "measure": "Reversed-TOP-1 at eps 0.01", "agent": "bam_adv-t10000000-at4000000",
+                            "value": 62.4, "ci_low": 52.4, "ci_high": 68.7, "status": "ours"}])
+    lines = budget_play_findings(play, points)
+    assert len(lines) == 2
+    assert lines[0].startswith("- **2M steps, its 2M twin") and "no detectable change" in lines[0]
+    assert "raises the score" in lines[1] and "reverses 62.4 [52.4, 68.7]% of successful attacks" in lines[1]
+    assert "reverses" not in lines[0]  # the twin's Reversed-TOP-1 is not in the points given
+    assert "--only beyond_budget" in budget_play_findings(play.iloc[0:0])[0]  # nothing computed: the command
+
+
+def test_play_along_run_has_a_row_per_point_and_names_the_untrained_ones(tmp_path):
+    from barrel_lib.analysis.tables import Budget
+
+    df = budget.play_along_run("MsPacman", Budget(episodes=1, results_dir=tmp_path, cached_only=True))
+    pts = budget.points("MsPacman", "bam_adv")
+    assert set(df.steps) == {p.steps for p in pts}
+    for p in pts:
+        rows = df[(df.regime == p.regime) & (df.series == p.series)]
+        if budget.shipped("MsPacman", p.regime):
+            assert list(rows.reading) == ["none (plain policy)", "mask"]
+            assert set(rows.status.astype(str)) == {"not computed yet"}  # an empty cache, cached-only: nothing played
+        else:
+            assert len(rows) == 1 and "not trained" in str(rows.status.iloc[0])

@@ -415,29 +415,33 @@ def play_readings(readings, game: str, ablation: pd.DataFrame | None) -> tuple[s
 
 
 def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMALL_EPS, readings=("mask",),
-                        actions: str = "sampled", control_eps: float | None = CONTROL_EPS) -> pd.DataFrame:
-    """Whole games of BAM-CNN-Adv. with every step attacked by L-inf PGD at each small ``eps``, without and with
-    each reading of Algorithm 1, beside Nature-CNN-Adv. under the same attack and uniformly random play: per
-    recovered row the score as a multiple of the plain BAM-CNN-Adv.'s (``over_plain``) and of the better of the
-    two plain agents (``over_best``, Table 1's ratio at this budget), each with a 95% interval over games.
+                        actions: str = "sampled", control_eps: float | None = CONTROL_EPS, agent: str = "bam_adv",
+                        baseline: str | None = "nature_adv", random: bool = True) -> pd.DataFrame:
+    """Whole games of ``agent`` (BAM-CNN-Adv. by default; any shipped BAM agent, a snapshot too) with every step
+    attacked by L-inf PGD at each small ``eps``, without and with each reading of Algorithm 1, beside ``baseline``
+    (Nature-CNN-Adv.; None: no other agent) under the same attack and, with ``random``, uniformly random play: per
+    recovered row the score as a multiple of the plain ``agent``'s (``over_plain``) and of the better of the two
+    plain agents (``over_best``, Table 1's ratio at this budget), each with a 95% interval over games.
     ``control_eps``: the same with argmax actions at that epsilon (the control: a recovered argmax can only
     change where the attack changed the argmax)."""
     n = budget.pgd_steps
     rows: list[dict[str, Any]] = []
     plays = [(e, actions) for e in eps] + ([(control_eps, "argmax")] if control_eps is not None and actions != "argmax" else [])
+    plain_agents = [agent] + ([baseline] if baseline is not None else [])
     for e, act in plays:
-        entries = [({"eps": e, "reading": "none (plain policy)"}, "bam_adv", Setting(e, pgd_steps=n), act),
-                   ({"eps": e, "reading": "none (plain policy)"}, "nature_adv", Setting(e, pgd_steps=n), act)]
-        entries += [({"eps": e, "reading": r}, "bam_adv", Setting(e, r, n), act) for r in readings]
+        entries = [({"eps": e, "reading": "none (plain policy)"}, r, Setting(e, pgd_steps=n), act) for r in plain_agents]
+        entries += [({"eps": e, "reading": r}, agent, Setting(e, r, n), act) for r in readings]
         got = score_rows(game, entries, budget)
-        plain = {r["regime"]: r for r in got[:2] if "_scores" in r}
-        best = max(plain.values(), key=lambda r: r["mean"]) if len(plain) == 2 else None
-        recovered = [{**with_ratio(with_ratio(r, plain.get("bam_adv"), "over_plain"), best, "over_best"),
-                      "best_baseline": best["regime"] if best else None} for r in got[2:]]
-        rows += [got[0], *recovered, got[1]]
-    rand = random_cell(game, budget)
-    rows.append({"game": game, "regime": "random", "reading": "uniform random actions", "actions": "uniform",
-                 **(NOT_COMPUTED if rand is None else {**score_row(rand), "status": Status.OURS})})
+        k = len(plain_agents)
+        plain = {r["regime"]: r for r in got[:k] if "_scores" in r}
+        best = max(plain.values(), key=lambda r: r["mean"]) if baseline is not None and len(plain) == k else None
+        recovered = [{**with_ratio(with_ratio(r, plain.get(agent), "over_plain"), best, "over_best"),
+                      "best_baseline": best["regime"] if best else None} for r in got[k:]]
+        rows += [got[0], *recovered, *got[1:k]]
+    if random:
+        rand = random_cell(game, budget)
+        rows.append({"game": game, "regime": "random", "reading": "uniform random actions", "actions": "uniform",
+                     **(NOT_COMPUTED if rand is None else {**score_row(rand), "status": Status.OURS})})
     return drop_scores(rows)
 
 

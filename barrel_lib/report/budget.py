@@ -13,7 +13,9 @@ a shipped agent is) and its end, beside its 2M twin (the same cell trained 2M st
   twin's states, so the maps are compared on the same screens);
 - Figure 2's share of the perturbation kept after recovery (its page's cells, on the twin's states);
 - at the run's end, Table 1's ratio: the recovered score under attack over the best attacked baseline trained to
-  the same budget.
+  the same budget;
+- recovery in play at eps ``PLAY_EPS`` (``play_along_run``): every point's game score under PGD without and with
+  recovery, and their ratio (the recovery-in-play page's cells, so the twin's rows are that page's).
 
 Every measure keeps its per-game (or per-state) values, so the change from the run's first point to its last has
 an interval of its own (``change``); ``verdicts.budget_findings`` reads it against the paper's number.
@@ -44,6 +46,7 @@ TWIN_SERIES = "its 2M twin"  # the same cell trained 2M steps (schedules anneale
 MAP_EPISODES, MAP_STATES = 10, 512  # the attention page's defaults: its cells serve the twin's points
 KEPT_EPISODES, KEPT_STATES, KEPT_EPS = 2, 64, 0.1  # Figure 2's measure as its page computes it (the figure's eps)
 TABLE3_EPS = (0.01, 0.05)
+PLAY_EPS = 0.01  # recovery in play along the run: Table 3's smaller epsilon, where recovery restores decisions
 
 
 @dataclass(frozen=True)
@@ -294,3 +297,23 @@ def table1_at_budget(game: str = "MsPacman", budget: Budget = Budget(episodes=30
     elif shipped(game, cfg.name):
         rows.append({"game": game, "agent": cfg.name, "setting": "attacked, mask recovery", **NOT_COMPUTED})
     return pd.DataFrame(rows)
+
+
+def play_along_run(game: str = "MsPacman", budget: Budget = Budget(episodes=30), regime: str = "bam_adv",
+                   eps: float = PLAY_EPS, readings=("mask",), actions: str = "sampled") -> pd.DataFrame:
+    """Recovery in play at every point of the run and its twin: each agent's games with every step attacked by
+    L-inf PGD at ``eps``, plain and with each reading, and the recovered score over the plain one with its 95%
+    interval (``beyond.small_budget_scores`` with that agent and no other: the same cells as the recovery-in-play
+    page, so the twin's rows are its numbers). A point not trained yet is a row saying so."""
+    from barrel_lib.analysis.beyond import small_budget_scores
+
+    frames = []
+    for p in points(game, regime):
+        base = {"steps": p.steps, "series": p.series, "run": p.series == RUN_SERIES}
+        if not shipped(game, p.regime):
+            frames.append(pd.DataFrame([{"game": game, "regime": p.regime, "eps": eps, "actions": actions,
+                                         "reading": "every reading", **base, **missing_row(game, p.regime)}]))
+            continue
+        df = small_budget_scores(game, budget, [eps], readings, actions, None, agent=p.regime, baseline=None, random=False)
+        frames.append(df.assign(**base))
+    return pd.concat(frames, ignore_index=True)

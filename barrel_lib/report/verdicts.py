@@ -1416,3 +1416,31 @@ def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
             parts.append(f"the twin at {t.steps / 1e6:g}M: {_iv(t.value, t.ci_low, t.ci_high, d)}")
         out.append(f"- **{name}**: " + "; ".join(parts) + ".")
     return out
+
+
+def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None) -> list[str]:
+    """Per point of the budget chapter's run (and its twin): the recovered score in play over the plain one under
+    the same attack, read against 1, beside Table 3's Reversed-TOP-1 of that agent at the same epsilon where the
+    chapter's points hold it (recovery's gain in decisions, on states)."""
+    from barrel_lib.analysis.results import eps_label
+
+    rt1 = {}
+    if points is not None and len(points):
+        for r in computed_rows(points).itertuples():
+            if r.measure.startswith(METRIC_LABELS["reversed_top1"]):
+                rt1[(r.agent, r.measure)] = r
+    out = []
+    for (steps, series, agent, e), g in _groups(play, ["steps", "series", "regime", "eps"]):
+        rec = g[g.reading != "none (plain policy)"]
+        plain = g[g.reading == "none (plain policy)"]
+        if not len(rec) or not len(plain):
+            continue
+        p = plain.iloc[0]
+        parts = [f"plain {_iv(p['mean'], p.ci_low, p.ci_high)}"]
+        parts += [f"{r.reading} {_iv(r.mean, r.ci_low, r.ci_high)}, {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
+                  for r in rec.itertuples()]
+        t = rt1.get((agent, f"{METRIC_LABELS['reversed_top1']} at eps {e:g}"))
+        if t is not None:
+            parts.append(f"on Table 3's states recovery reverses {_iv(t.value, t.ci_low, t.ci_high)}% of successful attacks")
+        out.append(f"- **{steps / 1e6:g}M steps, {series}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
+    return out or ["No game of recovery in play along the run is computed yet: `python -m barrel_lib.book --only beyond_budget`."]
