@@ -137,11 +137,17 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
                    "kept_low": 3.0, "kept_high": 5.0}]).to_csv(tmp_path / "beyond_suite.csv", index=False)
     pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 1 / 255, "attack": "PGD-10", "mean": 400.0,
                    "over_clean": 0.5, "over_clean_low": 0.4, "over_clean_high": 0.6}]).to_csv(tmp_path / "beyond_robust_rl_scores.csv", index=False)
+    pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv-t10000000-at4000000", "steps": 4_000_000, "eps": 0.01,
+                   "actions": "sampled", "reading": "mask", "mean": 900.0, "over_plain": 0.9, "over_plain_low": 0.7,
+                   "over_plain_high": 0.95}]).to_csv(tmp_path / "beyond_budget_play_MsPacman.csv", index=False)
     from barrel_lib.report.verdicts import pays_rows
 
     rows = pays_rows(Tables(tmp_path))
     by = {r["question"]: r["finding"] for r in rows}
-    assert len(rows) == 4  # the zero-baseline row has no ratio: no row
+    assert len(rows) == 5  # the zero-baseline row has no ratio: no row
+    along = by["Recovery in play along the 10M run, MsPacman bam_adv-t10000000-at4000000 (4M steps), eps 0.01 (sampled, mask): "
+               "does it raise the score?"]
+    assert along.endswith("lowers the score")  # its interval lies below 1
     assert by["Recovery in play, MsPacman, eps 0.01 (sampled, mask): does it raise the score?"].endswith("raises the score")
     breakout = by["Recovery in play, Breakout, eps 1/255 (sampled, mask): does it raise the score?"]
     assert "no detectable change" in breakout and "games" in breakout

@@ -63,7 +63,7 @@ class Tables:
         "bam_form": "beyond_bam_form_MsPacman", "inference_by_cpu": "beyond_inference_by_cpu",
         "inference_cost": "beyond_inference_cost", "play_small_eps": "beyond_play_small_eps",
         "transfer_states": "beyond_transfer_states", "transfer_scores": "beyond_transfer_scores", "suite": "beyond_suite",
-        "robust_rl": "beyond_robust_rl_scores",
+        "robust_rl": "beyond_robust_rl_scores", "budget_play": "beyond_budget_play_{game}",
     }
 
     def __init__(self, root: Path | str, trained: Trained = Trained()) -> None:

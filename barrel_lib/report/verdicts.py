@@ -387,6 +387,16 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
         for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
             rows.append({"question": f"Recovery under a transfer attack from {r.source}, {r.game}, eps {eps_label(r.eps)}",
                          "page": "beyond_transfer", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
+    from barrel_lib.core.registry import TRAINING
+
+    for game in dict.fromkeys(e["game"] for e in TRAINING if e.get("snapshots")):  # the budget chapter's run
+        along = t.get("budget_play", game)
+        if along is None or "over_plain" not in along:
+            continue
+        for r in computed_rows(along).dropna(subset=["over_plain"]).itertuples():
+            rows.append({"question": f"Recovery in play along the 10M run, {r.game} {r.regime} ({r.steps / 1e6:g}M steps), "
+                                     f"eps {eps_label(r.eps)} ({r.actions}, {r.reading}): does it raise the score?",
+                         "page": "beyond_budget", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
     rl = t.get("robust_rl")
     if rl is not None and "over_clean" in rl:
         for r in computed_rows(rl).dropna(subset=["over_clean"]).itertuples():
