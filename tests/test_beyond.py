@@ -438,6 +438,10 @@ def test_small_budget_scores_put_each_recovered_row_over_the_plain_agent_and_the
         assert rec.over_plain == pytest.approx(rec["mean"] / plain["mean"])
     assert rec.best_baseline in ("bam_adv", "nature_adv")
     assert set(ours[ours.actions == "argmax"].reading) == {"none (plain policy)", "mask"}  # the control at eps 0.01
+    clean = tables.reward_cell("MsPacman", "bam_adv", tables.Setting(), "sampled", tiny_games)["scores"]
+    if np.mean(clean) > 0:  # the plain rows over the same agent's clean games: what the attack takes
+        assert plain.over_clean == pytest.approx(plain["mean"] / np.mean(clean))
+    assert rec.over_clean != rec.over_clean  # a recovered row has no such ratio
     assert df.iloc[-1].regime == "random" and "_scores" not in df
 
 

@@ -196,3 +196,20 @@ def test_the_suite_findings_name_pgd40_once_where_it_is_strongest_and_count_wher
     assert "MsPacman BAM-CNN-Adv. at 0.01, 89.0% against 98.0%" in lines[0] and "PGD-100 in 1" in lines[0]
     assert "(strongest single: PGD-100 98.0%, PGD-40 89.0%)" in lines[1]
     assert "(strongest single: PGD-40, the paper's, 100.0%)" in lines[1] and "PGD-40 100.0%, PGD-40" not in lines[1]
+
+
+def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agent():
+    from barrel_lib.report.verdicts import play_findings
+
+    base = {"status": "ours", "game": "MsPacman", "eps": 1 / 255, "actions": "sampled", "n": 30}
+    rows = [{**base, "regime": "bam_adv", "reading": "none (plain policy)", "mean": 725.0,
+             "over_clean": 0.93, "over_clean_low": 0.85, "over_clean_high": 1.02},
+            {**base, "regime": "bam_adv", "reading": "mask", "mean": 740.0, "over_plain": 1.02, "over_plain_low": 0.9,
+             "over_plain_high": 1.15},
+            {**base, "regime": "nature_adv", "reading": "none (plain policy)", "mean": 500.0,
+             "over_clean": 0.6, "over_clean_low": 0.5, "over_clean_high": 0.7}]
+    line, = play_findings(pd.DataFrame(rows))
+    assert "keeps x0.93 [0.85, 1.02] of its clean score (no detectable cost of the attack)" in line
+    assert "x0.60" not in line  # the baseline's headroom is not the recovered agent's
+    rows[0].update(over_clean=0.5, over_clean_low=0.4, over_clean_high=0.6)
+    assert "(the attack lowers its clean score)" in play_findings(pd.DataFrame(rows))[0]

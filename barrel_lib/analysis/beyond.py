@@ -376,6 +376,19 @@ def with_ratio(row: dict[str, Any], over: dict[str, Any] | None, name: str) -> d
     return {**row, name: row["mean"] / over["mean"] if over["mean"] > 0 else np.nan, f"{name}_low": lo, f"{name}_high": hi}
 
 
+def with_clean(row: dict[str, Any], game: str, budget: Budget) -> dict[str, Any]:
+    """An attacked row with its score as a multiple of the same agent's clean score (``over_clean``, with a 95%
+    interval, games resampled): how much of its score the attack takes, so the most recovery could win back.
+    The clean cell is Table 2's (same games, actions and cache); a row without scores, or with the clean cell
+    not computed yet, is returned as it is."""
+    if "_scores" not in row:
+        return row
+    clean = reward_cell(game, row["regime"], Setting(), row["actions"], budget)
+    if clean is None:
+        return row
+    return with_ratio(row, {"mean": float(np.mean(clean["scores"])), "_scores": clean["scores"]}, "over_clean")
+
+
 def pending(df: pd.DataFrame, page: str) -> pd.DataFrame:
     """``df`` with the command of its rows not computed yet replaced by the one that computes ``page`` (a
     pending page: ``make book`` renders it from the committed cells and computes none)."""
@@ -433,6 +446,7 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
         entries += [({"eps": e, "reading": r}, agent, Setting(e, r, n), act) for r in readings]
         got = score_rows(game, entries, budget)
         k = len(plain_agents)
+        got[:k] = [with_clean(r, game, budget) for r in got[:k]]
         plain = {r["regime"]: r for r in got[:k] if "_scores" in r}
         best = max(plain.values(), key=lambda r: r["mean"]) if baseline is not None and len(plain) == k else None
         recovered = [{**with_ratio(with_ratio(r, plain.get(agent), "over_plain"), best, "over_best"),

@@ -1242,6 +1242,19 @@ def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     return f"{head}: no detectable change" + (f" (the observed effect would need about {need:,} games)" if need else "")
 
 
+def _headroom(plain: pd.DataFrame) -> list[str]:
+    """What the attack takes from the plain agent's clean score (its ``over_clean``): the most recovery could win back."""
+    if not len(plain) or "over_clean" not in plain:
+        return []
+    r = plain.iloc[0]
+    if r.over_clean != r.over_clean:
+        return []
+    v, lo, hi = r.over_clean, r.over_clean_low, r.over_clean_high
+    took = {Verdict.CONTRADICTED: "the attack lowers its clean score", Verdict.REPRODUCED: "the attack raises its clean score"} \
+        .get(judge(lo, hi, 1.0), "no detectable cost of the attack")
+    return [f"attacked, the plain agent keeps x{v:.2f} [{lo:.2f}, {hi:.2f}] of its clean score ({took})"]
+
+
 def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] | None = None) -> list[str]:
     """Per game and small epsilon: each reading's score over the plain BAM-CNN-Adv.'s and over the better plain
     agent's, beside what recovery does to decisions there (the sweep's share of clean actions kept, mask)."""
@@ -1255,6 +1268,7 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
                  for r in g[g.reading != "none (plain policy)"].itertuples()]
         if not parts:
             continue
+        parts += _headroom(g[(g.reading == "none (plain policy)") & (g.regime == g[g.reading != "none (plain policy)"].regime.iloc[0])])
         sw = computed_rows(sweeps.get(game)) if sweeps and sweeps.get(game) is not None else None
         if sw is not None and "kept_recovered" in sw:
             at = sw[(sw.regime == "bam_adv") & (sw.attack == "linf_pgd") & np.isclose(sw.eps, e)]
@@ -1446,7 +1460,7 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
         if not len(rec) or not len(plain):
             continue
         p = plain.iloc[0]
-        parts = [f"plain {_iv(p['mean'], p.ci_low, p.ci_high)}"]
+        parts = [f"plain {_iv(p['mean'], p.ci_low, p.ci_high)}", *_headroom(plain)]
         parts += [f"{r.reading} {_iv(r.mean, r.ci_low, r.ci_high)}, {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
                   for r in rec.itertuples()]
         t = rt1.get((agent, f"{METRIC_LABELS['reversed_top1']} at eps {e:g}"))
