@@ -213,3 +213,5 @@ def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agen
     assert "x0.60" not in line  # the baseline's headroom is not the recovered agent's
     rows[0].update(over_clean=0.5, over_clean_low=0.4, over_clean_high=0.6)
     assert "(the attack lowers its clean score)" in play_findings(pd.DataFrame(rows))[0]
+    only_plain = play_findings(pd.DataFrame(rows[:1]))  # nothing recovered yet: what the attack takes, alone
+    assert len(only_plain) == 1 and "of its clean score" in only_plain[0] and "mask" not in only_plain[0]

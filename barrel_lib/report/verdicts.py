@@ -1252,7 +1252,8 @@ def _headroom(plain: pd.DataFrame) -> list[str]:
     v, lo, hi = r.over_clean, r.over_clean_low, r.over_clean_high
     took = {Verdict.CONTRADICTED: "the attack lowers its clean score", Verdict.REPRODUCED: "the attack raises its clean score"} \
         .get(judge(lo, hi, 1.0), "no detectable cost of the attack")
-    return [f"attacked, the plain agent keeps x{v:.2f} [{lo:.2f}, {hi:.2f}] of its clean score ({took})"]
+    return [f"attacked, the plain {REGIME_LABELS.get(r.regime, r.regime)} keeps x{v:.2f} [{lo:.2f}, {hi:.2f}] of its clean "
+            f"score ({took})"]
 
 
 def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] | None = None) -> list[str]:
@@ -1264,11 +1265,12 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
     for (game, e, act), g in _groups(scores[scores.regime != "random"] if "regime" in scores else scores,
                                      ["game", "eps", "actions"]):
         line = f"- **{game}, eps {eps_label(e)}, {act}**: "
-        parts = [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
-                 for r in g[g.reading != "none (plain policy)"].itertuples()]
+        rec = g[g.reading != "none (plain policy)"]
+        parts = [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()]
+        agent = rec.regime.iloc[0] if len(rec) else g.regime.iloc[0]  # the recovered agent (the page's first row)
+        parts += _headroom(g[(g.reading == "none (plain policy)") & (g.regime == agent)])
         if not parts:
             continue
-        parts += _headroom(g[(g.reading == "none (plain policy)") & (g.regime == g[g.reading != "none (plain policy)"].regime.iloc[0])])
         sw = computed_rows(sweeps.get(game)) if sweeps and sweeps.get(game) is not None else None
         if sw is not None and "kept_recovered" in sw:
             at = sw[(sw.regime == "bam_adv") & (sw.attack == "linf_pgd") & np.isclose(sw.eps, e)]
