@@ -119,3 +119,18 @@ def test_play_along_run_has_a_row_per_point_and_names_the_untrained_ones(tmp_pat
             assert set(rows.status.astype(str)) == {"not computed yet"}  # an empty cache, cached-only: nothing played
         else:
             assert len(rows) == 1 and "not trained" in str(rows.status.iloc[0])
+
+
+def test_recovery_in_play_along_the_run_becomes_a_panel_of_the_figure_against_one():
+    play = pd.DataFrame(_play_rows(2_000_000, TWIN_SERIES, "bam_adv", 500.0, (510.0, 0.9, 1.2))
+                        + _play_rows(4_000_000, RUN_SERIES, "bam_adv-t10000000-at4000000", 400.0, (600.0, 1.2, 1.9)))
+    play["run"] = play.series == RUN_SERIES
+    pts = budget.play_points(play)
+    assert list(pts.measure.unique()) == ["in play at eps 0.01: mask over plain"]  # the plain rows are not points
+    assert list(pts.value) == [510.0 / 500.0, 1.5] and list(pts.ci_low) == [0.9, 1.2] and set(pts.our_bar) == {1.0}
+    assert list(pts.run) == [False, True]
+    from barrel_lib.report.figures import budget_figure
+
+    budget_figure(pts)  # draws from these columns alone
+    pending = play.assign(status="not computed yet")
+    assert set(budget.play_points(pending).status) == {"not computed yet"} and "value" not in budget.play_points(pending)

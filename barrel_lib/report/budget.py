@@ -317,3 +317,20 @@ def play_along_run(game: str = "MsPacman", budget: Budget = Budget(episodes=30),
         df = small_budget_scores(game, budget, [eps], readings, actions, None, agent=p.regime, baseline=None, random=False)
         frames.append(df.assign(**base))
     return pd.concat(frames, ignore_index=True)
+
+
+def play_points(play: pd.DataFrame) -> pd.DataFrame:
+    """``play_along_run``'s recovered rows as points of the chapter's figure: per reading, the recovered score over
+    the plain one at each point, with its interval, against 1 (no gain) as our bar."""
+    from barrel_lib.analysis.results import eps_label
+
+    rec = play[play.reading.notna() & ~play.reading.isin(["none (plain policy)", "every reading"])] if "reading" in play else play.iloc[0:0]
+    rows = []
+    for r in rec.to_dict("records"):
+        ok = r.get("status") == Status.OURS and r.get("over_plain") == r.get("over_plain") and "over_plain" in r
+        rows.append({"game": r["game"], "measure": f"in play at eps {eps_label(r['eps'])}: {r['reading']} over plain",
+                     "unit": "recovered score / plain score", "steps": r["steps"], "agent": r["regime"], "series": r["series"],
+                     "run": r["run"], "paper": None, "our_bar": 1.0, "claimed": "above", "digits": 2,
+                     **({"value": r["over_plain"], "ci_low": r["over_plain_low"], "ci_high": r["over_plain_high"],
+                         "status": Status.OURS} if ok else {"status": r.get("status", Status.NOT_COMPUTED)})})
+    return pd.DataFrame(rows)
