@@ -103,6 +103,8 @@ def test_recovery_in_play_along_the_run_reads_each_points_ratio_against_one_besi
     assert lines[0].startswith("- **2M steps, its 2M twin") and "no detectable change" in lines[0]
     assert "raises the score" in lines[1] and "reverses 62.4 [52.4, 68.7]% of successful attacks" in lines[1]
     assert "reverses" not in lines[0]  # the twin's Reversed-TOP-1 is not in the points given
+    plain_only = budget_play_findings(play[play.reading == "none (plain policy)"])  # recovery not played yet
+    assert len(plain_only) == 2 and plain_only[1].startswith("- **4M steps") and "400.0 [350.0, 450.0]" in plain_only[1]
     assert "--only beyond_budget" in budget_play_findings(play.iloc[0:0])[0]  # nothing computed: the command
 
 

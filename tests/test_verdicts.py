@@ -137,9 +137,11 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
                    "kept_low": 3.0, "kept_high": 5.0}]).to_csv(tmp_path / "beyond_suite.csv", index=False)
     pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 1 / 255, "attack": "PGD-10", "mean": 400.0,
                    "over_clean": 0.5, "over_clean_low": 0.4, "over_clean_high": 0.6}]).to_csv(tmp_path / "beyond_robust_rl_scores.csv", index=False)
-    pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv-t10000000-at4000000", "steps": 4_000_000, "eps": 0.01,
-                   "actions": "sampled", "reading": "mask", "mean": 900.0, "over_plain": 0.9, "over_plain_low": 0.7,
-                   "over_plain_high": 0.95}]).to_csv(tmp_path / "beyond_budget_play_MsPacman.csv", index=False)
+    along = {**ours, "game": "MsPacman", "eps": 0.01, "actions": "sampled", "reading": "mask", "mean": 900.0}
+    pd.DataFrame([{**along, "regime": "bam_adv-t10000000-at4000000", "steps": 4_000_000, "run": True, "over_plain": 0.9,
+                   "over_plain_low": 0.7, "over_plain_high": 0.95},
+                  {**along, "regime": "bam_adv", "steps": 2_000_000, "run": False, "over_plain": 1.5,  # the twin: its row
+                   "over_plain_low": 1.2, "over_plain_high": 1.9}]).to_csv(tmp_path / "beyond_budget_play_MsPacman.csv", index=False)  # is beyond_play's
     from barrel_lib.report.verdicts import pays_rows
 
     rows = pays_rows(Tables(tmp_path))

@@ -393,7 +393,9 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
         along = t.get("budget_play", game)
         if along is None or "over_plain" not in along:
             continue
-        for r in computed_rows(along).dropna(subset=["over_plain"]).itertuples():
+        run = computed_rows(along)
+        run = run[run.run.astype(bool)] if "run" in run else run.iloc[0:0]  # the twin's rows are the recovery-in-play page's
+        for r in run.dropna(subset=["over_plain"]).itertuples():
             rows.append({"question": f"Recovery in play along the 10M run, {r.game} {r.regime} ({r.steps / 1e6:g}M steps), "
                                      f"eps {eps_label(r.eps)} ({r.actions}, {r.reading}): does it raise the score?",
                          "page": "beyond_budget", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
@@ -1459,10 +1461,7 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
     for (steps, series, agent, e), g in _groups(play, ["steps", "series", "regime", "eps"]):
         rec = g[g.reading != "none (plain policy)"]
         plain = g[g.reading == "none (plain policy)"]
-        if not len(rec) or not len(plain):
-            continue
-        p = plain.iloc[0]
-        parts = [f"plain {_iv(p['mean'], p.ci_low, p.ci_high)}", *_headroom(plain)]
+        parts = [f"plain {_iv(p['mean'], p['ci_low'], p['ci_high'])}" for p in plain.iloc[:1].to_dict("records")] + _headroom(plain)
         parts += [f"{r.reading} {_iv(r.mean, r.ci_low, r.ci_high)}, {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
                   for r in rec.itertuples()]
         t = rt1.get((agent, f"{METRIC_LABELS['reversed_top1']} at eps {e:g}"))
