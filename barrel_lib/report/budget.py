@@ -47,6 +47,7 @@ MAP_EPISODES, MAP_STATES = 10, 512  # the attention page's defaults: its cells s
 KEPT_EPISODES, KEPT_STATES, KEPT_EPS = 2, 64, 0.1  # Figure 2's measure as its page computes it (the figure's eps)
 TABLE3_EPS = (0.01, 0.05)
 PLAY_EPS = 0.01  # recovery in play along the run: Table 3's smaller epsilon, where recovery restores decisions
+EVERY_READING = "every reading"  # the reading of a play row whose agent is not trained yet (one row for all readings)
 
 
 @dataclass(frozen=True)
@@ -312,7 +313,7 @@ def play_along_run(game: str = "MsPacman", budget: Budget = Budget(episodes=30),
         base = {"steps": p.steps, "series": p.series, "run": p.series == RUN_SERIES}
         if not shipped(game, p.regime):
             frames.append(pd.DataFrame([{"game": game, "regime": p.regime, "eps": eps, "actions": actions,
-                                         "reading": "every reading", **base, **missing_row(game, p.regime)}]))
+                                         "reading": EVERY_READING, **base, **missing_row(game, p.regime)}]))
             continue
         df = small_budget_scores(game, budget, [eps], readings, actions, None, agent=p.regime, baseline=None, random=False)
         frames.append(df.assign(**base))
@@ -324,10 +325,10 @@ def play_points(play: pd.DataFrame) -> pd.DataFrame:
     the plain one at each point, with its interval, against 1 (no gain) as our bar."""
     from barrel_lib.analysis.results import eps_label
 
-    rec = play[play.reading.notna() & ~play.reading.isin(["none (plain policy)", "every reading"])] if "reading" in play else play.iloc[0:0]
+    rec = play[play.reading.notna() & ~play.reading.isin(["none (plain policy)", EVERY_READING])] if "reading" in play else play.iloc[0:0]
     rows = []
     for r in rec.to_dict("records"):
-        ok = r.get("status") == Status.OURS and r.get("over_plain") == r.get("over_plain") and "over_plain" in r
+        ok = r.get("status") == Status.OURS and pd.notna(r.get("over_plain"))
         rows.append({"game": r["game"], "measure": f"in play at eps {eps_label(r['eps'])}: {r['reading']} over plain",
                      "unit": "recovered score / plain score", "steps": r["steps"], "agent": r["regime"], "series": r["series"],
                      "run": r["run"], "paper": None, "our_bar": 1.0, "claimed": "above", "digits": 2,
