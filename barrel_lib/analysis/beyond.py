@@ -41,6 +41,7 @@ from barrel_lib.analysis.uncertainty import rate_ci, ratio_ci
 
 SWEEP_EPS = (1 / 255, 3 / 255, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 ROBUST_RL_EPS = (1 / 255, 3 / 255)  # the budgets robust-RL work on Atari uses (SA-DQN, RADIAL-RL)
+PLAIN_READING = "none (plain policy)"  # the reading column of a row played without recovery
 OBS_VALUES = 4 * 84 * 84  # d, the number of values in one observation (L2 PGD's radius is eps * sqrt(d))
 
 
@@ -442,7 +443,7 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
     plays = [(e, actions) for e in eps] + ([(control_eps, "argmax")] if control_eps is not None and actions != "argmax" else [])
     plain_agents = [agent] + ([baseline] if baseline is not None else [])
     for e, act in plays:
-        entries = [({"eps": e, "reading": "none (plain policy)"}, r, Setting(e, pgd_steps=n), act) for r in plain_agents]
+        entries = [({"eps": e, "reading": PLAIN_READING}, r, Setting(e, pgd_steps=n), act) for r in plain_agents]
         entries += [({"eps": e, "reading": r}, agent, Setting(e, r, n), act) for r in readings]
         got = score_rows(game, entries, budget)
         k = len(plain_agents)
@@ -467,7 +468,7 @@ def transfer_scores(game: str, budget: Budget = Budget(episodes=30), eps: float 
     n, rows = budget.pgd_steps, []
     for src in (None, *sources):
         label = src or "white-box (the target itself)"
-        got = score_rows(game, [({"eps": eps, "source": label, "reading": r or "none (plain policy)"}, "bam_adv",
+        got = score_rows(game, [({"eps": eps, "source": label, "reading": r or PLAIN_READING}, "bam_adv",
                                   Setting(eps, r, n, source=src), actions) for r in (None, *readings)], budget)
         plain = got[0] if "_scores" in got[0] else None
         rows += [got[0], *(with_ratio(r, plain, "over_plain") for r in got[1:])]
@@ -550,7 +551,7 @@ def ablation_scores(game: str, budget: Budget = Budget(), regime: str = "bam_adv
     for reading in (None, *readings):
         setting = Setting(eps, reading, budget.pgd_steps) if eps is not None else Setting(recovery=reading)
         cell = reward_cell(game, regime, setting, actions, budget)
-        base = {"game": game, "regime": regime, "eps": eps, "reading": reading or "none (plain policy)", "actions": actions}
+        base = {"game": game, "regime": regime, "eps": eps, "reading": reading or PLAIN_READING, "actions": actions}
         if cell is None:
             rows.append({**base, **NOT_COMPUTED})
             continue

@@ -29,6 +29,7 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
+from barrel_lib.analysis.beyond import PLAIN_READING, small_budget_scores
 from barrel_lib.analysis.results import Status
 from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, defense_cell,
                                         missing_row, reward_cell, shipped, state_source, summary_table)
@@ -306,8 +307,6 @@ def play_along_run(game: str = "MsPacman", budget: Budget = Budget(episodes=30),
     L-inf PGD at ``eps``, plain and with each reading, and the recovered score over the plain one with its 95%
     interval (``beyond.small_budget_scores`` with that agent and no other: the same cells as the recovery-in-play
     page, so the twin's rows are its numbers). A point not trained yet is a row saying so."""
-    from barrel_lib.analysis.beyond import small_budget_scores
-
     frames = []
     for p in points(game, regime):
         base = {"steps": p.steps, "series": p.series, "run": p.series == RUN_SERIES}
@@ -325,7 +324,7 @@ def play_points(play: pd.DataFrame) -> pd.DataFrame:
     the plain one at each point, with its interval, against 1 (no gain) as our bar."""
     from barrel_lib.analysis.results import eps_label
 
-    rec = play[play.reading.notna() & ~play.reading.isin(["none (plain policy)", EVERY_READING])] if "reading" in play else play.iloc[0:0]
+    rec = play[play.reading.notna() & ~play.reading.isin([PLAIN_READING, EVERY_READING])] if "reading" in play else play.iloc[0:0]
     rows = []
     for r in rec.to_dict("records"):
         ok = r.get("status") == Status.OURS and pd.notna(r.get("over_plain"))

@@ -22,7 +22,7 @@ import pandas as pd
 from barrel_lib.core import paper
 from barrel_lib.core.paper import REGIME_LABELS, METRIC_LABELS
 from barrel_lib.core.registry import Trained, compute_command
-from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, ROBUST_RL_EPS
+from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, PLAIN_READING, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
 from barrel_lib.analysis.uncertainty import Runs
@@ -1267,10 +1267,10 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
     for (game, e, act), g in _groups(scores[scores.regime != "random"] if "regime" in scores else scores,
                                      ["game", "eps", "actions"]):
         line = f"- **{game}, eps {eps_label(e)}, {act}**: "
-        rec = g[g.reading != "none (plain policy)"]
+        rec = g[g.reading != PLAIN_READING]
         parts = [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()]
         agent = rec.regime.iloc[0] if len(rec) else g.regime.iloc[0]  # the recovered agent (the page's first row)
-        parts += _headroom(g[(g.reading == "none (plain policy)") & (g.regime == agent)])
+        parts += _headroom(g[(g.reading == PLAIN_READING) & (g.regime == agent)])
         if not parts:
             continue
         sw = computed_rows(sweeps.get(game)) if sweeps and sweeps.get(game) is not None else None
@@ -1298,7 +1298,7 @@ def transfer_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
             parts.append(f"{r.source}: {_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed{kept}")
         out.append(f"- **{game}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
     for (game,), g in _groups(scores, ["game"]):
-        rec = g[g.reading != "none (plain policy)"]
+        rec = g[g.reading != PLAIN_READING]
         if len(rec):
             out.append(f"- **{game} in games (eps {eps_label(rec.eps.iloc[0])})**: recovery " + "; ".join(
                 f"{r.reading}, {r.source}: {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()) + ".")
@@ -1459,8 +1459,8 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
                 rt1[(r.agent, r.measure)] = r
     out = []
     for (steps, series, agent, e), g in _groups(play, ["steps", "series", "regime", "eps"]):
-        rec = g[g.reading != "none (plain policy)"]
-        plain = g[g.reading == "none (plain policy)"]
+        rec = g[g.reading != PLAIN_READING]
+        plain = g[g.reading == PLAIN_READING]
         parts = [f"plain {_iv(p['mean'], p['ci_low'], p['ci_high'])}" for p in plain.iloc[:1].to_dict("records")] + _headroom(plain)
         parts += [f"{r.reading} {_iv(r.mean, r.ci_low, r.ci_high)}, {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
                   for r in rec.itertuples()]
