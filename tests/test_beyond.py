@@ -482,3 +482,34 @@ def test_robust_rl_scores_give_the_attacked_share_of_the_clean_score(tiny_games)
     cell = tables.reward_cell("MsPacman", "nature", tables.Setting(1 / 255, pgd_steps=2), "sampled",
                               replace(tiny_games, cached_only=True))
     assert cell is not None and cell["scores"] == [df.iloc[1]["mean"]]
+
+
+def test_play_command_line_computes_the_pages_cells_for_the_named_agent(monkeypatch):
+    calls = []
+    monkeypatch.setattr(beyond, "small_budget_scores", lambda *a, **k: calls.append((a, k)) or pd.DataFrame())
+    monkeypatch.setattr(beyond.Tables, "get", lambda self, name: None)  # no ablation table: "best" reads as mask
+    beyond.play_main(["MsPacman", "--agent", "bam_adv", "--eps", "1/255", "0.01", "--readings", "mask", "best",
+                      "--episodes", "40", "--baseline", "nature_adv", "--control", "--random"])
+    (args, kw), = calls
+    game, budget, eps, readings, actions, control = args
+    assert (game, eps, readings, actions, control) == ("MsPacman", [1 / 255, 0.01], ("mask",), "sampled", beyond.CONTROL_EPS)
+    assert budget == Budget(episodes=40)  # the notebooks' other defaults: the same cache keys as the page
+    assert kw == {"agent": "bam_adv", "baseline": "nature_adv", "random": True}
+    calls.clear()
+    beyond.play_main(["Breakout", "--readings"])
+    assert calls[0][0][3] == () and calls[0][0][5] is None and calls[0][1] == {"agent": "bam_adv", "baseline": None, "random": False}
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["MsPacman", "--agent", "nature_adv"], "recovery needs a BAM agent"),
+    (["MsPacman", "--agent", "bam_adv-seed9"], "train it with `python -m barrel_lib.train --game MsPacman --arch bam --adv --seed 9`"),
+    (["MsPacman", "--baseline", "nature-foo"], "unknown regime 'nature-foo'"),
+    (["MsPacman", "--eps", "3"], "outside (0, 1]"),
+    (["MsPacman", "--eps", "1/x"], "write a number (0.01) or a fraction (1/255)"),
+    (["MsPacman", "--episodes", "0"], "--episodes must be at least 1"),
+])
+def test_play_command_line_refuses_bad_input_before_any_game(argv, says, monkeypatch, capsys):
+    monkeypatch.setattr(beyond, "small_budget_scores", lambda *a, **k: pytest.fail("played despite bad input"))
+    with pytest.raises(SystemExit):
+        beyond.play_main(argv)
+    assert says in capsys.readouterr().err

@@ -21,6 +21,7 @@ sha256 and the parameters: there is no second attack-and-recover loop. The state
 
 from __future__ import annotations
 
+import argparse
 import time
 from typing import Any, Callable
 
@@ -30,12 +31,13 @@ import torch
 
 from barrel_lib.core import paper
 from barrel_lib.method.attacks import ATTACK_LABELS, ATTACKS
-from barrel_lib.training.checkpoints import REGIMES, regime_arch
+from barrel_lib.training.checkpoints import REGIMES, regime_arch, train_command
 from barrel_lib.method.decide import Setting
 from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
 from barrel_lib.method.recovery import VARIANTS
-from barrel_lib.analysis.results import Status, computed_rows
-from barrel_lib.analysis.tables import (NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row,
+from barrel_lib.method.envs import GAMES
+from barrel_lib.analysis.results import RESULTS_DIR, Status, Tables, computed_rows
+from barrel_lib.analysis.tables import (ACTIONS, NOT_COMPUTED, Budget, best_attacked_baseline, cell_decisions, missing_row,
                                         random_cell, reward_cell, score_row, share_rows, shipped, state_rows)
 from barrel_lib.analysis.uncertainty import rate_ci, ratio_ci
 
@@ -710,3 +712,67 @@ def inference_by_cpu(df: pd.DataFrame, previous: pd.DataFrame | None, cpu: str, 
     kept = previous[previous.cpu != cpu]
     return pd.concat([kept, new], ignore_index=True).sort_values(["cpu", "batch"], kind="stable").reset_index(drop=True)
 
+
+
+def _eps(text: str) -> float:
+    """An epsilon on the command line: a number or a fraction such as ``1/255``."""
+    try:
+        num, _, den = text.partition("/")
+        value = float(num) / float(den) if den else float(num)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an epsilon: {text!r}; write a number (0.01) or a fraction (1/255)")
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"epsilon {text!r} is outside (0, 1]; observations are scaled to [0, 1]")
+    return value
+
+
+def play_parser() -> "argparse.ArgumentParser":
+    ap = argparse.ArgumentParser(
+        prog="python -m barrel_lib.analysis.beyond",
+        description="Compute recovery-in-play game cells into the cache, in the order you choose, and print their rows: "
+                    "the recovery-in-play page's and the budget chapter's own cells (small_budget_scores), so a later "
+                    "render reads them. A killed run loses at most the block of ten games it was playing. Example: "
+                    "python -m barrel_lib.analysis.beyond MsPacman --agent bam_adv-t10000000-at4000000 --eps 0.01")
+    ap.add_argument("game", choices=GAMES)
+    ap.add_argument("--agent", default="bam_adv", help="a shipped BAM agent, a snapshot too (default bam_adv)")
+    ap.add_argument("--eps", nargs="+", type=_eps, default=list(SMALL_EPS), help="L-inf budgets (default 1/255 0.01)")
+    ap.add_argument("--readings", nargs="*", default=["mask"], choices=[*sorted(VARIANTS), "best"],
+                    help="readings of Algorithm 1 played beside the plain policy (default mask; best: the ablation "
+                         "page's best at eps 0.01 for the game; none given: the plain policy only)")
+    ap.add_argument("--actions", choices=ACTIONS, default="sampled")
+    ap.add_argument("--episodes", type=int, default=30, help="games per cell, in blocks of 10 (default 30)")
+    ap.add_argument("--baseline", default=None, help="another plain agent under the same attack (nature_adv on the page)")
+    ap.add_argument("--control", action="store_true", help=f"also the argmax control at eps {CONTROL_EPS}")
+    ap.add_argument("--random", action="store_true", help="also uniformly random play")
+    ap.add_argument("--cached-only", action="store_true", help="play nothing: print the rows the cache holds")
+    return ap
+
+
+def play_main(argv: list[str] | None = None) -> pd.DataFrame:
+    """The command line of ``small_budget_scores``: checks the agents before any game is played."""
+    ap = play_parser()
+    a = ap.parse_args(argv)
+    if a.episodes < 1:
+        ap.error(f"--episodes must be at least 1, got {a.episodes}")
+    for flag, regime in (("--agent", a.agent), ("--baseline", a.baseline)):
+        if regime is None:
+            continue
+        try:
+            arch = regime_arch(regime)[0]
+        except ValueError as err:
+            ap.error(f"{flag}: {err}")
+        if flag == "--agent" and arch != "bam":
+            ap.error(f"--agent {regime} is a Nature-CNN agent; recovery needs a BAM agent (bam, bam_adv, ...)")
+        if not shipped(a.game, regime):
+            ap.error(f"{flag} {regime}: no shipped checkpoint for {a.game} (data/models/{a.game}/{regime}.safetensors); "
+                     f"train it with `{train_command(a.game, regime)}` or pick a shipped one")
+    readings = play_readings(a.readings, a.game, Tables(RESULTS_DIR).get("ablation"))
+    budget = Budget(episodes=a.episodes, cached_only=a.cached_only)  # the notebooks' defaults otherwise: the pages' cells
+    return small_budget_scores(a.game, budget, a.eps, readings, a.actions, CONTROL_EPS if a.control else None,
+                               agent=a.agent, baseline=a.baseline, random=a.random)
+
+
+if __name__ == "__main__":
+    from barrel_lib.analysis import beyond  # the package's module, not this __main__ copy (one cache, one registry)
+
+    print(beyond.play_main().to_string())
