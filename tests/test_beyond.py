@@ -429,7 +429,16 @@ def tiny_games(tmp_path_factory):
 def test_small_budget_scores_put_each_recovered_row_over_the_plain_agent_and_the_better_baseline(tiny_games):
     df = beyond.small_budget_scores("MsPacman", tiny_games, eps=(0.01,), readings=("mask",))
     ours = df[df.status == "ours"]
-    sampled = ours[ours.actions == "sampled"]
+    quiet = ours[ours.eps.isna() & (ours.regime != "random")]  # first, no attack: recovery's cost with nothing to recover
+    assert list(zip(quiet.regime, quiet.reading, quiet.actions)) == [("bam_adv", "none (plain policy)", "sampled"),
+                                                                     ("bam_adv", "mask", "sampled")]
+    assert list(quiet.index) == [0, 1]
+    table2 = tables.reward_cell("MsPacman", "bam_adv", tables.Setting(), "sampled", tiny_games)["scores"]
+    assert quiet.iloc[0]["mean"] == pytest.approx(np.mean(table2))  # the plain row is Table 2's clean cell
+    if quiet.iloc[0]["mean"] > 0:
+        assert quiet.iloc[1].over_plain == pytest.approx(quiet.iloc[1]["mean"] / quiet.iloc[0]["mean"])
+    assert quiet.over_clean.isna().all()
+    sampled = ours[(ours.actions == "sampled") & ours.eps.notna()]
     assert list(zip(sampled.regime, sampled.reading)) == [("bam_adv", "none (plain policy)"), ("bam_adv", "mask"),
                                                           ("nature_adv", "none (plain policy)")]
     rec = sampled[sampled.reading == "mask"].iloc[0]
@@ -449,10 +458,13 @@ def test_small_budget_scores_play_any_shipped_bam_agent_alone(tiny_games):
     snap = "bam_adv-t10000000-at4000000"  # the budget chapter's 4M snapshot: no baseline, no random row
     df = beyond.small_budget_scores("MsPacman", tiny_games, eps=(0.01,), readings=("mask",), control_eps=None,
                                     agent=snap, baseline=None, random=False)
-    assert list(zip(df.regime, df.reading)) == [(snap, "none (plain policy)"), (snap, "mask")]
-    rec = df.iloc[1]
-    if df.iloc[0]["mean"] > 0:
-        assert rec.over_plain == pytest.approx(rec["mean"] / df.iloc[0]["mean"])
+    assert list(zip(df.regime, df.reading)) == [(snap, "none (plain policy)"), (snap, "mask")] * 2
+    assert df.eps.isna().tolist() == [True, True, False, False]
+    rec = df.iloc[3]
+    if df.iloc[2]["mean"] > 0:
+        assert rec.over_plain == pytest.approx(rec["mean"] / df.iloc[2]["mean"])
+    assert len(beyond.small_budget_scores("MsPacman", tiny_games, eps=(0.01,), readings=("mask",), control_eps=None,
+                                          agent=snap, baseline=None, random=False, clean=False)) == 2
     assert "over_best" not in df or rec.over_best != rec.over_best  # no other agent: no Table 1 ratio
     key = tables.reward_cell("MsPacman", snap, tables.Setting(0.01, "mask", 2), "sampled", tiny_games)["key"]
     assert key["regime"] == snap and key["sha256"] == tables.sha("MsPacman", snap)
@@ -494,10 +506,11 @@ def test_play_command_line_computes_the_pages_cells_for_the_named_agent(monkeypa
     game, budget, eps, readings, actions, control = args
     assert (game, eps, readings, actions, control) == ("MsPacman", [1 / 255, 0.01], ("mask",), "sampled", beyond.CONTROL_EPS)
     assert budget == Budget(episodes=40)  # the notebooks' other defaults: the same cache keys as the page
-    assert kw == {"agent": "bam_adv", "baseline": "nature_adv", "random": True}
+    assert kw == {"agent": "bam_adv", "baseline": "nature_adv", "random": True, "clean": True}
     calls.clear()
-    beyond.play_main(["Breakout", "--readings"])
-    assert calls[0][0][3] == () and calls[0][0][5] is None and calls[0][1] == {"agent": "bam_adv", "baseline": None, "random": False}
+    beyond.play_main(["Breakout", "--readings", "--no-clean"])
+    assert calls[0][0][3] == () and calls[0][0][5] is None
+    assert calls[0][1] == {"agent": "bam_adv", "baseline": None, "random": False, "clean": False}
 
 
 @pytest.mark.parametrize("argv, says", [

@@ -98,6 +98,9 @@ def test_recovery_in_play_along_the_run_reads_each_points_ratio_against_one_besi
                         + _play_rows(4_000_000, RUN_SERIES, "bam_adv-t10000000-at4000000", 400.0, (600.0, 1.2, 1.9)))
     points = pd.DataFrame([{"game": "MsPacman", "measure": "Reversed-TOP-1 at eps 0.01", "agent": "bam_adv-t10000000-at4000000",
                             "value": 62.4, "ci_low": 52.4, "ci_high": 68.7, "status": "ours"}])
+    quiet = pd.DataFrame(_play_rows(4_000_000, RUN_SERIES, "bam_adv-t10000000-at4000000", 1300.0, (800.0, 0.5, 0.8))).assign(eps=np.nan)
+    assert budget_play_findings(pd.concat([play, quiet], ignore_index=True), points)[1].endswith(
+        "; with no attack mask x0.62 [0.50, 0.80] of the plain agent's: lowers the score.")  # recovery's own cost
     lines = budget_play_findings(play, points)
     assert len(lines) == 2
     assert lines[0].startswith("- **2M steps, its 2M twin") and "no detectable change" in lines[0]
@@ -117,7 +120,8 @@ def test_play_along_run_has_a_row_per_point_and_names_the_untrained_ones(tmp_pat
     for p in pts:
         rows = df[(df.regime == p.regime) & (df.series == p.series)]
         if budget.shipped("MsPacman", p.regime):
-            assert list(rows.reading) == ["none (plain policy)", "mask"]
+            assert list(rows.reading) == ["none (plain policy)", "mask"] * 2  # no attack, then attacked
+            assert rows.eps.isna().tolist() == [True, True, False, False]
             assert set(rows.status.astype(str)) == {"not computed yet"}  # an empty cache, cached-only: nothing played
         else:
             assert len(rows) == 1 and "not trained" in str(rows.status.iloc[0])
@@ -127,6 +131,8 @@ def test_recovery_in_play_along_the_run_becomes_a_panel_of_the_figure_against_on
     play = pd.DataFrame(_play_rows(2_000_000, TWIN_SERIES, "bam_adv", 500.0, (510.0, 0.9, 1.2))
                         + _play_rows(4_000_000, RUN_SERIES, "bam_adv-t10000000-at4000000", 400.0, (600.0, 1.2, 1.9)))
     play["run"] = play.series == RUN_SERIES
+    quiet = play.iloc[:2].assign(eps=np.nan)  # the unattacked rows are recovery's cost, not a point of the panel
+    pd.testing.assert_frame_equal(budget.play_points(pd.concat([quiet, play], ignore_index=True)), budget.play_points(play))
     pts = budget.play_points(play)
     assert list(pts.measure.unique()) == ["in play at eps 0.01: mask over plain"]  # the plain rows are not points
     assert list(pts.value) == [510.0 / 500.0, 1.5] and list(pts.ci_low) == [0.9, 1.2] and set(pts.our_bar) == {1.0}

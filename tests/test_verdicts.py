@@ -130,7 +130,9 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
                   {**ours, "game": "Breakout", "regime": "bam_adv", "eps": 1 / 255, "actions": "sampled", "reading": "mask",
                    "mean": 10.0, "over_plain": 1.1, "over_plain_low": 0.8, "over_plain_high": 1.4},
                   {**ours, "game": "SpaceInvaders", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "mask",
-                   "mean": 0.0, "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan}]
+                   "mean": 0.0, "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan},
+                  {**ours, "game": "MsPacman", "regime": "bam_adv", "eps": np.nan, "actions": "sampled", "reading": "mask",
+                   "mean": 600.0, "over_plain": 0.8, "over_plain_low": 0.7, "over_plain_high": 0.9}]
                  ).to_csv(tmp_path / "beyond_play_small_eps.csv", index=False)
     pd.DataFrame([{"status": "ours", "game": "MsPacman", "regime": "bam_adv", "eps": 0.01, "attack": WORST,
                    "successful_attacks": 95.0, "success_low": 93.0, "success_high": 97.0, "kept_recovered": 4.0,
@@ -146,7 +148,8 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
 
     rows = pays_rows(Tables(tmp_path))
     by = {r["question"]: r["finding"] for r in rows}
-    assert len(rows) == 5  # the zero-baseline row has no ratio: no row
+    assert len(rows) == 6  # the zero-baseline row has no ratio: no row
+    assert by["Recovery in play, MsPacman, no attack (sampled, mask): what does it cost with no attack?"].endswith("lowers the score")
     along = by["Recovery in play along the 10M run, MsPacman bam_adv-t10000000-at4000000 (4M steps), eps 0.01 (sampled, mask): "
                "does it raise the score?"]
     assert along.endswith("lowers the score")  # its interval lies below 1
@@ -217,3 +220,9 @@ def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agen
     assert "(the attack lowers its clean score)" in play_findings(pd.DataFrame(rows))[0]
     only_plain = play_findings(pd.DataFrame(rows[:1]))  # nothing recovered yet: what the attack takes, alone
     assert len(only_plain) == 1 and "of its clean score" in only_plain[0] and "mask" not in only_plain[0]
+    quiet = [{**rows[0], "eps": np.nan, "over_clean": np.nan}, {**rows[1], "eps": np.nan, "over_plain": 0.8,
+                                                                "over_plain_low": 0.7, "over_plain_high": 0.9}]
+    first, second = play_findings(pd.DataFrame(quiet + rows))  # no attack first: recovery's own cost
+    assert first.startswith("- **MsPacman, no attack, sampled**: recovery's cost where there is nothing to recover: mask x0.80")
+    assert first.endswith("lowers the score.") and second.startswith("- **MsPacman, eps 1/255, sampled**")
+    assert play_findings(pd.DataFrame(quiet[:1] + rows))[0].startswith("- **MsPacman, eps 1/255")  # no recovered clean row

@@ -432,16 +432,22 @@ def play_readings(readings, game: str, ablation: pd.DataFrame | None) -> tuple[s
 
 def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMALL_EPS, readings=("mask",),
                         actions: str = "sampled", control_eps: float | None = CONTROL_EPS, agent: str = "bam_adv",
-                        baseline: str | None = "nature_adv", random: bool = True) -> pd.DataFrame:
+                        baseline: str | None = "nature_adv", random: bool = True, clean: bool = True) -> pd.DataFrame:
     """Whole games of ``agent`` (BAM-CNN-Adv. by default; any shipped BAM agent, a snapshot too) with every step
     attacked by L-inf PGD at each small ``eps``, without and with each reading of Algorithm 1, beside ``baseline``
     (Nature-CNN-Adv.; None: no other agent) under the same attack and, with ``random``, uniformly random play: per
     recovered row the score as a multiple of the plain ``agent``'s (``over_plain``) and of the better of the two
     plain agents (``over_best``, Table 1's ratio at this budget), each with a 95% interval over games.
     ``control_eps``: the same with argmax actions at that epsilon (the control: a recovered argmax can only
-    change where the attack changed the argmax)."""
+    change where the attack changed the argmax). ``clean``: first the same games with no attack, plain (Table 2's
+    cell) and with each reading, the recovered score over the plain one: what recovery costs where there is
+    nothing to recover, which the attacked rows' gain has to outweigh (eps None, shown as "clean")."""
     n = budget.pgd_steps
     rows: list[dict[str, Any]] = []
+    if clean and readings:
+        got = score_rows(game, [({"eps": None, "reading": PLAIN_READING}, agent, Setting(), actions)] +
+                         [({"eps": None, "reading": r}, agent, Setting(recovery=r), actions) for r in readings], budget)
+        rows += [got[0], *(with_ratio(r, got[0], "over_plain") for r in got[1:])]
     plays = [(e, actions) for e in eps] + ([(control_eps, "argmax")] if control_eps is not None and actions != "argmax" else [])
     plain_agents = [agent] + ([baseline] if baseline is not None else [])
     for e, act in plays:
@@ -744,6 +750,7 @@ def play_parser() -> "argparse.ArgumentParser":
     ap.add_argument("--baseline", default=None, help="another plain agent under the same attack (nature_adv on the page)")
     ap.add_argument("--control", action="store_true", help=f"also the argmax control at eps {CONTROL_EPS}")
     ap.add_argument("--random", action="store_true", help="also uniformly random play")
+    ap.add_argument("--no-clean", action="store_true", help="skip the unattacked games, plain and recovered")
     ap.add_argument("--cached-only", action="store_true", help="play nothing: print the rows the cache holds")
     return ap
 
@@ -769,7 +776,7 @@ def play_main(argv: list[str] | None = None) -> pd.DataFrame:
     readings = play_readings(a.readings, a.game, Tables(RESULTS_DIR).get("ablation"))
     budget = Budget(episodes=a.episodes, cached_only=a.cached_only)  # the notebooks' defaults otherwise: the pages' cells
     return small_budget_scores(a.game, budget, a.eps, readings, a.actions, CONTROL_EPS if a.control else None,
-                               agent=a.agent, baseline=a.baseline, random=a.random)
+                               agent=a.agent, baseline=a.baseline, random=a.random, clean=not a.no_clean)
 
 
 if __name__ == "__main__":

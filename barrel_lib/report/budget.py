@@ -306,7 +306,8 @@ def play_along_run(game: str = "MsPacman", budget: Budget = Budget(episodes=30),
     """Recovery in play at every point of the run and its twin: each agent's games with every step attacked by
     L-inf PGD at ``eps``, plain and with each reading, and the recovered score over the plain one with its 95%
     interval (``beyond.small_budget_scores`` with that agent and no other: the same cells as the recovery-in-play
-    page, so the twin's rows are its numbers). A point not trained yet is a row saying so."""
+    page, so the twin's rows are its numbers), first the same games with no attack, plain and recovered (eps None:
+    recovery's cost where there is nothing to recover). A point not trained yet is a row saying so."""
     frames = []
     for p in points(game, regime):
         base = {"steps": p.steps, "series": p.series, "run": p.series == RUN_SERIES}
@@ -324,7 +325,8 @@ def play_points(play: pd.DataFrame) -> pd.DataFrame:
     the plain one at each point, with its interval, against 1 (no gain) as our bar."""
     from barrel_lib.analysis.results import eps_label
 
-    rec = play[play.reading.notna() & ~play.reading.isin([PLAIN_READING, EVERY_READING])] if "reading" in play else play.iloc[0:0]
+    rec = play[play.reading.notna() & ~play.reading.isin([PLAIN_READING, EVERY_READING]) & play.eps.notna()] \
+        if "reading" in play else play.iloc[0:0]  # attacked rows: the clean ones are recovery's cost, not its gain
     rows = []
     for r in rec.to_dict("records"):
         ok = r.get("status") == Status.OURS and pd.notna(r.get("over_plain"))

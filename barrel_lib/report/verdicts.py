@@ -370,8 +370,9 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     play = t.get("play_small_eps")
     if play is not None and "over_plain" in play:
         for r in computed_rows(play).dropna(subset=["over_plain"]).itertuples():
-            rows.append({"question": f"Recovery in play, {r.game}, eps {eps_label(r.eps)} ({r.actions}, {r.reading}): "
-                                     "does it raise the score?", "page": "beyond_play",
+            asked = ("does it raise the score?" if r.eps == r.eps else "what does it cost with no attack?")
+            rows.append({"question": f"Recovery in play, {r.game}, " + (f"eps {eps_label(r.eps)}" if r.eps == r.eps else "no attack")
+                                     + f" ({r.actions}, {r.reading}): {asked}", "page": "beyond_play",
                          "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
     suite = t.get("suite")
     if suite is not None and "attack" in suite:
@@ -396,8 +397,10 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
         run = computed_rows(along)
         run = run[run.run.astype(bool)] if "run" in run else run.iloc[0:0]  # the twin's rows are the recovery-in-play page's
         for r in run.dropna(subset=["over_plain"]).itertuples():
+            asked = f"eps {eps_label(r.eps)} ({r.actions}, {r.reading}): does it raise the score?" if r.eps == r.eps \
+                else f"no attack ({r.actions}, {r.reading}): what does it cost?"
             rows.append({"question": f"Recovery in play along the 10M run, {r.game} {r.regime} ({r.steps / 1e6:g}M steps), "
-                                     f"eps {eps_label(r.eps)} ({r.actions}, {r.reading}): does it raise the score?",
+                                     + asked,
                          "page": "beyond_budget", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
     rl = t.get("robust_rl")
     if rl is not None and "over_clean" in rl:
@@ -1260,12 +1263,18 @@ def _headroom(plain: pd.DataFrame) -> list[str]:
 
 def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] | None = None) -> list[str]:
     """Per game and small epsilon: each reading's score over the plain BAM-CNN-Adv.'s and over the better plain
-    agent's, beside what recovery does to decisions there (the sweep's share of clean actions kept, mask)."""
+    agent's, beside what recovery does to decisions there (the sweep's share of clean actions kept, mask); first,
+    per game, what recovery does to the score with no attack (the clean rows)."""
     from barrel_lib.analysis.results import eps_label
 
     out = []
-    for (game, e, act), g in _groups(scores[scores.regime != "random"] if "regime" in scores else scores,
-                                     ["game", "eps", "actions"]):
+    played = scores[scores.regime != "random"] if "regime" in scores else scores
+    for (game, act), g in _groups(played[played.eps.isna()] if "eps" in played else played.iloc[0:0], ["game", "actions"]):
+        rec = g[g.reading != PLAIN_READING].dropna(subset=["over_plain"]) if "over_plain" in g else g.iloc[0:0]
+        if len(rec):
+            out.append(f"- **{game}, no attack, {act}**: recovery's cost where there is nothing to recover: " + "; ".join(
+                f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()) + ".")
+    for (game, e, act), g in _groups(played, ["game", "eps", "actions"]):  # attacked rows (a clean eps groups as none)
         line = f"- **{game}, eps {eps_label(e)}, {act}**: "
         rec = g[g.reading != PLAIN_READING]
         parts = [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()]
@@ -1467,5 +1476,10 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
         t = rt1.get((agent, f"{METRIC_LABELS['reversed_top1']} at eps {e:g}"))
         if t is not None:
             parts.append(f"on Table 3's states recovery reverses {_iv(t.value, t.ci_low, t.ci_high)}% of successful attacks")
+        quiet = computed_rows(play)
+        quiet = quiet[quiet.eps.isna() & (quiet.steps == steps) & (quiet.series == series) & (quiet.regime == agent)
+                      & (quiet.reading != PLAIN_READING)] if "over_plain" in quiet else quiet.iloc[0:0]
+        parts += [f"with no attack {r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
+                  for r in quiet.dropna(subset=["over_plain"]).itertuples()]
         out.append(f"- **{steps / 1e6:g}M steps, {series}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
     return out or ["No game of recovery in play along the run is computed yet: `python -m barrel_lib.book --only beyond_budget`."]
