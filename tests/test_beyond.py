@@ -450,7 +450,10 @@ def test_small_budget_scores_put_each_recovered_row_over_the_plain_agent_and_the
     clean = tables.reward_cell("MsPacman", "bam_adv", tables.Setting(), "sampled", tiny_games)["scores"]
     if np.mean(clean) > 0:  # the plain rows over the same agent's clean games: what the attack takes
         assert plain.over_clean == pytest.approx(plain["mean"] / np.mean(clean))
-    assert rec.over_clean != rec.over_clean  # a recovered row has no such ratio
+    if quiet.iloc[1]["mean"] > 0:  # a recovered row over the same reading's unattacked games
+        assert rec.over_clean == pytest.approx(rec["mean"] / quiet.iloc[1]["mean"])
+    control = ours[(ours.actions == "argmax") & (ours.reading == "mask")].iloc[0]
+    assert "over_clean" not in control or control.over_clean != control.over_clean  # no unattacked argmax row
     assert df.iloc[-1].regime == "random" and "_scores" not in df
 
 

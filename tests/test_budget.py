@@ -101,6 +101,10 @@ def test_recovery_in_play_along_the_run_reads_each_points_ratio_against_one_besi
     quiet = pd.DataFrame(_play_rows(4_000_000, RUN_SERIES, "bam_adv-t10000000-at4000000", 1300.0, (800.0, 0.5, 0.8))).assign(eps=np.nan)
     assert budget_play_findings(pd.concat([play, quiet], ignore_index=True), points)[1].endswith(
         "; with no attack mask x0.62 [0.50, 0.80] of the plain agent's: lowers the score.")  # recovery's own cost
+    kept = play.assign(over_clean=[np.nan, 0.9, np.nan, 0.85], over_clean_low=[np.nan, 0.8, np.nan, 0.7],
+                       over_clean_high=[np.nan, 1.0, np.nan, 1.0])
+    assert "attacked, the recovered policy (mask) keeps x0.85 [0.70, 1.00] of its own unattacked score" in \
+        budget_play_findings(kept, points)[1]
     lines = budget_play_findings(play, points)
     assert len(lines) == 2
     assert lines[0].startswith("- **2M steps, its 2M twin") and "no detectable change" in lines[0]

@@ -225,4 +225,8 @@ def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agen
     first, second = play_findings(pd.DataFrame(quiet + rows))  # no attack first: recovery's own cost
     assert first.startswith("- **MsPacman, no attack, sampled**: recovery's cost where there is nothing to recover: mask x0.80")
     assert first.endswith("lowers the score.") and second.startswith("- **MsPacman, eps 1/255, sampled**")
+    assert "unattacked" not in second  # the recovered attacked row carries no over_clean here
+    rows[1].update(over_clean=0.9, over_clean_low=0.8, over_clean_high=1.0)
+    assert "; attacked, the recovered policy (mask) keeps x0.90 [0.80, 1.00] of its own unattacked score; attacked, the plain" \
+        in play_findings(pd.DataFrame(rows))[0]
     assert play_findings(pd.DataFrame(quiet[:1] + rows))[0].startswith("- **MsPacman, eps 1/255")  # no recovered clean row

@@ -441,12 +441,17 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
     ``control_eps``: the same with argmax actions at that epsilon (the control: a recovered argmax can only
     change where the attack changed the argmax). ``clean``: first the same games with no attack, plain (Table 2's
     cell) and with each reading, the recovered score over the plain one: what recovery costs where there is
-    nothing to recover, which the attacked rows' gain has to outweigh (eps None, shown as "clean")."""
+    nothing to recover, which the attacked rows' gain has to outweigh (eps None, shown as "clean"). Every
+    attacked row's ``over_clean`` is then its score over the same policy's unattacked one (plain: Table 2's
+    clean cell; recovered: the same reading with no attack), so a recovered row's ``over_plain`` splits into
+    what recovery costs unattacked and how much less the attack takes from the recovered policy."""
     n = budget.pgd_steps
     rows: list[dict[str, Any]] = []
+    quiet: dict[str, dict[str, Any]] = {}  # reading -> its unattacked row (sampled or whatever ``actions`` is)
     if clean and readings:
         got = score_rows(game, [({"eps": None, "reading": PLAIN_READING}, agent, Setting(), actions)] +
                          [({"eps": None, "reading": r}, agent, Setting(recovery=r), actions) for r in readings], budget)
+        quiet = {r["reading"]: r for r in got[1:]}
         rows += [got[0], *(with_ratio(r, got[0], "over_plain") for r in got[1:])]
     plays = [(e, actions) for e in eps] + ([(control_eps, "argmax")] if control_eps is not None and actions != "argmax" else [])
     plain_agents = [agent] + ([baseline] if baseline is not None else [])
@@ -458,7 +463,8 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
         got[:k] = [with_clean(r, game, budget) for r in got[:k]]
         plain = {r["regime"]: r for r in got[:k] if "_scores" in r}
         best = max(plain.values(), key=lambda r: r["mean"]) if baseline is not None and len(plain) == k else None
-        recovered = [{**with_ratio(with_ratio(r, plain.get(agent), "over_plain"), best, "over_best"),
+        recovered = [{**with_ratio(with_ratio(with_ratio(r, plain.get(agent), "over_plain"), best, "over_best"),
+                                   quiet.get(r["reading"]) if act == actions else None, "over_clean"),
                       "best_baseline": best["regime"] if best else None} for r in got[k:]]
         rows += [got[0], *recovered, *got[1:k]]
     if random:

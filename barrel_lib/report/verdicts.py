@@ -1247,6 +1247,16 @@ def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     return f"{head}: no detectable change" + (f" (the observed effect would need about {need:,} games)" if need else "")
 
 
+def _kept_unattacked(r) -> list[str]:
+    """A recovered attacked row's score over the same reading's unattacked games (its ``over_clean``), as a part of
+    a findings line: how much the attack takes from the recovered policy, beside the plain one's (``_headroom``)."""
+    v = getattr(r, "over_clean", np.nan)
+    if v != v:
+        return []
+    return [f"attacked, the recovered policy ({r.reading}) keeps x{v:.2f} [{r.over_clean_low:.2f}, {r.over_clean_high:.2f}] "
+            "of its own unattacked score"]
+
+
 def _headroom(plain: pd.DataFrame) -> list[str]:
     """What the attack takes from the plain agent's clean score (its ``over_clean``): the most recovery could win back."""
     if not len(plain) or "over_clean" not in plain:
@@ -1277,7 +1287,8 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
     for (game, e, act), g in _groups(played, ["game", "eps", "actions"]):  # attacked rows (a clean eps groups as none)
         line = f"- **{game}, eps {eps_label(e)}, {act}**: "
         rec = g[g.reading != PLAIN_READING]
-        parts = [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()]
+        parts = [p for r in rec.itertuples() for p in [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}",
+                                                       *_kept_unattacked(r)]]
         agent = rec.regime.iloc[0] if len(rec) else g.regime.iloc[0]  # the recovered agent (the page's first row)
         parts += _headroom(g[(g.reading == PLAIN_READING) & (g.regime == agent)])
         if not parts:
@@ -1471,8 +1482,8 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
         rec = g[g.reading != PLAIN_READING]
         plain = g[g.reading == PLAIN_READING]
         parts = [f"plain {_iv(p['mean'], p['ci_low'], p['ci_high'])}" for p in plain.iloc[:1].to_dict("records")] + _headroom(plain)
-        parts += [f"{r.reading} {_iv(r.mean, r.ci_low, r.ci_high)}, {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
-                  for r in rec.itertuples()]
+        parts += [p for r in rec.itertuples() for p in [
+            f"{r.reading} {_iv(r.mean, r.ci_low, r.ci_high)}, {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}", *_kept_unattacked(r)]]
         t = rt1.get((agent, f"{METRIC_LABELS['reversed_top1']} at eps {e:g}"))
         if t is not None:
             parts.append(f"on Table 3's states recovery reverses {_iv(t.value, t.ci_low, t.ci_high)}% of successful attacks")
