@@ -511,6 +511,9 @@ def test_play_command_line_computes_the_pages_cells_for_the_named_agent(monkeypa
     assert budget == Budget(episodes=40)  # the notebooks' other defaults: the same cache keys as the page
     assert kw == {"agent": "bam_adv", "baseline": "nature_adv", "random": True, "clean": True}
     calls.clear()
+    beyond.play_main(["SpaceInvaders", "--eps"])
+    assert calls[-1][0][2] == [] and calls[-1][1]["clean"]  # no epsilon: the unattacked games alone
+    calls.clear()
     beyond.play_main(["Breakout", "--readings", "--no-clean"])
     assert calls[0][0][3] == () and calls[0][0][5] is None
     assert calls[0][1] == {"agent": "bam_adv", "baseline": None, "random": False, "clean": False}

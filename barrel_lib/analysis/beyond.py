@@ -747,7 +747,8 @@ def play_parser() -> "argparse.ArgumentParser":
                     "python -m barrel_lib.analysis.beyond MsPacman --agent bam_adv-t10000000-at4000000 --eps 0.01")
     ap.add_argument("game", choices=GAMES)
     ap.add_argument("--agent", default="bam_adv", help="a shipped BAM agent, a snapshot too (default bam_adv)")
-    ap.add_argument("--eps", nargs="+", type=_eps, default=list(SMALL_EPS), help="L-inf budgets (default 1/255 0.01)")
+    ap.add_argument("--eps", nargs="*", type=_eps, default=list(SMALL_EPS),
+                    help="L-inf budgets (default 1/255 0.01; none given: the unattacked games only)")
     ap.add_argument("--readings", nargs="*", default=["mask"], choices=[*sorted(VARIANTS), "best"],
                     help="readings of Algorithm 1 played beside the plain policy (default mask; best: the ablation "
                          "page's best at eps 0.01 for the game; none given: the plain policy only)")
