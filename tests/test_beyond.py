@@ -455,6 +455,10 @@ def test_small_budget_scores_put_each_recovered_row_over_the_plain_agent_and_the
     control = ours[(ours.actions == "argmax") & (ours.reading == "mask")].iloc[0]
     assert "over_clean" not in control or control.over_clean != control.over_clean  # no unattacked argmax row
     assert df.iloc[-1].regime == "random" and "_scores" not in df
+    rand = tables.random_cell("MsPacman", tiny_games)["scores"]
+    if np.mean(rand) > 0:  # every attacked row over random play in the same games; the unattacked rows are not
+        assert rec.over_random == pytest.approx(rec["mean"] / np.mean(rand))
+    assert quiet.over_random.isna().all()
 
 
 def test_small_budget_scores_play_any_shipped_bam_agent_alone(tiny_games):

@@ -229,4 +229,9 @@ def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agen
     rows[1].update(over_clean=0.9, over_clean_low=0.8, over_clean_high=1.0)
     assert "; attacked, the recovered policy (mask) keeps x0.90 [0.80, 1.00] of its own unattacked score; attacked, the plain" \
         in play_findings(pd.DataFrame(rows))[0]
+    rows[1].update(over_random=1.1, over_random_low=0.7, over_random_high=1.6)  # a gain that stops at the floor
+    assert ("mask x1.02 [0.90, 1.15] of the plain agent's: no detectable change (the observed effect would need about"
+            in play_findings(pd.DataFrame(rows))[0])
+    assert "; the recovered score is x1.10 [0.70, 1.60] of random play's, not distinguishable from random play; attacked, the recovered" \
+        in play_findings(pd.DataFrame(rows))[0]
     assert play_findings(pd.DataFrame(quiet[:1] + rows))[0].startswith("- **MsPacman, eps 1/255")  # no recovered clean row

@@ -444,7 +444,8 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
     nothing to recover, which the attacked rows' gain has to outweigh (eps None, shown as "clean"). Every
     attacked row's ``over_clean`` is then its score over the same policy's unattacked one (plain: Table 2's
     clean cell; recovered: the same reading with no attack), so a recovered row's ``over_plain`` splits into
-    what recovery costs unattacked and how much less the attack takes from the recovered policy."""
+    what recovery costs unattacked and how much less the attack takes from the recovered policy. With ``random``,
+    every attacked row's ``over_random`` is its score over random play's in the same games (the floor)."""
     n = budget.pgd_steps
     rows: list[dict[str, Any]] = []
     quiet: dict[str, dict[str, Any]] = {}  # reading -> its unattacked row (sampled or whatever ``actions`` is)
@@ -469,6 +470,9 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
         rows += [got[0], *recovered, *got[1:k]]
     if random:
         rand = random_cell(game, budget)
+        if rand is not None:  # every attacked row against the floor: a gain over the plain agent may stop at it
+            floor = {"mean": float(np.mean(rand["scores"])), "_scores": rand["scores"]}
+            rows = [with_ratio(r, floor, "over_random") if r.get("eps") is not None else r for r in rows]
         rows.append({"game": game, "regime": "random", "reading": "uniform random actions", "actions": "uniform",
                      **(NOT_COMPUTED if rand is None else {**score_row(rand), "status": Status.OURS})})
     return drop_scores(rows)

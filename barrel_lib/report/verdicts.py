@@ -1247,6 +1247,14 @@ def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     return f"{head}: no detectable change" + (f" (the observed effect would need about {need:,} games)" if need else "")
 
 
+def _floor(r) -> list[str]:
+    """A recovered row read against random play in the same games (its ``over_random``), as a part of a findings line."""
+    lo, hi = getattr(r, "over_random_low", np.nan), getattr(r, "over_random_high", np.nan)
+    if lo != lo or hi != hi:
+        return []
+    return [f"the recovered score is x{r.over_random:.2f} [{lo:.2f}, {hi:.2f}] of random play's, {against_random(lo, hi)}"]
+
+
 def _kept_unattacked(r) -> list[str]:
     """A recovered attacked row's score over the same reading's unattacked games (its ``over_clean``), as a part of
     a findings line: how much the attack takes from the recovered policy, beside the plain one's (``_headroom``)."""
@@ -1288,7 +1296,7 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
         line = f"- **{game}, eps {eps_label(e)}, {act}**: "
         rec = g[g.reading != PLAIN_READING]
         parts = [p for r in rec.itertuples() for p in [f"{r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}",
-                                                       *_kept_unattacked(r)]]
+                                                       *_floor(r), *_kept_unattacked(r)]]
         agent = rec.regime.iloc[0] if len(rec) else g.regime.iloc[0]  # the recovered agent (the page's first row)
         parts += _headroom(g[(g.reading == PLAIN_READING) & (g.regime == agent)])
         if not parts:
