@@ -128,7 +128,8 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
     pd.DataFrame([{**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "mask",
                    "mean": 300.0, "over_plain": 1.5, "over_plain_low": 1.2, "over_plain_high": 1.9},
                   {**ours, "game": "Breakout", "regime": "bam_adv", "eps": 1 / 255, "actions": "sampled", "reading": "mask",
-                   "mean": 10.0, "over_plain": 1.1, "over_plain_low": 0.8, "over_plain_high": 1.4},
+                   "mean": 10.0, "over_plain": 1.1, "over_plain_low": 0.8, "over_plain_high": 1.4, "over_random": 0.5,
+                   "over_random_low": 0.3, "over_random_high": 0.8},
                   {**ours, "game": "SpaceInvaders", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "mask",
                    "mean": 0.0, "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan},
                   {**ours, "game": "MsPacman", "regime": "bam_adv", "eps": np.nan, "actions": "sampled", "reading": "mask",
@@ -156,6 +157,7 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
     assert by["Recovery in play, MsPacman, eps 0.01 (sampled, mask): does it raise the score?"].endswith("raises the score")
     breakout = by["Recovery in play, Breakout, eps 1/255 (sampled, mask): does it raise the score?"]
     assert "no detectable change" in breakout and "games" in breakout
+    assert breakout.endswith("; the recovered score is x0.50 [0.30, 0.80] of random play's, below random play")
     assert by["Worst of the attack suite, MsPacman BAM-CNN-Adv., eps 0.01"] == "95.0% [93.0, 97.0] of actions changed; recovery keeps 4.0% [3.0, 5.0]"
     assert "x0.50 [0.40, 0.60]" in by["Robust-RL protocol (PGD-10), MsPacman BAM-CNN-Adv., eps 1/255: how much of the clean score is left?"]
 

@@ -373,7 +373,7 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
             asked = ("does it raise the score?" if r.eps == r.eps else "what does it cost with no attack?")
             rows.append({"question": f"Recovery in play, {r.game}, " + (f"eps {eps_label(r.eps)}" if r.eps == r.eps else "no attack")
                                      + f" ({r.actions}, {r.reading}): {asked}", "page": "beyond_play",
-                         "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
+                         "finding": "; ".join([ratio_effect(r, "over_plain", int(r.n), PLAIN), *_floor(r)])})
     suite = t.get("suite")
     if suite is not None and "attack" in suite:
         worst = computed_rows(suite)
