@@ -444,7 +444,7 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
     nothing to recover, which the attacked rows' gain has to outweigh (eps None, shown as "clean"). Every
     attacked row's ``over_clean`` is then its score over the same policy's unattacked one (plain: Table 2's
     clean cell; recovered: the same reading with no attack), so a recovered row's ``over_plain`` splits into
-    what recovery costs unattacked and how much less the attack takes from the recovered policy. With ``random``,
+    what recovery costs unattacked and what the attack takes from each policy. With ``random``,
     every attacked row's ``over_random`` is its score over random play's in the same games (the floor)."""
     n = budget.pgd_steps
     rows: list[dict[str, Any]] = []
@@ -727,7 +727,6 @@ def inference_by_cpu(df: pd.DataFrame, previous: pd.DataFrame | None, cpu: str, 
                          "(data/results/beyond_inference_by_cpu.csv) and rerun the page to start it afresh")
     kept = previous[previous.cpu != cpu]
     return pd.concat([kept, new], ignore_index=True).sort_values(["cpu", "batch"], kind="stable").reset_index(drop=True)
-
 
 
 def _eps(text: str) -> float:
