@@ -1485,6 +1485,8 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
         for r in computed_rows(points).itertuples():
             if r.measure.startswith(METRIC_LABELS["reversed_top1"]):
                 rt1[(r.agent, r.measure)] = r
+    ours = computed_rows(play)
+    unattacked = ours[ours.eps.isna() & (ours.reading != PLAIN_READING)] if "over_plain" in ours else ours.iloc[0:0]
     out = []
     for (steps, series, agent, e), g in _groups(play, ["steps", "series", "regime", "eps"]):
         rec = g[g.reading != PLAIN_READING]
@@ -1495,9 +1497,7 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
         t = rt1.get((agent, f"{METRIC_LABELS['reversed_top1']} at eps {e:g}"))
         if t is not None:
             parts.append(f"on Table 3's states recovery reverses {_iv(t.value, t.ci_low, t.ci_high)}% of successful attacks")
-        quiet = computed_rows(play)
-        quiet = quiet[quiet.eps.isna() & (quiet.steps == steps) & (quiet.series == series) & (quiet.regime == agent)
-                      & (quiet.reading != PLAIN_READING)] if "over_plain" in quiet else quiet.iloc[0:0]
+        quiet = unattacked[(unattacked.steps == steps) & (unattacked.series == series) & (unattacked.regime == agent)]
         parts += [f"with no attack {r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
                   for r in quiet.dropna(subset=["over_plain"]).itertuples()]
         out.append(f"- **{steps / 1e6:g}M steps, {series}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
