@@ -186,7 +186,10 @@ def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):
     assert precision == "bfloat16, float32 from 2,000"
     from barrel_lib.report.figures import cell_label, switch_note
     assert cell_label("bam") == "BAM-CNN" and cell_label("bam_adv-bamproduct") == "BAM-CNN-Adv., BAM gate: product"
-    assert cell_label("nature_adv-seed3-nofire") == "Nature-CNN-Adv., seed3, nofire"
+    assert cell_label("nature_adv-seed3-nofire") == "Nature-CNN-Adv., seed 3, nofire"
+    assert cell_label("bam_adv-t10000000") == "BAM-CNN-Adv., 10M steps"
+    assert cell_label("bam_adv-t10000000-at4000000") == "BAM-CNN-Adv., 10M-step run at 4M steps"
+    assert cell_label("bam_adv-seed1-t10000000-at2000000") == "BAM-CNN-Adv., 10M-step run at 2M steps, seed 1"
     assert switch_note(precision) == " (bfloat16, float32 from 2,000)" and switch_note("bfloat16") == ""
 
 

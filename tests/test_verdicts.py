@@ -151,7 +151,7 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
     by = {r["question"]: r["finding"] for r in rows}
     assert len(rows) == 6  # the zero-baseline row has no ratio: no row
     assert by["Recovery in play, MsPacman, no attack (sampled, mask): what does it cost with no attack?"].endswith("lowers the score")
-    along = by["Recovery in play along the 10M run, MsPacman bam_adv-t10000000-at4000000 (4M steps), eps 0.01 (sampled, mask): "
+    along = by["Recovery in play along the run, MsPacman BAM-CNN-Adv., 10M-step run at 4M steps, eps 0.01 (sampled, mask): "
                "does it raise the score?"]
     assert along.endswith("lowers the score")  # its interval lies below 1
     assert by["Recovery in play, MsPacman, eps 0.01 (sampled, mask): does it raise the score?"].endswith("raises the score")

@@ -30,6 +30,7 @@ import pandas as pd
 import torch
 
 from barrel_lib.core import paper
+from barrel_lib.core.registry import agent_label
 from barrel_lib.method.attacks import ATTACK_LABELS, ATTACKS
 from barrel_lib.training.checkpoints import REGIMES, regime_arch, train_command
 from barrel_lib.method.decide import Setting
@@ -125,11 +126,11 @@ def sweep_figure(df: pd.DataFrame):
             ax.axvline(e, color="tab:red", lw=0.8, ls=":")
         for regime, g in ours[ours.attack == kind].groupby("regime", sort=False):
             g = g.sort_values("eps")
-            line, = ax.plot(g.eps, g.successful_attacks, marker="o", ms=3, label=paper.REGIME_LABELS.get(regime, regime))
+            line, = ax.plot(g.eps, g.successful_attacks, marker="o", ms=3, label=agent_label(regime))
             ax.fill_between(g.eps, g.success_low, g.success_high, color=line.get_color(), alpha=0.15)
             if "kept_recovered" in g and g.kept_recovered.notna().any():
                 ax.plot(g.eps, 100 - g.kept_recovered, ls="--", color=line.get_color(),
-                        label=f"{paper.REGIME_LABELS.get(regime, regime)} + recovery")
+                        label=f"{agent_label(regime)} + recovery")
         if kind == "linf_pgd" and len(ref):
             ax.plot(ref.eps, ref.value, "kx", ms=8, mew=2, label="paper, BAM-CNN-Adv. (Table 3)")
         ax.set_xscale("log")

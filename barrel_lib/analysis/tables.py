@@ -27,7 +27,7 @@ import pandas as pd
 import torch
 
 from barrel_lib.core import paper
-from barrel_lib.core.registry import Trained, by_budget
+from barrel_lib.core.registry import Trained, agent_label, by_budget
 from barrel_lib.training.checkpoints import REGIMES, checkpoint_path, load_model, read_sidecar, train_command
 from barrel_lib.method.decide import PGD_STEPS, Setting, decide
 from barrel_lib.method.envs import GAMES, MAX_EPISODE_STEPS, fire_after_life_loss
@@ -389,7 +389,7 @@ def table2_wide(df: pd.DataFrame, actions: str = "sampled") -> pd.DataFrame:
     ours = df[(df.status == Status.OURS) & (df.actions == actions)] if "status" in df and len(df) else df.iloc[0:0]
     rows = []
     for (game, regime), g in ours.groupby(["game", "regime"], sort=False):
-        row = {"game": game, "agent": paper.REGIME_LABELS.get(regime, regime)}
+        row = {"game": game, "agent": agent_label(regime)}
         for env, name in (("default", "clean"), ("attacked", "attacked")):
             e = g[g.env == env]
             if len(e):

@@ -67,6 +67,36 @@ def by_budget(trained: Sequence[Trained], keep: Callable[[Trained], bool] = lamb
     given), only the budgets with two seeds or more: what every "over training seeds" row pools."""
     groups = [[t for t in trained if t.steps == steps and keep(t)] for steps in sorted({t.steps for t in trained})]
     return [g for g in groups if len(g) >= 2]
+CELL_OPTION_WORDS = {"bamproduct": "BAM gate: product"}  # ``TrainConfig.name`` parts a reader may not decode
+
+
+def agent_label(name: str) -> str:
+    """A cell or agent name (``TrainConfig.name``: regime, then what differs from the paper's protocol; a snapshot
+    adds ``-atSTEP``) as a reader says it: ``bam_adv-bamproduct`` -> ``BAM-CNN-Adv., BAM gate: product``,
+    ``bam_adv-t10000000-at4000000`` -> ``BAM-CNN-Adv., 10M-step run at 4M steps``, ``bam_adv-seed1`` ->
+    ``BAM-CNN-Adv., seed 1``. A part it does not know is kept as written."""
+    import re
+
+    from barrel_lib.core.paper import REGIME_LABELS
+
+    regime, *options = name.split("-")
+    parts, run, at = [], None, None
+    for o in options:
+        if m := re.fullmatch(r"t(\d+)", o):
+            run = int(m[1])
+        elif m := re.fullmatch(r"at(\d+)", o):
+            at = int(m[1])
+        elif m := re.fullmatch(r"seed(\d+)", o):
+            parts.append(f"seed {m[1]}")
+        else:
+            parts.append(CELL_OPTION_WORDS.get(o, o))
+    if run is not None:
+        parts.insert(0, f"{run / 1e6:g}M-step run at {at / 1e6:g}M steps" if at is not None else f"{run / 1e6:g}M steps")
+    elif at is not None:
+        parts.insert(0, f"at {at / 1e6:g}M steps")
+    return REGIME_LABELS.get(regime, regime) + "".join(f", {p}" for p in parts)
+
+
 BAM_FORM_MODELS = {"bam_adv": "sum", "bam_adv-bamproduct": "product"}  # the BAM-form experiment: model -> BAM form
 
 # ---------------------------------------------------------------- training cells

@@ -18,6 +18,7 @@ import pandas as pd  # noqa: E402
 import torch  # noqa: E402
 
 from barrel_lib.core import paper  # noqa: E402
+from barrel_lib.core.registry import agent_label  # noqa: E402
 from barrel_lib.training.checkpoints import REGIMES, REPO_ROOT, checkpoint_path, load_model  # noqa: E402
 from barrel_lib.method.decide import Setting, decide  # noqa: E402
 from barrel_lib.method.envs import GAMES  # noqa: E402
@@ -490,14 +491,7 @@ def shipped_precision(game: str, regime: str, path: Path | None = None) -> str:
     return precision_label(meta.get("training", {}).get("segments"), meta.get("precision", "float32"))
 
 
-CELL_OPTION_WORDS = {"bamproduct": "BAM gate: product"}  # ``TrainConfig.name`` parts a reader may not decode
-
-
-def cell_label(name: str) -> str:
-    """A queue cell's name (``TrainConfig.name``: regime, then what differs from the paper's protocol) as a
-    legend says it: ``bam_adv-bamproduct`` -> ``BAM-CNN-Adv., BAM gate: product``."""
-    regime, *options = name.split("-")
-    return paper.REGIME_LABELS.get(regime, regime) + "".join(f", {CELL_OPTION_WORDS.get(o, o)}" for o in options)
+cell_label = agent_label  # the learning-curves legend names a queue cell as every page names an agent
 
 
 def partial_curves(game: str, **overrides: Any) -> list[tuple[str, int, pd.DataFrame, str]]:

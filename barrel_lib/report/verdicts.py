@@ -21,7 +21,7 @@ import pandas as pd
 
 from barrel_lib.core import paper
 from barrel_lib.core.paper import REGIME_LABELS, METRIC_LABELS
-from barrel_lib.core.registry import Trained, compute_command
+from barrel_lib.core.registry import Trained, agent_label, compute_command
 from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, PLAIN_READING, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
@@ -399,7 +399,7 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
         for r in run.dropna(subset=["over_plain"]).itertuples():
             asked = f"eps {eps_label(r.eps)} ({r.actions}, {r.reading}): does it raise the score?" if r.eps == r.eps \
                 else f"no attack ({r.actions}, {r.reading}): what does it cost?"
-            rows.append({"question": f"Recovery in play along the 10M run, {r.game} {r.regime} ({r.steps / 1e6:g}M steps), "
+            rows.append({"question": f"Recovery in play along the run, {r.game} {agent_label(r.regime)}, "
                                      + asked,
                          "page": "beyond_budget", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
     rl = t.get("robust_rl")
@@ -1275,7 +1275,7 @@ def _headroom(plain: pd.DataFrame) -> list[str]:
     v, lo, hi = r.over_clean, r.over_clean_low, r.over_clean_high
     took = {Verdict.CONTRADICTED: "the attack lowers its clean score", Verdict.REPRODUCED: "the attack raises its clean score"} \
         .get(judge(lo, hi, 1.0), "no detectable cost of the attack")
-    return [f"attacked, the plain {REGIME_LABELS.get(r.regime, r.regime)} keeps x{v:.2f} [{lo:.2f}, {hi:.2f}] of its clean "
+    return [f"attacked, the plain {agent_label(r.regime)} keeps x{v:.2f} [{lo:.2f}, {hi:.2f}] of its clean "
             f"score ({took})"]
 
 
@@ -1362,7 +1362,7 @@ def suite_findings(df: pd.DataFrame) -> list[str]:
                 bit += f", recovery keeps {_ci(w.kept_recovered, w.kept_low, w.kept_high)}"
             bits.append(bit)
         if bits:
-            out.append(f"- **{game} {REGIME_LABELS.get(regime, regime)}**: " + "; ".join(bits) + ".")
+            out.append(f"- **{game} {agent_label(regime)}**: " + "; ".join(bits) + ".")
     if gaps:
         over = [g for g in gaps if g[0] > SUITE_GAP]
         head = (f"- **The paper's PGD-40 against the worst of the suite**: in {len(over)} of {len(gaps)} agent-epsilon "
@@ -1371,7 +1371,7 @@ def suite_findings(df: pd.DataFrame) -> list[str]:
         if over:
             d, game, regime, e, pgd40, worst, _ = max(over, key=lambda g: g[0])
             by_attack = pd.Series([g[6] for g in over if g[6]]).value_counts()
-            head += (f" (the largest gap: {game} {REGIME_LABELS.get(regime, regime)} at {eps_label(e)}, {pgd40:.1f}% against "
+            head += (f" (the largest gap: {game} {agent_label(regime)} at {eps_label(e)}, {pgd40:.1f}% against "
                      f"{worst:.1f}%); the strongest single attack there: " +
                      ", ".join(f"{a} in {n}" for a, n in by_attack.items()))
         out.insert(0, head + ".")
@@ -1389,7 +1389,7 @@ def robust_rl_findings(df: pd.DataFrame) -> list[str]:
     for (game, regime), g in _groups(df, ["game", "regime"]):
         att = g[g.eps.notna() & g.get("over_clean", pd.Series(np.nan, index=g.index)).notna()]
         if len(att):
-            out.append(f"- {game} {REGIME_LABELS.get(regime, regime)}: " + ", ".join(
+            out.append(f"- {game} {agent_label(regime)}: " + ", ".join(
                 f"{eps_label(r.eps)} x{r.over_clean:.2f} [{r.over_clean_low:.2f}, {r.over_clean_high:.2f}] of clean"
                 for r in att.itertuples()) + ".")
     if out:
