@@ -380,6 +380,13 @@ def with_ratio(row: dict[str, Any], over: dict[str, Any] | None, name: str) -> d
     return {**row, name: row["mean"] / over["mean"] if over["mean"] > 0 else np.nan, f"{name}_low": lo, f"{name}_high": hi}
 
 
+def with_ratios(row: dict[str, Any], refs: list[tuple[dict[str, Any] | None, str]]) -> dict[str, Any]:
+    """``row`` with ``with_ratio`` against each (reference row, name) of ``refs``, in order."""
+    for over, name in refs:
+        row = with_ratio(row, over, name)
+    return row
+
+
 def with_clean(row: dict[str, Any], game: str, budget: Budget) -> dict[str, Any]:
     """An attacked row with its score as a multiple of the same agent's clean score (``over_clean``, with a 95%
     interval, games resampled): how much of its score the attack takes, so the most recovery could win back.
@@ -465,8 +472,8 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
         got[:k] = [with_clean(r, game, budget) for r in got[:k]]
         plain = {r["regime"]: r for r in got[:k] if "_scores" in r}
         best = max(plain.values(), key=lambda r: r["mean"]) if baseline is not None and len(plain) == k else None
-        recovered = [{**with_ratio(with_ratio(with_ratio(r, plain.get(agent), "over_plain"), best, "over_best"),
-                                   quiet.get(r["reading"]) if act == actions else None, "over_clean"),
+        recovered = [{**with_ratios(r, [(plain.get(agent), "over_plain"), (best, "over_best"),
+                                        (quiet.get(r["reading"]) if act == actions else None, "over_clean")]),
                       "best_baseline": best["regime"] if best else None} for r in got[k:]]
         rows += [got[0], *recovered, *got[1:k]]
     if random:
