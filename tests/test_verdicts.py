@@ -132,6 +132,9 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
                    "over_random_low": 0.3, "over_random_high": 0.8},
                   {**ours, "game": "SpaceInvaders", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "mask",
                    "mean": 0.0, "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan},
+                  {**ours, "game": "Breakout", "regime": "bam_adv", "eps": 0.01, "actions": "sampled", "reading": "literal-skip",
+                   "mean": 0.5, "ci_low": 0.27, "ci_high": 0.77, "over_plain": np.nan, "over_plain_low": np.nan,
+                   "over_plain_high": np.nan},
                   {**ours, "game": "MsPacman", "regime": "bam_adv", "eps": np.nan, "actions": "sampled", "reading": "mask",
                    "mean": 600.0, "over_plain": 0.8, "over_plain_low": 0.7, "over_plain_high": 0.9}]
                  ).to_csv(tmp_path / "beyond_play_small_eps.csv", index=False)
@@ -149,7 +152,9 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
 
     rows = pays_rows(Tables(tmp_path))
     by = {r["question"]: r["finding"] for r in rows}
-    assert len(rows) == 6  # the zero-baseline row has no ratio: no row
+    assert len(rows) == 7  # the zero-baseline row whose own score is 0 too has no ratio: no row
+    assert by["Recovery in play, Breakout, eps 0.01 (sampled, literal-skip): does it raise the score?"] == \
+        "0.50 [0.27, 0.77] against the plain agent's mean of 0 (no ratio; its interval lies above 0): raises the score"
     assert by["Recovery in play, MsPacman, no attack (sampled, mask): what does it cost with no attack?"].endswith("lowers the score")
     along = by["Recovery in play along the run, MsPacman BAM-CNN-Adv., 10M-step run at 4M steps, eps 0.01 (sampled, mask): "
                "does it raise the score?"]

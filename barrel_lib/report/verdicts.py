@@ -369,7 +369,9 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     rows = []
     play = t.get("play_small_eps")
     if play is not None and "over_plain" in play:
-        for r in computed_rows(play).dropna(subset=["over_plain"]).itertuples():
+        rec = computed_rows(play)
+        rec = rec[rec.over_plain.notna() | ((rec.reading != PLAIN_READING) & (rec.regime != "random") & (rec.get("ci_low", 0) > 0))]
+        for r in rec.itertuples():  # each ratio, and a recovered score above a plain score of 0 (no ratio)
             asked = ("does it raise the score?" if r.eps == r.eps else "what does it cost with no attack?")
             rows.append({"question": f"Recovery in play, {r.game}, " + (f"eps {eps_label(r.eps)}" if r.eps == r.eps else "no attack")
                                      + f" ({r.actions}, {r.reading}): {asked}", "page": "beyond_play",
@@ -1235,7 +1237,11 @@ def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     """A ratio row's ``name`` (``over_plain``, ``over_best``, ...) read against 1: raises / lowers the score,
     or no detectable change (with the games the observed effect would need); ``of``: what it is a multiple of."""
     v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
-    if v != v:
+    if v != v:  # the reference's mean is 0: no ratio, but a score whose own interval lies above 0 beats it
+        own, own_lo, own_hi = (getattr(r, k, np.nan) for k in ("mean", "ci_low", "ci_high"))
+        if own_lo == own_lo and own_lo > 0:
+            return (f"{own:.2f} [{own_lo:.2f}, {own_hi:.2f}] against {of or 'a'} mean of 0"
+                    " (no ratio; its interval lies above 0): raises the score")
         return "not measurable (a zero baseline score)"
     head = f"x{v:.2f} [{lo:.2f}, {hi:.2f}]" + (f" of {of}" if of else "")
     verdict = judge(lo, hi, 1.0)
