@@ -220,25 +220,54 @@ def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agen
              "over_plain_high": 1.15},
             {**base, "regime": "nature_adv", "reading": "none (plain policy)", "mean": 500.0,
              "over_clean": 0.6, "over_clean_low": 0.5, "over_clean_high": 0.7}]
-    line, = play_findings(pd.DataFrame(rows))
+    answer, line = play_findings(pd.DataFrame(rows))
+    assert answer == ("- **Where recovery pays in play, over the 1 attacked recovered cells computed**: it raises the score "
+                      "over the plain agent's in 0, shows no detectable change in 1 and lowers it in 0.")
     assert "keeps x0.93 [0.85, 1.02] of its clean score (no detectable cost of the attack)" in line
     assert "x0.60" not in line  # the baseline's headroom is not the recovered agent's
     rows[0].update(over_clean=0.5, over_clean_low=0.4, over_clean_high=0.6)
-    assert "(the attack lowers its clean score)" in play_findings(pd.DataFrame(rows))[0]
+    assert "(the attack lowers its clean score)" in play_findings(pd.DataFrame(rows))[1]
     only_plain = play_findings(pd.DataFrame(rows[:1]))  # nothing recovered yet: what the attack takes, alone
     assert len(only_plain) == 1 and "of its clean score" in only_plain[0] and "mask" not in only_plain[0]
     quiet = [{**rows[0], "eps": np.nan, "over_clean": np.nan}, {**rows[1], "eps": np.nan, "over_plain": 0.8,
                                                                 "over_plain_low": 0.7, "over_plain_high": 0.9}]
-    first, second = play_findings(pd.DataFrame(quiet + rows))  # no attack first: recovery's own cost
+    _, first, second = play_findings(pd.DataFrame(quiet + rows))  # no attack first: recovery's own cost
     assert first.startswith("- **MsPacman, no attack, sampled**: recovery's cost where there is nothing to recover: mask x0.80")
     assert first.endswith("lowers the score.") and second.startswith("- **MsPacman, eps 1/255, sampled**")
     assert "unattacked" not in second  # the recovered attacked row carries no over_clean here
     rows[1].update(over_clean=0.9, over_clean_low=0.8, over_clean_high=1.0)
     assert "; attacked, the recovered policy (mask) keeps x0.90 [0.80, 1.00] of its own unattacked score; attacked, the plain" \
-        in play_findings(pd.DataFrame(rows))[0]
+        in play_findings(pd.DataFrame(rows))[1]
     rows[1].update(over_random=1.1, over_random_low=0.7, over_random_high=1.6)  # a gain that stops at the floor
     assert ("mask x1.02 [0.90, 1.15] of the plain agent's: no detectable change (the observed effect would need about"
-            in play_findings(pd.DataFrame(rows))[0])
+            in play_findings(pd.DataFrame(rows))[1])
     assert "; the recovered score is x1.10 [0.70, 1.60] of random play's, not distinguishable from random play; attacked, the recovered" \
-        in play_findings(pd.DataFrame(rows))[0]
-    assert play_findings(pd.DataFrame(quiet[:1] + rows))[0].startswith("- **MsPacman, eps 1/255")  # no recovered clean row
+        in play_findings(pd.DataFrame(rows))[1]
+    assert play_findings(pd.DataFrame(quiet[:1] + rows))[1].startswith("- **MsPacman, eps 1/255")  # no recovered clean row
+
+
+def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered_cell():
+    """play_answer counts the attacked recovered rows by their ratio's verdict (a raise over a plain score of 0
+    counts as a raise) and says where each raise stands against random play; clean and plain rows do not count."""
+    from barrel_lib.report.verdicts import play_answer
+
+    base = {"status": "ours", "regime": "bam_adv", "actions": "sampled", "n": 30}
+    nan = np.nan
+    rows = pd.DataFrame([
+        {**base, "game": "Breakout", "eps": 1 / 255, "reading": "literal-skip", "mean": 1.2, "ci_low": 0.7, "over_plain": 6.2,
+         "over_plain_low": 2.8, "over_plain_high": 23.1, "over_random": 1.1, "over_random_low": 0.6, "over_random_high": 2.1},
+        {**base, "game": "Breakout", "eps": 0.01, "reading": "literal-skip", "mean": 0.5, "ci_low": 0.27, "over_plain": nan,
+         "over_plain_low": nan, "over_plain_high": nan, "over_random": 0.44, "over_random_low": 0.2, "over_random_high": 0.8},
+        {**base, "game": "Breakout", "eps": 0.01, "reading": "mask", "mean": 0.0, "ci_low": 0.0, "over_plain": nan,
+         "over_plain_low": nan, "over_plain_high": nan},  # 0 against 0: no change measured
+        {**base, "game": "MsPacman", "eps": 0.01, "reading": "mask", "actions": "argmax", "mean": 500.0, "ci_low": 400.0,
+         "over_plain": 0.6, "over_plain_low": 0.5, "over_plain_high": 0.8},
+        {**base, "game": "MsPacman", "eps": nan, "reading": "mask", "mean": 600.0, "ci_low": 500.0, "over_plain": 0.8,
+         "over_plain_low": 0.7, "over_plain_high": 0.9},  # no attack: recovery's cost, not a cell of the answer
+        {**base, "game": "MsPacman", "eps": 0.01, "reading": "none (plain policy)", "mean": 700.0, "ci_low": 600.0},
+        {**base, "game": "MsPacman", "eps": 0.01, "reading": "mask", "status": "not computed yet", "mean": nan}])
+    assert play_answer(rows) == (
+        "- **Where recovery pays in play, over the 4 attacked recovered cells computed**: it raises the score over the "
+        "plain agent's in 2 (Breakout literal-skip at eps 1/255: not distinguishable from random play; Breakout literal-skip "
+        "at eps 0.01: below random play), shows no detectable change in 1 and lowers it in 1.")
+    assert play_answer(rows[rows.eps.isna()]) is None

@@ -1285,13 +1285,42 @@ def _headroom(plain: pd.DataFrame) -> list[str]:
             f"score ({took})"]
 
 
+def _pays(r) -> Verdict:
+    """A recovered attacked row's ``over_plain`` read against 1; a row whose plain agent scored 0 (no ratio) and whose
+    own interval lies above 0 raises the score, as ``ratio_effect`` says."""
+    lo, hi = getattr(r, "over_plain_low", np.nan), getattr(r, "over_plain_high", np.nan)
+    if getattr(r, "over_plain", np.nan) != getattr(r, "over_plain", np.nan) and getattr(r, "ci_low", 0) > 0:
+        return Verdict.REPRODUCED
+    return judge(lo, hi, 1.0)
+
+
+def play_answer(scores: pd.DataFrame) -> str | None:
+    """The page's answer in one line: over every attacked recovered cell computed, in how many recovery raises the
+    score over the plain agent's, shows no detectable change or lowers it, and where each raise stands against
+    random play. None where no attacked recovered cell is computed."""
+    from barrel_lib.analysis.results import eps_label
+
+    rows = computed_rows(scores) if "status" in scores else scores.iloc[0:0]
+    rec = rows[rows.eps.notna() & (rows.reading != PLAIN_READING) & (rows.regime != "random")] if len(rows) else rows
+    if not len(rec):
+        return None
+    by = {v: [r for r in rec.itertuples() if _pays(r) == v] for v in Verdict}
+    where = lambda r: f"{r.game} {r.reading} at eps {eps_label(r.eps)}" + (f" ({r.actions})" if r.actions != "sampled" else "")
+    raises = by[Verdict.REPRODUCED]
+    floor = [f"{where(r)}: {against_random(getattr(r, 'over_random_low', np.nan), getattr(r, 'over_random_high', np.nan))}"
+             for r in raises]
+    return (f"- **Where recovery pays in play, over the {len(rec)} attacked recovered cells computed**: it raises the score "
+            f"over the plain agent's in {len(raises)}" + (f" ({'; '.join(floor)})" if raises else "")
+            + f", shows no detectable change in {len(by[Verdict.INCONCLUSIVE])} and lowers it in {len(by[Verdict.CONTRADICTED])}.")
+
+
 def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] | None = None) -> list[str]:
     """Per game and small epsilon: each reading's score over the plain BAM-CNN-Adv.'s and over the better plain
     agent's, beside what recovery does to decisions there (the sweep's share of clean actions kept, mask); first,
     per game, what recovery does to the score with no attack (the clean rows)."""
     from barrel_lib.analysis.results import eps_label
 
-    out = []
+    out = [a for a in [play_answer(scores)] if a]
     played = scores[scores.regime != "random"] if "regime" in scores else scores
     for (game, act), g in _groups(played[played.eps.isna()] if "eps" in played else played.iloc[0:0], ["game", "actions"]):
         rec = g[g.reading != PLAIN_READING].dropna(subset=["over_plain"]) if "over_plain" in g else g.iloc[0:0]
