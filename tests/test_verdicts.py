@@ -258,7 +258,7 @@ def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered
          "over_plain_low": 2.8, "over_plain_high": 23.1, "over_random": 1.1, "over_random_low": 0.6, "over_random_high": 2.1},
         {**base, "game": "Breakout", "eps": 0.01, "reading": "literal-skip", "mean": 0.5, "ci_low": 0.27, "over_plain": nan,
          "over_plain_low": nan, "over_plain_high": nan, "over_random": 0.44, "over_random_low": 0.2, "over_random_high": 0.8},
-        {**base, "game": "Breakout", "eps": 0.01, "reading": "mask", "mean": 0.0, "ci_low": 0.0, "over_plain": nan,
+        {**base, "game": "Breakout", "eps": 0.01, "reading": "mask", "mean": 0.0, "ci_low": 0.0, "ci_high": 0.0, "over_plain": nan,
          "over_plain_low": nan, "over_plain_high": nan},  # 0 against 0: no change measured
         {**base, "game": "MsPacman", "eps": 0.01, "reading": "mask", "actions": "argmax", "mean": 500.0, "ci_low": 400.0,
          "over_plain": 0.6, "over_plain_low": 0.5, "over_plain_high": 0.8},
@@ -271,3 +271,8 @@ def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered
         "plain agent's in 2 (Breakout literal-skip at eps 1/255: not distinguishable from random play; Breakout literal-skip "
         "at eps 0.01: below random play), shows no detectable change in 1 and lowers it in 1.")
     assert play_answer(rows[rows.eps.isna()]) is None
+    from barrel_lib.report.verdicts import ratio_effect
+
+    zero = rows.iloc[2].copy()
+    assert ratio_effect(zero, "over_plain", 30, "the plain agent's") == \
+        "0 in every game against the plain agent's mean of 0: no change measurable"

@@ -1238,10 +1238,13 @@ def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     or no detectable change (with the games the observed effect would need); ``of``: what it is a multiple of."""
     v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
     if v != v:  # the reference's mean is 0: no ratio, but a score whose own interval lies above 0 beats it
-        own, own_lo, own_hi = (getattr(r, k, np.nan) for k in ("mean", "ci_low", "ci_high"))
+        own, own_lo, own_hi = ((r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan))
+                               for k in ("mean", "ci_low", "ci_high"))  # a Series' .mean is its method
         if own_lo == own_lo and own_lo > 0:
             return (f"{own:.2f} [{own_lo:.2f}, {own_hi:.2f}] against {of or 'a'} mean of 0"
                     " (no ratio; its interval lies above 0): raises the score")
+        if own == 0 and own_hi == 0:
+            return f"0 in every game against {of or 'a'} mean of 0: no change measurable"
         return "not measurable (a zero baseline score)"
     head = f"x{v:.2f} [{lo:.2f}, {hi:.2f}]" + (f" of {of}" if of else "")
     verdict = judge(lo, hi, 1.0)
