@@ -113,6 +113,15 @@ def test_recovery_in_play_along_the_run_reads_each_points_ratio_against_one_besi
     plain_only = budget_play_findings(play[play.reading == "none (plain policy)"])  # recovery not played yet
     assert len(plain_only) == 2 and plain_only[1].startswith("- **4M steps") and "400.0 [350.0, 450.0]" in plain_only[1]
     assert "--only beyond_budget" in budget_play_findings(play.iloc[0:0])[0]  # nothing computed: the command
+    along = pd.concat([pd.DataFrame(_play_rows(s, RUN_SERIES, f"bam_adv-t10000000-at{s}", 1000.0, r)).assign(eps=np.nan, run=True)
+                       for s, r in ((2_000_000, (680.0, 0.53, 0.86)), (4_000_000, (530.0, 0.41, 0.67)), (6_000_000, (430.0, 0.35, 0.52)))]
+                      + [pd.DataFrame(_play_rows(2_000_000, TWIN_SERIES, "bam_adv", 1000.0, (780.0, 0.67, 0.92))).assign(eps=np.nan, run=False)],
+                      ignore_index=True)
+    trend = budget_play_findings(along)[-1]  # the twin is another run: not a point of the trend
+    assert trend == ("- **Recovery's cost with no attack along the run (mask)**: 2M x0.68 [0.53, 0.86], 4M x0.53 [0.41, 0.67], "
+                     "6M x0.43 [0.35, 0.52] of the plain agent's; the last point's interval lies below the first's: recovery "
+                     "costs more the longer the agent is trained.")
+    assert "intervals overlap" in budget_play_findings(along[along.steps <= 4_000_000])[-1]
 
 
 def test_play_along_run_has_a_row_per_point_and_names_the_untrained_ones(tmp_path):

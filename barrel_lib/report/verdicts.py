@@ -1512,6 +1512,28 @@ def budget_findings(points: pd.DataFrame, changes: pd.DataFrame) -> list[str]:
     return out
 
 
+def _cost_along_run(unattacked: pd.DataFrame) -> list[str]:
+    """Per reading, recovery's cost with no attack at each point of the run (its ``run`` rows, fewest steps first;
+    the twin is another run), and whether the last point's interval lies wholly below or above the first's."""
+    run = unattacked[unattacked.run.astype(bool)].dropna(subset=["over_plain"]) if "run" in unattacked else unattacked.iloc[0:0]
+    out = []
+    for reading, g in run.groupby("reading", sort=False):
+        g = g.sort_values("steps")
+        if len(g) < 2:
+            continue
+        first, last = g.iloc[0], g.iloc[-1]
+        if last.over_plain_high < first.over_plain_low:
+            says = "the last point's interval lies below the first's: recovery costs more the longer the agent is trained"
+        elif last.over_plain_low > first.over_plain_high:
+            says = "the last point's interval lies above the first's: recovery costs less the longer the agent is trained"
+        else:
+            says = "the first and last points' intervals overlap, so no change along the run is shown"
+        out.append(f"- **Recovery's cost with no attack along the run ({reading})**: " + ", ".join(
+            f"{r.steps / 1e6:g}M x{r.over_plain:.2f} [{r.over_plain_low:.2f}, {r.over_plain_high:.2f}]" for r in g.itertuples())
+            + f" of the plain agent's; {says}.")
+    return out
+
+
 def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None) -> list[str]:
     """Per point of the budget chapter's run (and its twin): the recovered score in play over the plain one under
     the same attack, read against 1, beside Table 3's Reversed-TOP-1 of that agent at the same epsilon where the
@@ -1539,4 +1561,5 @@ def budget_play_findings(play: pd.DataFrame, points: pd.DataFrame | None = None)
         parts += [f"with no attack {r.reading} {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
                   for r in quiet.dropna(subset=["over_plain"]).itertuples()]
         out.append(f"- **{steps / 1e6:g}M steps, {series}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
+    out += _cost_along_run(unattacked)
     return out or ["No game of recovery in play along the run is computed yet: `python -m barrel_lib.book --only beyond_budget`."]
