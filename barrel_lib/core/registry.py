@@ -67,6 +67,8 @@ def by_budget(trained: Sequence[Trained], keep: Callable[[Trained], bool] = lamb
     given), only the budgets with two seeds or more: what every "over training seeds" row pools."""
     groups = [[t for t in trained if t.steps == steps and keep(t)] for steps in sorted({t.steps for t in trained})]
     return [g for g in groups if len(g) >= 2]
+
+
 CELL_OPTION_WORDS = {"bamproduct": "BAM gate: product"}  # ``TrainConfig.name`` parts a reader may not decode
 
 
