@@ -1,10 +1,13 @@
 """The budget chapter (issue 35): the run's points, the change along it with its own interval, and the words
 that read the change against the paper's number, on synthetic samples."""
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
 
+from barrel_lib.analysis.tables import Budget
 from barrel_lib.analysis.uncertainty import games_diff_ci
 from barrel_lib.report import budget
 from barrel_lib.report.budget import RUN_SERIES, TWIN_SERIES, Sample, change
@@ -155,3 +158,24 @@ def test_recovery_in_play_along_the_run_becomes_a_panel_of_the_figure_against_on
     budget_figure(pts)  # draws from these columns alone
     pending = play.assign(status="not computed yet")
     assert set(budget.play_points(pending).status) == {"not computed yet"} and "value" not in budget.play_points(pending)
+
+
+def test_the_command_line_computes_the_notebooks_measures_and_names_an_unknown_one(capsys):
+    """`python -m barrel_lib.report.budget` is the notebook's call with its parameters cell's defaults: the same
+    rows as budget_samples given those values; a misspelt measure is an error listing the real ones."""
+    from barrel_lib.report.params import defaults
+
+    with pytest.raises(SystemExit):
+        budget.main(["--cached-only", "--measure", "Reversed-TOP-1 at eps 0.5"])
+    assert "Reversed-TOP-1 at eps 0.05" in capsys.readouterr().err
+    name = "Reversed-TOP-1 at eps 0.05"
+    got = budget.main(["--cached-only", "--measure", name])
+    d = defaults("budget")
+    b = Budget(episodes=d["episodes"], pgd_steps=d["pgd_steps"], max_steps=d["max_steps"],
+               attacked_max_steps=d["attacked_max_steps"], cached_only=True)
+    want, _ = budget.budget_samples(d["game"], b, replace(b, episodes=d["state_episodes"], max_states=d["max_states"]),
+                                    d["regime"], which=[name])
+    assert set(got["measure"]) == {name}
+    assert got["agent"].tolist() == want["agent"].tolist()
+    pd.testing.assert_series_equal(got["value"], want["value"], check_names=False)
+    assert got["shown"].notna().sum() == want["value"].notna().sum()

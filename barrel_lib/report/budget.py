@@ -336,3 +336,37 @@ def play_points(play: pd.DataFrame) -> pd.DataFrame:
                      **({"value": r["over_plain"], "ci_low": r["over_plain_low"], "ci_high": r["over_plain_high"],
                          "status": Status.OURS} if ok else {"status": r.get("status", Status.NOT_COMPUTED)})})
     return pd.DataFrame(rows)
+
+
+def main(argv: list[str] | None = None) -> pd.DataFrame:
+    """``python -m barrel_lib.report.budget``: the chapter's measures at every point of the run (``budget_samples``,
+    the notebook's own call with the defaults of its parameters cell), computing the cells the cache lacks, without
+    the page and its games in play. A newly exported snapshot gets its state and clean cells this way; the page is
+    then rendered from the cache (``python -m barrel_lib.book --only beyond_budget``)."""
+    import argparse
+
+    from barrel_lib.report.params import setup
+
+    ap = argparse.ArgumentParser(prog="python -m barrel_lib.report.budget", description=main.__doc__.split("\n\n")[0])
+    ap.add_argument("--measure", action="append", metavar="NAME",
+                    help="only this measure, by its name on the page (repeat for several; default every one)")
+    ap.add_argument("--cached-only", action="store_true", help="compute nothing: show what data/results holds")
+    a = ap.parse_args(argv)
+    ns: dict[str, Any] = {"cached_only": a.cached_only}
+    budget = setup("budget", ns)  # the parameters cell's defaults, checked as the notebook checks them
+    names = [m.name for m in measures(ns["game"], ns["regime"])]
+    unknown = [n for n in a.measure or [] if n not in names]
+    if unknown:
+        ap.error(f"--measure {', '.join(map(repr, unknown))}: no such measure; the chapter's measures: "
+                 + "; ".join(map(repr, names)))
+    state_budget = replace(budget, episodes=ns["state_episodes"], max_states=ns["max_states"])
+    df, _ = budget_samples(ns["game"], budget, state_budget, ns["regime"], which=a.measure,
+                           maps=(ns["map_episodes"], ns["map_states"]), kept_states=ns["kept_states"])
+    return with_text(df)
+
+
+if __name__ == "__main__":
+    from barrel_lib.report import budget as chapter  # the package's module, not this __main__ copy
+
+    shown = chapter.main()
+    print(shown[[c for c in ("measure", "agent", "steps", "shown", "reference", "status") if c in shown]].to_string())
