@@ -276,3 +276,24 @@ def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered
     zero = rows.iloc[2].copy()
     assert ratio_effect(zero, "over_plain", 30, "the plain agent's") == \
         "0 in every game against the plain agent's mean of 0: no change measurable"
+
+
+def test_a_ratios_words_and_its_verdict_are_one_reading():
+    """ratio_effect says "raises" exactly where ratio_verdict is REPRODUCED, "lowers" where CONTRADICTED, also
+    against a plain score of 0 (no ratio: the recovered score's own interval decides)."""
+    from barrel_lib.report.verdicts import Verdict, ratio_effect, ratio_verdict
+
+    nan = float("nan")
+    rows = [dict(over_plain=1.5, over_plain_low=1.2, over_plain_high=1.9, mean=9.0, ci_low=7.0, ci_high=11.0),
+            dict(over_plain=0.5, over_plain_low=0.3, over_plain_high=0.8, mean=3.0, ci_low=2.0, ci_high=4.0),
+            dict(over_plain=1.0, over_plain_low=0.7, over_plain_high=1.4, mean=6.0, ci_low=4.0, ci_high=8.0),
+            dict(over_plain=nan, over_plain_low=nan, over_plain_high=nan, mean=0.5, ci_low=0.27, ci_high=0.77),
+            dict(over_plain=nan, over_plain_low=nan, over_plain_high=nan, mean=0.0, ci_low=0.0, ci_high=0.0),
+            dict(over_plain=nan, over_plain_low=nan, over_plain_high=nan, mean=0.1, ci_low=0.0, ci_high=0.3)]
+    got = [ratio_verdict(pd.Series(r), "over_plain") for r in rows]
+    assert got == [Verdict.REPRODUCED, Verdict.CONTRADICTED, Verdict.INCONCLUSIVE, Verdict.REPRODUCED,
+                   Verdict.INCONCLUSIVE, Verdict.INCONCLUSIVE]
+    for r, v in zip(rows, got):
+        words = ratio_effect(pd.Series(r), "over_plain", 30)
+        assert words.endswith("raises the score") == (v == Verdict.REPRODUCED), words
+        assert ("lowers the score" in words) == (v == Verdict.CONTRADICTED), words

@@ -1233,21 +1233,38 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
 PLAIN = "the plain agent's"
 
 
-def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
-    """A ratio row's ``name`` (``over_plain``, ``over_best``, ...) read against 1: raises / lowers the score,
-    or no detectable change (with the games the observed effect would need); ``of``: what it is a multiple of."""
+def _own(r) -> tuple[float, float, float]:
+    """A score row's own mean and 95% interval (a row of ``itertuples``, a Series or a dict)."""
+    return tuple((r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan))
+                 for k in ("mean", "ci_low", "ci_high"))  # a Series' .mean is its method
+
+
+def ratio_verdict(r, name: str) -> Verdict:
+    """A ratio row's ``name`` (``over_plain``, ...) read against 1: REPRODUCED raises the score, CONTRADICTED lowers
+    it, INCONCLUSIVE no detectable change. Where the reference's mean is 0 there is no ratio, but a score whose own
+    interval lies above 0 beats it (REPRODUCED); anything else is INCONCLUSIVE."""
     v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
-    if v != v:  # the reference's mean is 0: no ratio, but a score whose own interval lies above 0 beats it
-        own, own_lo, own_hi = ((r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan))
-                               for k in ("mean", "ci_low", "ci_high"))  # a Series' .mean is its method
-        if own_lo == own_lo and own_lo > 0:
+    if v != v:
+        own_lo = _own(r)[1]
+        return Verdict.REPRODUCED if own_lo == own_lo and own_lo > 0 else Verdict.INCONCLUSIVE
+    return judge(lo, hi, 1.0)
+
+
+def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
+    """A ratio row's ``name`` (``over_plain``, ``over_best``, ...) read against 1 (``ratio_verdict``) in words:
+    raises / lowers the score, or no detectable change (with the games the observed effect would need); ``of``:
+    what it is a multiple of."""
+    v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
+    verdict = ratio_verdict(r, name)
+    if v != v:  # the reference's mean is 0: no ratio
+        own, own_lo, own_hi = _own(r)
+        if verdict == Verdict.REPRODUCED:
             return (f"{own:.2f} [{own_lo:.2f}, {own_hi:.2f}] against {of or 'a'} mean of 0"
                     " (no ratio; its interval lies above 0): raises the score")
         if own == 0 and own_hi == 0:
             return f"0 in every game against {of or 'a'} mean of 0: no change measurable"
         return "not measurable (a zero baseline score)"
     head = f"x{v:.2f} [{lo:.2f}, {hi:.2f}]" + (f" of {of}" if of else "")
-    verdict = judge(lo, hi, 1.0)
     if verdict == Verdict.REPRODUCED:
         return f"{head}: raises the score"
     if verdict == Verdict.CONTRADICTED:
@@ -1288,15 +1305,6 @@ def _headroom(plain: pd.DataFrame) -> list[str]:
             f"score ({took})"]
 
 
-def _pays(r) -> Verdict:
-    """A recovered attacked row's ``over_plain`` read against 1; a row whose plain agent scored 0 (no ratio) and whose
-    own interval lies above 0 raises the score, as ``ratio_effect`` says."""
-    lo, hi = getattr(r, "over_plain_low", np.nan), getattr(r, "over_plain_high", np.nan)
-    if getattr(r, "over_plain", np.nan) != getattr(r, "over_plain", np.nan) and getattr(r, "ci_low", 0) > 0:
-        return Verdict.REPRODUCED
-    return judge(lo, hi, 1.0)
-
-
 def play_answer(scores: pd.DataFrame) -> str | None:
     """The page's answer in one line: over every attacked recovered cell computed, in how many recovery raises the
     score over the plain agent's, shows no detectable change or lowers it, and where each raise stands against
@@ -1307,7 +1315,7 @@ def play_answer(scores: pd.DataFrame) -> str | None:
     rec = rows[rows.eps.notna() & (rows.reading != PLAIN_READING) & (rows.regime != "random")] if len(rows) else rows
     if not len(rec):
         return None
-    by = {v: [r for r in rec.itertuples() if _pays(r) == v] for v in Verdict}
+    by = {v: [r for r in rec.itertuples() if ratio_verdict(r, "over_plain") == v] for v in Verdict}
     where = lambda r: f"{r.game} {r.reading} at eps {eps_label(r.eps)}" + (f" ({r.actions})" if r.actions != "sampled" else "")
     raises = by[Verdict.REPRODUCED]
     floor = [f"{where(r)}: {against_random(getattr(r, 'over_random_low', np.nan), getattr(r, 'over_random_high', np.nan))}"
