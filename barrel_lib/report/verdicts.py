@@ -369,9 +369,10 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     rows = []
     play = t.get("play_small_eps")
     if play is not None and "over_plain" in play:
-        rec = computed_rows(play)
-        rec = rec[rec.over_plain.notna() | ((rec.reading != PLAIN_READING) & (rec.regime != "random") & (rec.get("ci_low", 0) > 0))]
-        for r in rec.itertuples():  # each ratio, and a recovered score above a plain score of 0 (no ratio)
+        recovered = lambda r: r.reading != PLAIN_READING and r.regime != "random"
+        for r in computed_rows(play).itertuples():  # each ratio, and a recovered score above a plain score of 0 (no ratio)
+            if r.over_plain != r.over_plain and not (recovered(r) and ratio_verdict(r, "over_plain") == Verdict.REPRODUCED):
+                continue
             asked = ("does it raise the score?" if r.eps == r.eps else "what does it cost with no attack?")
             rows.append({"question": f"Recovery in play, {r.game}, " + (f"eps {eps_label(r.eps)}" if r.eps == r.eps else "no attack")
                                      + f" ({r.actions}, {r.reading}): {asked}", "page": "beyond_play",
