@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from barrel_lib.analysis import beyond, tables
-from barrel_lib.report import verdicts
+from barrel_lib.report import findings
 from barrel_lib.training.checkpoints import REGIMES
 from barrel_lib.analysis.results import page_table
 from barrel_lib.analysis.tables import Budget, check_parameters
@@ -54,7 +54,7 @@ def test_adaptive_table_compares_both_attacks_on_the_same_states(tiny):
     df = beyond.adaptive_table("MsPacman", tiny, eps=(0.1,))
     assert list(df.attack) == [beyond.ADAPTIVE_LABELS[False], beyond.ADAPTIVE_LABELS[True]]
     assert df.n_states.eq(16).all() and df.recovered_fooled.between(0, 100).all()
-    assert verdicts.adaptive_findings(df, pd.DataFrame({"status": []}))[0].startswith("- MsPacman, eps 0.1")
+    assert findings.adaptive_findings(df, pd.DataFrame({"status": []}))[0].startswith("- MsPacman, eps 0.1")
 
 
 def test_inference_cost_times_every_model_at_every_batch():
@@ -300,7 +300,7 @@ def test_ablation_scores_play_attacked_games_per_reading_in_table1s_cells(tmp_pa
 
 
 def test_the_findings_give_table1s_ratio_under_every_reading(tmp_path):
-    from barrel_lib.report.verdicts import beyond_findings
+    from barrel_lib.report.findings import beyond_findings
 
     row = lambda reading, r, lo, hi: {"game": "MsPacman", "eps": 0.05, "reading": reading, "status": "ours", "best_baseline": "bam_adv",
                                       "baseline_mean": 456.0, "over_baseline": r, "over_baseline_low": lo, "over_baseline_high": hi}
@@ -319,8 +319,8 @@ def _form_row(form, eps, r, lo, hi, s=50.0):
 
 
 def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_path):
-    from barrel_lib.report.verdicts import bam_form_findings, compare_intervals
-    from barrel_lib.report.verdicts import beyond_findings
+    from barrel_lib.report.findings import bam_form_findings, compare_intervals
+    from barrel_lib.report.findings import beyond_findings
 
     assert compare_intervals((10, 20), (21, 30)) == "higher" and compare_intervals((10, 20), (1, 9.9)) == "lower"
     assert compare_intervals((10, 20), (20, 30)) == "not distinguishable"

@@ -11,7 +11,7 @@ from barrel_lib.analysis.tables import Budget
 from barrel_lib.analysis.uncertainty import games_diff_ci
 from barrel_lib.report import budget
 from barrel_lib.report.budget import RUN_SERIES, TWIN_SERIES, Sample, change
-from barrel_lib.report.verdicts import budget_findings, budget_play_findings
+from barrel_lib.report.findings import budget_findings, budget_play_findings
 
 
 def test_the_chapter_follows_the_registrys_run_that_keeps_snapshots_beside_its_2m_twin():

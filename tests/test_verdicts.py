@@ -102,9 +102,9 @@ def test_the_intros_conclusion_groups_each_claim_by_the_papers_sections_and_game
 
 
 def test_the_papers_numbers_are_shown_as_it_prints_them():
-    from barrel_lib.report.verdicts import _paper
+    from barrel_lib.report.verdicts import paper_number
 
-    assert [_paper(x) for x in (0.045, 34.627, 100.0, 7.670000001)] == ["0.045", "34.627", "100", "7.67"]
+    assert [paper_number(x) for x in (0.045, 34.627, 100.0, 7.670000001)] == ["0.045", "34.627", "100", "7.67"]
 
 
 def test_a_table3_not_computed_for_a_shipped_agent_says_so_and_an_unshipped_one_is_not_trained(monkeypatch):
@@ -148,7 +148,7 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
                    "over_plain_low": 0.7, "over_plain_high": 0.95},
                   {**along, "regime": "bam_adv", "steps": 2_000_000, "run": False, "over_plain": 1.5,  # the twin: its row
                    "over_plain_low": 1.2, "over_plain_high": 1.9}]).to_csv(tmp_path / "beyond_budget_play_MsPacman.csv", index=False)  # is beyond_play's
-    from barrel_lib.report.verdicts import pays_rows
+    from barrel_lib.report.findings import pays_rows
 
     rows = pays_rows(Tables(tmp_path))
     by = {r["question"]: r["finding"] for r in rows}
@@ -195,7 +195,7 @@ def test_the_suite_findings_name_pgd40_once_where_it_is_strongest_and_count_wher
     """Two synthetic agent-epsilon pairs: one where PGD-40 is the strongest attack (no gap, named once as the
     paper's), one where PGD-100 changes 9 points more actions (counted, named as the largest gap)."""
     from barrel_lib.analysis.beyond import WORST
-    from barrel_lib.report.verdicts import suite_findings
+    from barrel_lib.report.findings import suite_findings
 
     def pair(eps, values):
         return [{"status": "ours", "game": "MsPacman", "regime": "bam_adv", "eps": eps, "attack": a, "successful_attacks": v,
@@ -211,7 +211,7 @@ def test_the_suite_findings_name_pgd40_once_where_it_is_strongest_and_count_wher
 
 
 def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agent():
-    from barrel_lib.report.verdicts import play_findings
+    from barrel_lib.report.findings import play_findings
 
     base = {"status": "ours", "game": "MsPacman", "eps": 1 / 255, "actions": "sampled", "n": 30}
     rows = [{**base, "regime": "bam_adv", "reading": "none (plain policy)", "mean": 725.0,
@@ -249,7 +249,7 @@ def test_recovery_in_play_findings_say_what_the_attack_takes_from_the_plain_agen
 def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered_cell():
     """play_answer counts the attacked recovered rows by their ratio's verdict (a raise over a plain score of 0
     counts as a raise) and says where each raise stands against random play; clean and plain rows do not count."""
-    from barrel_lib.report.verdicts import play_answer
+    from barrel_lib.report.findings import play_answer
 
     base = {"status": "ours", "regime": "bam_adv", "actions": "sampled", "n": 30}
     nan = np.nan
@@ -271,7 +271,7 @@ def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered
         "plain agent's in 2 (Breakout literal-skip at eps 1/255: not distinguishable from random play; Breakout literal-skip "
         "at eps 0.01: below random play), shows no detectable change in 1 and lowers it in 1.")
     assert play_answer(rows[rows.eps.isna()]) is None
-    from barrel_lib.report.verdicts import ratio_effect
+    from barrel_lib.report.findings import ratio_effect
 
     zero = rows.iloc[2].copy()
     assert ratio_effect(zero, "over_plain", 30, "the plain agent's") == \
@@ -281,7 +281,8 @@ def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered
 def test_a_ratios_words_and_its_verdict_are_one_reading():
     """ratio_effect says "raises" exactly where ratio_verdict is REPRODUCED, "lowers" where CONTRADICTED, also
     against a plain score of 0 (no ratio: the recovered score's own interval decides)."""
-    from barrel_lib.report.verdicts import Verdict, ratio_effect, ratio_verdict
+    from barrel_lib.report.findings import ratio_effect, ratio_verdict
+    from barrel_lib.report.verdicts import Verdict
 
     nan = float("nan")
     rows = [dict(over_plain=1.5, over_plain_low=1.2, over_plain_high=1.9, mean=9.0, ci_low=7.0, ci_high=11.0),

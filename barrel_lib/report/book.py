@@ -192,7 +192,8 @@ def claims_page(path: Path, results_dir: Path) -> Path:
     """The claims, grouped as the paper makes them, each marked from our numbers; the findings beyond the paper
     on a page of their own (``findings.md`` beside it); the shipped agents the built pages do not include."""
     from barrel_lib.report.answer import SECTIONS, section_of
-    from barrel_lib.report.verdicts import agents_line, beyond_findings, claims, tally
+    from barrel_lib.report.findings import beyond_findings
+    from barrel_lib.report.verdicts import agents_line, claims, tally
 
     df = claims(results_dir)
     counts = tally(df)

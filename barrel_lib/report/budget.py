@@ -18,7 +18,7 @@ a shipped agent is) and its end, beside its 2M twin (the same cell trained 2M st
   recovery, and their ratio (the recovery-in-play page's cells, so the twin's rows are that page's).
 
 Every measure keeps its per-game (or per-state) values, so the change from the run's first point to its last has
-an interval of its own (``change``); ``verdicts.budget_findings`` reads it against the paper's number.
+an interval of its own (``change``); ``findings.budget_findings`` reads it against the paper's number.
 """
 
 from __future__ import annotations
