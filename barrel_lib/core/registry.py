@@ -244,6 +244,8 @@ PENDING = tuple(p.name for p in PAGES if p.pending)
 def compute_command(page: str) -> str:
     """The command that computes a pending page's missing cells (a full build renders it cached-only)."""
     return f"python -m barrel_lib.book --only {page} (computes the missing cells)"
+
+
 PAGE = {p.name: p for p in PAGES}
 
 # the table of contents, in the paper's order: (caption, files under book/); a page of PAGES by its name, the
