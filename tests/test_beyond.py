@@ -319,8 +319,8 @@ def _form_row(form, eps, r, lo, hi, s=50.0):
 
 
 def test_the_bam_form_findings_say_higher_lower_only_where_intervals_part(tmp_path):
-    from barrel_lib.report.findings import bam_form_findings, compare_intervals
-    from barrel_lib.report.findings import beyond_findings
+    from barrel_lib.report.findings import bam_form_findings, beyond_findings
+    from barrel_lib.report.verdicts import compare_intervals
 
     assert compare_intervals((10, 20), (21, 30)) == "higher" and compare_intervals((10, 20), (1, 9.9)) == "lower"
     assert compare_intervals((10, 20), (20, 30)) == "not distinguishable"

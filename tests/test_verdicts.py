@@ -281,8 +281,8 @@ def test_the_play_page_answers_where_recovery_pays_over_every_attacked_recovered
 def test_a_ratios_words_and_its_verdict_are_one_reading():
     """ratio_effect says "raises" exactly where ratio_verdict is REPRODUCED, "lowers" where CONTRADICTED, also
     against a plain score of 0 (no ratio: the recovered score's own interval decides)."""
-    from barrel_lib.report.findings import ratio_effect, ratio_verdict
-    from barrel_lib.report.verdicts import Verdict
+    from barrel_lib.report.findings import ratio_effect
+    from barrel_lib.report.verdicts import Verdict, ratio_verdict
 
     nan = float("nan")
     rows = [dict(over_plain=1.5, over_plain_low=1.2, over_plain_high=1.9, mean=9.0, ci_low=7.0, ci_high=11.0),

@@ -1,9 +1,9 @@
 """What the chapters beyond the paper found, in words, from the same rows each page shows: one function per
 chapter (``*_findings``) and the claims page's table of them (``beyond_findings``, a row per question).
 
-They judge no claim of the paper. A score ratio is read against 1 and a change along the training run against 0
-by the claims' own rule (``verdicts.judge``; for a ratio ``ratio_verdict``, put in words by ``ratio_effect``); the
-two forms of BAM are compared by whether their intervals overlap (``compare_intervals``).
+They judge no claim of the paper, and decide nothing themselves: a score ratio is read against 1
+(``verdicts.ratio_verdict``, put in words here by ``ratio_effect``), a change along the training run against 0
+(``verdicts.judge``), two forms of BAM by whether their intervals overlap (``verdicts.compare_intervals``).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from barrel_lib.core.registry import agent_label, compute_command
 from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, PLAIN_READING, ROBUST_RL_EPS
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
-from barrel_lib.report.verdicts import (Verdict, against_random, games_needed, in_interval, interval_text, judge,
-                                        paper_number)
+from barrel_lib.report.verdicts import (SUITE_GAP, Verdict, against_random, compare_intervals, games_needed, in_interval,
+                                        interval_text, judge, own_interval, paper_number, ratio_verdict)
 
 
 # ---------------------------------------------------------------- the chapters on the attack and on recovery
@@ -132,12 +132,6 @@ def ablation_findings(df: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
     return out or ["No BAM agent shipped for these games yet."]
 
 
-def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
-    """``b`` against ``a`` from their 95% intervals: 'higher' / 'lower' when they do not overlap, else
-    'not distinguishable'."""
-    return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
-
-
 def _sum_versus_product(s: pd.Series, p: pd.Series, m: str) -> str:
     """Metric ``m`` of the sum-form row ``s`` and the product-form row ``p`` with their intervals and a verdict."""
     verdict = compare_intervals((s[f"{m}_low"], s[f"{m}_high"]), (p[f"{m}_low"], p[f"{m}_high"]))
@@ -179,23 +173,6 @@ def bam_form_findings(df: pd.DataFrame, evaluations: dict[str, dict[str, Any]] |
 PLAIN = "the plain agent's"
 
 
-def _own(r) -> tuple[float, float, float]:
-    """A score row's own mean and 95% interval (a row of ``itertuples``, a Series or a dict)."""
-    return tuple((r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan))
-                 for k in ("mean", "ci_low", "ci_high"))  # a Series' .mean is its method
-
-
-def ratio_verdict(r, name: str) -> Verdict:
-    """A ratio row's ``name`` (``over_plain``, ...) read against 1: REPRODUCED raises the score, CONTRADICTED lowers
-    it, INCONCLUSIVE no detectable change. Where the reference's mean is 0 there is no ratio, but a score whose own
-    interval lies above 0 beats it (REPRODUCED); anything else is INCONCLUSIVE."""
-    v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
-    if v != v:
-        own_lo = _own(r)[1]
-        return Verdict.REPRODUCED if own_lo == own_lo and own_lo > 0 else Verdict.INCONCLUSIVE
-    return judge(lo, hi, 1.0)
-
-
 def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     """A ratio row's ``name`` (``over_plain``, ``over_best``, ...) read against 1 (``ratio_verdict``) in words:
     raises / lowers the score, or no detectable change (with the games the observed effect would need); ``of``:
@@ -203,7 +180,7 @@ def ratio_effect(r, name: str, n: int | None = None, of: str = "") -> str:
     v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
     verdict = ratio_verdict(r, name)
     if v != v:  # the reference's mean is 0: no ratio
-        own, own_lo, own_hi = _own(r)
+        own, own_lo, own_hi = own_interval(r)
         if verdict == Verdict.REPRODUCED:
             return (f"{own:.2f} [{own_lo:.2f}, {own_hi:.2f}] against {of or 'a'} mean of 0"
                     " (no ratio; its interval lies above 0): raises the score")
@@ -368,9 +345,6 @@ def suite_findings(df: pd.DataFrame) -> list[str]:
                      ", ".join(f"{a} in {n}" for a, n in by_attack.items()))
         out.insert(0, head + ".")
     return out or [f"No suite cell is computed yet: `{compute_command('beyond_suite')}`."]
-
-
-SUITE_GAP = 1.0  # points of actions changed by which the worst of the suite must exceed PGD-40 to count as stronger
 
 
 def robust_rl_findings(df: pd.DataFrame) -> list[str]:

@@ -6,8 +6,9 @@ inconclusive where it spans the bar (``judge``; a claim of no cost: ``judge_no_c
 not computed where its agents or cells are missing. The claims page and every page's verdict lines
 (``claim_line``) use the same rules; all of it is for one training seed.
 
-The chapters beyond the paper judge no claim of the paper: what they found is said in ``findings``, with
-these rules.
+The chapters beyond the paper judge no claim of the paper; what they found is said in ``findings``, read by
+the rules here (a score ratio against 1: ``ratio_verdict``; two intervals against each other:
+``compare_intervals``; the attack suite's ``SUITE_GAP``).
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ MARGINAL = 1.25  # our bar for "marginal" inference time: at most 1.25x a Nature
 POLARIZED = 0.8  # "highly polarized" maps, read as values near 0 or 1: mean |2M - 1| above 0.8
 CONTRAST = 0.5  # "very high contrast between high- and low-attention areas": top-10% minus bottom-10% mean of a map above 0.5
 FEW_RESTORED = 5.0  # % of states: a Reversed-TOP-1 below it restores almost no decisions (a note, not a bar)
+SUITE_GAP = 1.0  # points of actions changed by which the worst of the attack suite must exceed PGD-40 to count as stronger
 
 
 def judge(low: float, high: float, bar: float = 0.0, side: str = "above") -> Verdict:
@@ -118,6 +120,29 @@ def in_interval(value: float, low: float, high: float) -> str:
     if value is None or value != value or low != low or high != high:
         return ""
     return "yes" if low <= value <= high else "no"
+
+
+def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
+    """``b`` against ``a`` from their 95% intervals: 'higher' / 'lower' when they do not overlap, else
+    'not distinguishable'."""
+    return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
+
+
+def own_interval(r) -> tuple[float, float, float]:
+    """A score row's own mean and 95% interval (a row of ``itertuples``, a Series or a dict)."""
+    return tuple((r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan))
+                 for k in ("mean", "ci_low", "ci_high"))  # a Series' .mean is its method
+
+
+def ratio_verdict(r, name: str) -> Verdict:
+    """A ratio row's ``name`` (``over_plain``, ...) read against 1: REPRODUCED raises the score, CONTRADICTED lowers
+    it, INCONCLUSIVE no detectable change. Where the reference's mean is 0 there is no ratio, but a score whose own
+    interval lies above 0 beats it (REPRODUCED); anything else is INCONCLUSIVE."""
+    v, lo, hi = (getattr(r, k, np.nan) for k in (name, f"{name}_low", f"{name}_high"))
+    if v != v:
+        own_lo = own_interval(r)[1]
+        return Verdict.REPRODUCED if own_lo == own_lo and own_lo > 0 else Verdict.INCONCLUSIVE
+    return judge(lo, hi, 1.0)
 
 
 @dataclass
