@@ -491,8 +491,13 @@ def test_the_best_reading_is_the_ablations_and_mask_without_one():
 def test_transfer_scores_play_each_source_and_compare_recovery_under_the_same_attack(tiny_games):
     df = beyond.transfer_scores("MsPacman", tiny_games, eps=0.05, sources=("nature",))
     ours = df[df.status == "ours"]
-    assert list(ours.source.unique()) == ["white-box (the target itself)", "nature"]
+    attacked = ours[ours.regime != "random"]
+    assert list(attacked.source.unique()) == ["white-box (the target itself)", "nature"]
     assert ours[ours.reading == "mask"].over_plain.notna().all() or (ours[ours.reading != "mask"]["mean"] == 0).any()
+    assert df.iloc[-1].regime == "random" and "_scores" not in df  # random play in the same games, last
+    rand = tables.random_cell("MsPacman", tiny_games)["scores"]
+    if np.mean(rand) > 0:  # every attacked row over random play's mean
+        assert attacked.over_random.to_numpy() == pytest.approx(attacked["mean"].to_numpy() / np.mean(rand))
 
 
 def test_robust_rl_scores_give_the_attacked_share_of_the_clean_score(tiny_games):

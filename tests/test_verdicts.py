@@ -298,3 +298,21 @@ def test_a_ratios_words_and_its_verdict_are_one_reading():
         words = ratio_effect(pd.Series(r), "over_plain", 30)
         assert words.endswith("raises the score") == (v == Verdict.REPRODUCED), words
         assert ("lowers the score" in words) == (v == Verdict.CONTRADICTED), words
+
+
+def test_transfer_findings_read_each_recovered_row_against_the_plain_policy_and_random_play():
+    """In games, each recovered row's ratio over the plain policy under the same attack, and where its score stands
+    against random play in the same games (a gain may stop at that floor); random play's own row is no source."""
+    from barrel_lib.report.findings import transfer_findings
+
+    white = dict(game="SpaceInvaders", regime="bam_adv", eps=0.05, source="white-box (the target itself)", status="ours", n=30)
+    rows = [dict(white, reading="none (plain policy)", mean=30.0, ci_low=20.0, ci_high=40.0,
+                 over_random=0.18, over_random_low=0.12, over_random_high=0.26),
+            dict(white, reading="mask", mean=160.0, ci_low=124.0, ci_high=198.0, over_plain=5.2, over_plain_low=3.6,
+                 over_plain_high=7.6, over_random=0.96, over_random_low=0.71, over_random_high=1.3),
+            dict(game="SpaceInvaders", regime="random", reading="uniform random actions", status="ours", n=30,
+                 mean=165.0, ci_low=140.0, ci_high=190.0)]
+    (line,) = transfer_findings(pd.DataFrame({"status": []}), pd.DataFrame(rows))
+    assert line == ("- **SpaceInvaders in games (eps 0.05)**: recovery mask, white-box (the target itself): x5.20 [3.60, 7.60] "
+                    "of the plain agent's: raises the score (the recovered score is x0.96 [0.71, 1.30] of random play's, "
+                    "not distinguishable from random play).")

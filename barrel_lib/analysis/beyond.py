@@ -476,21 +476,27 @@ def small_budget_scores(game: str, budget: Budget = Budget(episodes=30), eps=SMA
                                         (quiet.get(r["reading"]) if act == actions else None, "over_clean")]),
                       "best_baseline": best["regime"] if best else None} for r in got[k:]]
         rows += [got[0], *recovered, *got[1:k]]
-    if random:
-        rand = random_cell(game, budget)
-        if rand is not None:  # every attacked row against the floor: a gain over the plain agent may stop at it
-            floor = {"mean": float(np.mean(rand["scores"])), "_scores": rand["scores"]}
-            rows = [with_ratio(r, floor, "over_random") if r.get("eps") is not None else r for r in rows]
-        rows.append({"game": game, "regime": "random", "reading": "uniform random actions", "actions": "uniform",
-                     **(NOT_COMPUTED if rand is None else {**score_row(rand), "status": Status.OURS})})
-    return drop_scores(rows)
+    return drop_scores(with_random(rows, game, budget) if random else rows)
+
+
+def with_random(rows: list[dict[str, Any]], game: str, budget: Budget) -> list[dict[str, Any]]:
+    """``rows`` with every attacked row's (one with an ``eps``) score over uniformly random play's in the same
+    games (``over_random``, with a 95% interval: the floor a gain over the plain agent may stop at), and random
+    play's own row after them (Table 1's cell, ``tables.random_cell``; not computed yet with ``cached_only``)."""
+    rand = random_cell(game, budget)
+    if rand is not None:
+        floor = {"mean": float(np.mean(rand["scores"])), "_scores": rand["scores"]}
+        rows = [with_ratio(r, floor, "over_random") if r.get("eps") is not None else r for r in rows]
+    return [*rows, {"game": game, "regime": "random", "reading": "uniform random actions", "actions": "uniform",
+                    **(NOT_COMPUTED if rand is None else {**score_row(rand), "status": Status.OURS})}]
 
 
 def transfer_scores(game: str, budget: Budget = Budget(episodes=30), eps: float = paper.TABLE2_EPSILON,
                     sources=TRANSFER_SOURCES, readings=("mask",), actions: str = "sampled") -> pd.DataFrame:
     """Whole games of BAM-CNN-Adv. at Table 1's budget with every step attacked by examples crafted on each
     of ``sources`` (a transfer attack; the white-box rows are Table 2's and Table 1's own cells), without and
-    with each reading: per recovered row its score over the plain policy's under the same attack."""
+    with each reading: per recovered row its score over the plain policy's under the same attack; every row's
+    over random play's in the same games, whose row comes last (``with_random``)."""
     n, rows = budget.pgd_steps, []
     for src in (None, *sources):
         label = src or "white-box (the target itself)"
@@ -498,7 +504,7 @@ def transfer_scores(game: str, budget: Budget = Budget(episodes=30), eps: float 
                                   Setting(eps, r, n, source=src), actions) for r in (None, *readings)], budget)
         plain = got[0] if "_scores" in got[0] else None
         rows += [got[0], *(with_ratio(r, plain, "over_plain") for r in got[1:])]
-    return drop_scores(rows)
+    return drop_scores(with_random(rows, game, budget))
 
 
 ROBUST_RL_STEPS = 10  # SA-DQN's and RADIAL-RL's PGD-10

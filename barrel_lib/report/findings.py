@@ -283,7 +283,8 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
 
 def transfer_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
     """Per game and epsilon: how much of the white-box attack's effect the transferred examples keep, and
-    what recovery keeps under each; in games, recovery's ratio under each source."""
+    what recovery keeps under each; in games, recovery's ratio under each source and where the recovered score
+    stands against random play in the same games."""
     from barrel_lib.analysis.results import eps_label
 
     out = []
@@ -295,10 +296,11 @@ def transfer_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
             parts.append(f"{r.source}: {_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed{kept}")
         out.append(f"- **{game}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
     for (game,), g in _groups(scores, ["game"]):
-        rec = g[g.reading != PLAIN_READING]
+        rec = g[(g.reading != PLAIN_READING) & (g.regime != "random")]
         if len(rec):
             out.append(f"- **{game} in games (eps {eps_label(rec.eps.iloc[0])})**: recovery " + "; ".join(
-                f"{r.reading}, {r.source}: {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}" for r in rec.itertuples()) + ".")
+                f"{r.reading}, {r.source}: {ratio_effect(r, 'over_plain', int(r.n), PLAIN)}"
+                + "".join(f" ({f})" for f in _floor(r)) for r in rec.itertuples()) + ".")
     return out or [f"No transfer cell is computed yet: `{compute_command('beyond_transfer')}`."]
 
 
@@ -561,7 +563,7 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     if tr is not None and "over_plain" in tr:
         for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
             rows.append({"question": f"Recovery under a transfer attack from {r.source}, {r.game}, eps {eps_label(r.eps)}",
-                         "page": "beyond_transfer", "finding": ratio_effect(r, "over_plain", int(r.n), PLAIN)})
+                         "page": "beyond_transfer", "finding": "; ".join([ratio_effect(r, "over_plain", int(r.n), PLAIN), *_floor(r)])})
     from barrel_lib.core.registry import TRAINING
 
     for game in dict.fromkeys(e["game"] for e in TRAINING if e.get("snapshots")):  # the budget chapter's run
