@@ -1,9 +1,10 @@
 """What the chapters beyond the paper found, in words, from the same rows each page shows: one function per
 chapter (``*_findings``) and the claims page's table of them (``beyond_findings``, a row per question).
 
-They judge no claim of the paper, and decide nothing themselves: a score ratio is read against 1
+They judge no claim of the paper; they read their intervals by the rules of ``verdicts``: a score ratio against 1
 (``verdicts.ratio_verdict``, put in words here by ``ratio_effect``), a change along the training run against 0
-(``verdicts.judge``), two forms of BAM by whether their intervals overlap (``verdicts.compare_intervals``).
+(``verdicts.judge``), two intervals against each other by whether they overlap (``verdicts.compare_intervals``:
+the two forms of BAM, recovery's cost at the run's first and last points).
 """
 
 from __future__ import annotations
@@ -452,12 +453,10 @@ def _cost_along_run(unattacked: pd.DataFrame) -> list[str]:
         if len(g) < 2:
             continue
         first, last = g.iloc[0], g.iloc[-1]
-        if last.over_plain_high < first.over_plain_low:
-            says = "the last point's interval lies below the first's: recovery costs more the longer the agent is trained"
-        elif last.over_plain_low > first.over_plain_high:
-            says = "the last point's interval lies above the first's: recovery costs less the longer the agent is trained"
-        else:
-            says = "the first and last points' intervals overlap, so no change along the run is shown"
+        moved = compare_intervals((first.over_plain_low, first.over_plain_high), (last.over_plain_low, last.over_plain_high))
+        says = {"lower": "the last point's interval lies below the first's: recovery costs more the longer the agent is trained",
+                "higher": "the last point's interval lies above the first's: recovery costs less the longer the agent is trained",
+                }.get(moved, "the first and last points' intervals overlap, so no change along the run is shown")
         out.append(f"- **Recovery's cost with no attack along the run ({reading})**: " + ", ".join(
             f"{r.steps / 1e6:g}M x{r.over_plain:.2f} [{r.over_plain_low:.2f}, {r.over_plain_high:.2f}]" for r in g.itertuples())
             + f" of the plain agent's; {says}.")
