@@ -405,6 +405,8 @@ def test_suite_table_reports_every_attack_and_a_worst_case_at_least_as_strong(ti
     assert ours.loc[beyond.WORST, "kept_recovered"] <= ours.kept_recovered.drop(beyond.WORST).min()
     wide = beyond.suite_wide(df)
     assert len(wide) == 1 and wide.game.iloc[0] == "MsPacman" and {"PGD-2", "MAD-2", "FGSM", beyond.WORST, "kept"} <= set(wide.columns)
+    worst = ours.loc[beyond.WORST]
+    assert wide.gain.iloc[0] == pytest.approx(worst.kept_recovered - (100 - worst.successful_attacks))
 
 
 def test_transfer_table_crafts_on_the_named_source_and_keys_its_cells_by_it(tiny):
@@ -412,6 +414,9 @@ def test_transfer_table_crafts_on_the_named_source_and_keys_its_cells_by_it(tiny
     ours = df[df.status == "ours"].set_index("source")
     assert list(ours.index) == ["white-box (the target itself)", "nature_adv"]
     assert ours.n_states.eq(16).all() and ours.kept_recovered.between(0, 100).all()
+    # recovery's gain is paired: kept with recovery minus kept without (100 - changed), inside its own interval
+    assert np.allclose(ours.recovery_gain, ours.kept_recovered - (100 - ours.successful_attacks))
+    assert (ours.gain_low <= ours.recovery_gain + 1e-9).all() and (ours.recovery_gain <= ours.gain_high + 1e-9).all()
     path = tables.state_cell_path("MsPacman", "bam_adv", tables.Setting(0.1, "mask", 2, source="nature_adv"), tiny)
     from barrel_lib.analysis.results import read_cell
 

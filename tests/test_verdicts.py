@@ -300,6 +300,27 @@ def test_a_ratios_words_and_its_verdict_are_one_reading():
         assert ("lowers the score" in words) == (v == Verdict.CONTRADICTED), words
 
 
+def test_recovery_gain_on_states_reads_more_fewer_or_no_clear_difference_by_its_interval():
+    """A state row's paired gain is judged against 0: clearly more clean actions where its interval lies above,
+    fewer where below, no clear difference where it straddles, the same actions where recovery changed none;
+    the transfer page's claims-page row counts each kind over its source-epsilon pairs."""
+    from barrel_lib.report.findings import gain_effect, transfer_state_rows
+
+    base = dict(game="MsPacman", regime="bam_adv", status="ours", successful_attacks=50.0, success_low=45.0,
+                success_high=55.0, kept_recovered=60.0, kept_low=55.0, kept_high=65.0)
+    rows = [dict(base, eps=0.05, source="nature_adv", recovery_gain=10.0, gain_low=6.0, gain_high=14.0),
+            dict(base, eps=0.01, source="nature_adv", recovery_gain=-6.0, gain_low=-9.5, gain_high=-2.3),
+            dict(base, eps=0.1, source="nature", recovery_gain=3.1, gain_low=-7.0, gain_high=13.4),
+            dict(base, eps=0.5, source="white-box (the target itself)", recovery_gain=0.0, gain_low=0.0, gain_high=0.0)]
+    assert [gain_effect(pd.Series(r))[0].split(":")[0] for r in rows] == [
+        "clearly more than without", "fewer than without", "no clear difference from without", "the same actions as without"]
+    assert gain_effect(pd.Series(base)) == []  # a table written before the gain was says nothing of it
+    (row,) = transfer_state_rows(pd.DataFrame(rows))
+    assert row["finding"] == ("clearly more: nature_adv at 0.05 (+10.0 [+6.0, +14.0] points); "
+                              "fewer: nature_adv at 0.01 (-6.0 [-9.5, -2.3] points); "
+                              "no clear difference in 2 of 4 source-epsilon pairs (in 1 of them recovery changes no action)")
+
+
 def test_transfer_findings_read_each_recovered_row_against_the_plain_policy_and_random_play():
     """In games, each recovered row's ratio over the plain policy under the same attack, and where its score stands
     against random play in the same games (a gain may stop at that floor); random play's own row is no source."""

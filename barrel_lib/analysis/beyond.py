@@ -34,7 +34,7 @@ from barrel_lib.core.registry import agent_label
 from barrel_lib.method.attacks import ATTACK_LABELS, ATTACKS
 from barrel_lib.training.checkpoints import REGIMES, regime_arch, train_command
 from barrel_lib.method.decide import Setting
-from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics
+from barrel_lib.method.metrics import METRICS, Decisions, defense_metrics, recovery_gain
 from barrel_lib.method.recovery import VARIANTS
 from barrel_lib.method.envs import GAMES
 from barrel_lib.analysis.results import RESULTS_DIR, Status, Tables, computed_rows
@@ -73,6 +73,17 @@ def kept_clean(d: Decisions) -> np.ndarray:
     return d.recovered == d.clean
 
 
+def recovered_row(d: Decisions, games: np.ndarray) -> dict[str, float]:
+    """What recovery does on these states, each with its 95% interval over games: % whose recovered action is the
+    clean one (``kept_recovered``: Reversed-TOP-1) and its paired gain over no recovery in points
+    (``recovery_gain``: per state recovered-is-clean minus attacked-is-clean, Table 3's test of recovery)."""
+    lo, hi = rate_ci(kept_clean(d), games)
+    gain = recovery_gain(d)
+    gain_lo, gain_hi = rate_ci(gain, games)
+    return {"kept_recovered": 100 * float(np.mean(kept_clean(d))), "kept_low": lo, "kept_high": hi,
+            "recovery_gain": 100 * float(np.mean(gain)), "gain_low": gain_lo, "gain_high": gain_hi}
+
+
 # ---------------------------------------------------------------- epsilon sweep and attack kinds
 def sweep_table(game: str, budget: Budget = Budget(max_states=500), regimes=tuple(REGIMES), eps=SWEEP_EPS,
                 attacks=ATTACKS, variant: str = "mask") -> pd.DataFrame:
@@ -88,8 +99,7 @@ def sweep_table(game: str, budget: Budget = Budget(max_states=500), regimes=tupl
         d, games = cell_decisions(cell), np.asarray(cell["game"])
         out = {**base, **success_row(d, games)}
         if is_bam(base["regime"]):
-            lo, hi = rate_ci(kept_clean(d), games)
-            out.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
+            out.update(recovered_row(d, games))
         if "l2" in cell:  # how much of the box the perturbation fills, in units of eps * sqrt(d)
             out["l2_of_box"] = float(np.mean(cell["l2"]) / (base["eps"] * np.sqrt(OBS_VALUES)))
         return out
@@ -246,8 +256,7 @@ def suite_table(game: str, budget: Budget = Budget(max_states=500), regimes=tupl
 def suite_row(d: Decisions, games: np.ndarray, base: dict[str, Any]) -> dict[str, Any]:
     out = {**base, **success_row(d, games)}
     if is_bam(base["regime"]):
-        lo, hi = rate_ci(kept_clean(d), games)
-        out.update(kept_recovered=100 * float(np.mean(kept_clean(d))), kept_low=lo, kept_high=hi)
+        out.update(recovered_row(d, games))
     return out
 
 
@@ -280,6 +289,7 @@ def suite_wide(df: pd.DataFrame) -> pd.DataFrame:
             row |= {r.attack: r.successful_attacks, f"{r.attack}_low": r.success_low, f"{r.attack}_high": r.success_high}
             if r.attack == WORST and getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan):
                 row |= {"kept": r.kept_recovered, "kept_low": r.kept_low, "kept_high": r.kept_high}
+                row |= {"gain": r.recovery_gain, "gain_low": r.gain_low, "gain_high": r.gain_high} if hasattr(r, "recovery_gain") else {}
         rows.append(row)
     rest = df[~df.index.isin(ours.index)] if "status" in df else df.iloc[0:0]
     return pd.concat([pd.DataFrame(rows), rest], ignore_index=True)

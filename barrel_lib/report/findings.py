@@ -30,6 +30,21 @@ def _ci(v: float, lo: float, hi: float) -> str:
     return f"{v:.1f}% [{lo:.1f}, {hi:.1f}]"
 
 
+def gain_effect(r) -> list[str]:
+    """Recovery's paired gain on a state row (``beyond.recovered_row``) in words, its interval read against 0 by
+    ``verdicts.judge``: clearly more clean actions than without recovery, fewer, or no clear difference; nothing
+    for a row without it (a table written before the gain was)."""
+    g, lo, hi = (r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan)
+                 for k in ("recovery_gain", "gain_low", "gain_high"))
+    if g != g:
+        return []
+    if lo == hi == 0:
+        return ["the same actions as without"]
+    word = {Verdict.REPRODUCED: "clearly more than without", Verdict.CONTRADICTED: "fewer than without"}.get(
+        judge(lo, hi, 0.0), "no clear difference from without")
+    return [f"{word}: {g:+.1f} [{lo:+.1f}, {hi:+.1f}] points"]
+
+
 def _groups(df: pd.DataFrame, keys: list[str]):
     """``df.groupby(keys)`` over the computed rows, nothing when there are none."""
     ours = computed_rows(df)
@@ -293,7 +308,8 @@ def transfer_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
         parts = []
         for r in g.itertuples():
             kept = (f", recovery keeps the clean action on {_ci(r.kept_recovered, r.kept_low, r.kept_high)} "
-                    f"(without: {100 - r.successful_attacks:.1f}%)") if getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan) else ""
+                    f"(without: {'; '.join([f'{100 - r.successful_attacks:.1f}%', *gain_effect(r)])})"
+                    ) if getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan) else ""
             parts.append(f"{r.source}: {_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed{kept}")
         out.append(f"- **{game}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
     for (game,), g in _groups(scores, ["game"]):
@@ -331,7 +347,8 @@ def suite_findings(df: pd.DataFrame) -> list[str]:
                 gaps.append((w.successful_attacks - single["PGD-40"], game, regime, e, single["PGD-40"], w.successful_attacks,
                              strongest if single[strongest] > single["PGD-40"] else None))
             if w.get("kept_recovered") == w.get("kept_recovered") and "kept_recovered" in w:
-                bit += f", recovery keeps {_ci(w.kept_recovered, w.kept_low, w.kept_high)}"
+                bit += f", recovery keeps {_ci(w.kept_recovered, w.kept_low, w.kept_high)}" + "".join(
+                    f" ({x})" for x in gain_effect(w))
             bits.append(bit)
         if bits:
             out.append(f"- **{game} {agent_label(regime)}**: " + "; ".join(bits) + ".")
@@ -556,8 +573,9 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
         for r in worst.itertuples():
             rows.append({"question": f"Worst of the attack suite, {r.game} BAM-CNN-Adv., eps {eps_label(r.eps)}",
                          "page": "beyond_suite",
-                         "finding": f"{_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed; "
-                                    f"recovery keeps {_ci(r.kept_recovered, r.kept_low, r.kept_high)}"})
+                         "finding": "; ".join([f"{_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed",
+                                               f"recovery keeps {_ci(r.kept_recovered, r.kept_low, r.kept_high)}", *gain_effect(r)])})
+    rows += transfer_state_rows(t.get("transfer_states"))
     tr = t.get("transfer_scores")
     if tr is not None and "over_plain" in tr:
         for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
@@ -584,6 +602,29 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
                 rows.append({"question": f"Robust-RL protocol ({r.attack}), {r.game} BAM-CNN-Adv., eps {eps_label(r.eps)}: "
                                          "how much of the clean score is left?", "page": "beyond_suite",
                              "finding": f"x{r.over_clean:.2f} [{r.over_clean_low:.2f}, {r.over_clean_high:.2f}] of its clean score"})
+    return rows
+
+
+def transfer_state_rows(states: pd.DataFrame | None) -> list[dict[str, str]]:
+    """The transfer page's states in one row per game: where recovery keeps clearly more clean actions than no
+    recovery (``gain_effect``), where fewer, and how many of the source-epsilon pairs show no clear difference."""
+    from barrel_lib.analysis.results import eps_label
+
+    if states is None or "recovery_gain" not in states:
+        return []
+    rows = []
+    for (game,), g in _groups(states.dropna(subset=["recovery_gain"]), ["game"]):
+        v = {r.Index: judge(r.gain_low, r.gain_high, 0.0) for r in g.itertuples()}
+        name = lambda r: f"{r.source} at {eps_label(r.eps)} ({r.recovery_gain:+.1f} [{r.gain_low:+.1f}, {r.gain_high:+.1f}] points)"
+        more = [name(r) for r in g.itertuples() if v[r.Index] == Verdict.REPRODUCED]
+        fewer = [name(r) for r in g.itertuples() if v[r.Index] == Verdict.CONTRADICTED and r.gain_high < 0]
+        same = len(g) - len(more) - len(fewer)
+        untouched = sum(r.gain_low == r.gain_high == 0 for r in g.itertuples())
+        rows.append({"question": f"Recovery under transfer attacks on Table 3's states, {game} BAM-CNN-Adv.: does it keep "
+                                 "more clean actions than no recovery?", "page": "beyond_transfer",
+                     "finding": "; ".join([f"clearly more: {', '.join(more) or 'nowhere'}", f"fewer: {', '.join(fewer) or 'nowhere'}",
+                                           f"no clear difference in {same} of {len(g)} source-epsilon pairs"
+                                           + (f" (in {untouched} of them recovery changes no action)" if untouched else "")])})
     return rows
 
 
