@@ -161,7 +161,8 @@ def sweep_figure(df: pd.DataFrame):
 def sweep_wide(df: pd.DataFrame) -> pd.DataFrame:
     """The sweep for reading: one row per attack and epsilon, each agent's successful-attack rate with its
     interval in its own columns (``<regime>``, ``<regime>_low``, ``<regime>_high``), and the share of
-    BAM-CNN-Adv.'s states whose recovered action is the clean one (``kept``), where it was measured."""
+    BAM-CNN-Adv.'s states whose recovered action is the clean one (``kept``) with recovery's gain over no
+    recovery (``gain``, points), where they were measured."""
     ours = computed_rows(df)
     rows = []
     for (kind, e), g in ours.groupby(["attack", "eps"], sort=False):
@@ -170,6 +171,7 @@ def sweep_wide(df: pd.DataFrame) -> pd.DataFrame:
             row |= {r.regime: r.successful_attacks, f"{r.regime}_low": r.success_low, f"{r.regime}_high": r.success_high}
             if r.regime == "bam_adv" and r.get("kept_recovered") == r.get("kept_recovered"):
                 row |= {"kept": r.kept_recovered, "kept_low": r.kept_low, "kept_high": r.kept_high}
+                row |= {"gain": r.recovery_gain, "gain_low": r.gain_low, "gain_high": r.gain_high} if "recovery_gain" in r else {}
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -45,6 +45,13 @@ def gain_effect(r) -> list[str]:
     return [f"{word}: {g:+.1f} [{lo:+.1f}, {hi:+.1f}] points"]
 
 
+def _without(r) -> str:
+    """What a state row keeps without recovery (100 - successful attacks) and recovery's gain over it:
+    ``(without: 33.2%; clearly more than without: +20.9 [+15.9, +26.3] points)``."""
+    succ = r.get("successful_attacks") if isinstance(r, (pd.Series, dict)) else r.successful_attacks
+    return f"(without: {'; '.join([f'{100 - succ:.1f}%', *gain_effect(r)])})"
+
+
 def _groups(df: pd.DataFrame, keys: list[str]):
     """``df.groupby(keys)`` over the computed rows, nothing when there are none."""
     ours = computed_rows(df)
@@ -81,8 +88,7 @@ def sweep_findings(df: pd.DataFrame) -> list[str]:
                 pts = [e for e in (*ROBUST_RL_EPS, 0.01, 0.05) if e in h.index]
                 if pts:
                     out.append(f"  - With recovery, under {kind}, the clean action is kept on " + ", ".join(
-                        f"{h.loc[e, 'kept_recovered']:.1f}% (without: {100 - h.loc[e, 'successful_attacks']:.1f}%) at "
-                        f"{eps_label(e)}" for e in pts) + ".")
+                        f"{h.loc[e, 'kept_recovered']:.1f}% {_without(h.loc[e])} at {eps_label(e)}" for e in pts) + ".")
     return out
 
 
@@ -308,8 +314,7 @@ def transfer_findings(states: pd.DataFrame, scores: pd.DataFrame) -> list[str]:
         parts = []
         for r in g.itertuples():
             kept = (f", recovery keeps the clean action on {_ci(r.kept_recovered, r.kept_low, r.kept_high)} "
-                    f"(without: {'; '.join([f'{100 - r.successful_attacks:.1f}%', *gain_effect(r)])})"
-                    ) if getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan) else ""
+                    f"{_without(r)}") if getattr(r, "kept_recovered", np.nan) == getattr(r, "kept_recovered", np.nan) else ""
             parts.append(f"{r.source}: {_ci(r.successful_attacks, r.success_low, r.success_high)} of actions changed{kept}")
         out.append(f"- **{game}, eps {eps_label(e)}**: " + "; ".join(parts) + ".")
     for (game,), g in _groups(scores, ["game"]):
