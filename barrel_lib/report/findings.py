@@ -297,8 +297,7 @@ def play_findings(scores: pd.DataFrame, sweeps: dict[str, pd.DataFrame | None] |
             at = sw[(sw.regime == "bam_adv") & (sw.attack == "linf_pgd") & np.isclose(sw.eps, e)]
             if len(at):
                 x = at.iloc[0]
-                parts.append(f"on states recovery (mask) keeps the clean action on {x.kept_recovered:.1f}% "
-                             f"(without: {100 - x.successful_attacks:.1f}%)")
+                parts.append(f"on states recovery (mask) keeps the clean action on {x.kept_recovered:.1f}% {_without(x)}")
         out.append(line + "; ".join(parts) + ".")
     return out or [f"No game of the small-budget settings is computed yet: `{compute_command('beyond_play')}`."]
 
