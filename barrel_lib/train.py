@@ -52,6 +52,9 @@ def parser() -> argparse.ArgumentParser:
                    "every unfinished cell's that has one), "
                    "without its Adam moments and with float16 weights (a sixth the size; see training.compact_resume_point)")
     p.add_argument("--full-park", action="store_true", help="with --park: copy the resume point as it is (Adam's state, float32 weights)")
+    p.add_argument("--park-from", type=Path, metavar="FOLDER", help="with --park, one cell: park the resume point in FOLDER, a "
+                   "copy of the run folder taken while it stood at one of the cell's snapshot steps, by reference to that "
+                   "snapshot (its weights are the snapshot's: git gets only the game log; see training.park_at_snapshot)")
     p.add_argument("--convert-zip", type=Path, metavar="FOLDER", help="convert a run folder's or park's SB3 latest.zip "
                    "(as runs saved before) into latest.safetensors, once; this unpickles the zip: only for one you trust")
     for f in dataclasses.fields(TrainConfig):
@@ -110,9 +113,15 @@ def main(argv: list[str] | None = None) -> None:
         print(f"train: exporting into {overrides['models_dir']} (give --models-dir data/models to ship it; the queue, "
               "make train, ships into data/models)", flush=True)
     cfg = TrainConfig(a.game, a.arch, a.adversarial, **overrides)
-    if a.full_park and not a.park:
-        raise SystemExit("train: --full-park only goes with --park")
-    out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
+    if (a.full_park or a.park_from) and not a.park:
+        raise SystemExit("train: --full-park and --park-from only go with --park")
+    if a.park_from is not None:
+        from barrel_lib.training.resume import park_at_snapshot, resume_steps
+        from barrel_lib.training.config import RESUME_FILE
+
+        out = park_at_snapshot(a.park_from, cfg.parked, cfg.snapshot_checkpoint(resume_steps(a.park_from / RESUME_FILE)))
+    else:
+        out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
     print(f"wrote {out}")
     if a.park:  # the models table says what git now holds of the cell; it lists the queue's cells as they are
         from barrel_lib.training.queue import write_models_readme

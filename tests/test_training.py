@@ -231,6 +231,48 @@ def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(
     assert not parked.exists()
 
 
+def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_the_snapshots(tmp_path, monkeypatch, capsys):
+    """A park taken while the run stood at a snapshot's step keeps only its game log and latest.json, which names
+    the snapshot; a fresh machine resumes from the snapshot's weights and trains the run to its budget. A copy at
+    another step, or a snapshot with other weights, is refused."""
+    import barrel_lib.training.run as run_module
+    from barrel_lib.training.resume import WEIGHTS_FROM, park_at_snapshot, save_resume_point
+
+    cfg = tiny(tmp_path, timesteps=2048, snapshots=[1024], save_every=1024)
+    at = tmp_path / "copy-at-1024"  # the run folder as it stood right after the snapshot's export
+    real = run_module.export_snapshot
+
+    def export_and_copy(c, model, step, history):
+        out = real(c, model, step, history)
+        at.mkdir()
+        save_resume_point(model, at, history)
+        shutil.copy2(c.run_dir / "episodes.csv", at / "episodes.csv")
+        return out
+
+    monkeypatch.setattr(run_module, "export_snapshot", export_and_copy)
+    train(cfg)
+    snapshot = cfg.snapshot_checkpoint(1024)
+    with pytest.raises(ValueError, match="holds step 2048 .* step 1024"):
+        park_at_snapshot(cfg.run_dir, cfg.parked, snapshot)  # the finished run is not at the snapshot's step
+    cli.main(["--game", "MsPacman", "--arch", "nature", "--timesteps", "2048", "--snapshots", "1024",
+              *[x for k in ("runs_dir", "models_dir", "training_dir", "parked_dir")
+                for x in (f"--{k.replace('_', '-')}", str(getattr(cfg, k)))], "--park", "--park-from", str(at)])
+    assert sorted(p.name for p in cfg.parked.iterdir()) == ["episodes.csv", "latest.json"]
+    marker = json.loads((cfg.parked / "latest.json").read_text())
+    assert marker["num_timesteps"] == 1024 and (cfg.parked / marker[WEIGHTS_FROM]).resolve() == snapshot.resolve()
+    shutil.rmtree(tmp_path / "runs")  # a fresh machine: the park and the snapshot are what git holds
+    cfg.checkpoint.unlink()
+    out = train(cfg, resume=True)
+    assert "at step 1024 of 2048" in capsys.readouterr().out
+    assert load_checkpoint(out, "nature")[1]["timesteps"] == 2048 and not cfg.parked.exists()
+    from safetensors.torch import load_file, save_file
+
+    other = {k: v + 1 if v.is_floating_point() else v for k, v in load_file(str(snapshot)).items()}
+    save_file(other, str(snapshot))
+    with pytest.raises(ValueError, match="is not the snapshot"):
+        park_at_snapshot(at, cfg.parked, snapshot)
+
+
 def test_a_parked_run_further_along_is_kept(tmp_path):
     parked = tmp_path / "partial"
     parked.mkdir()

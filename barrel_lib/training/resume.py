@@ -4,6 +4,7 @@ and parking: a compact copy committed under ``data/partial`` so a fresh machine 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -187,11 +188,64 @@ def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) 
     return parked_dir
 
 
+WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent that holds its weights (park_at_snapshot)
+
+
+def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path:
+    """Park a resume point taken at a snapshot's step without weights of its own: the snapshot agent, committed
+    beside it, is the same policy in float16, so git gets only the game log and ``latest.json``, which names the
+    snapshot (``weights_from``, relative to the park's folder). A resume from it is a compact park's (float16
+    weights, fresh Adam moments). ``resume_dir``: a copy of the run folder taken while it stood at that step.
+    Refused unless its step is the snapshot's and its policy rounded to float16 is the snapshot's, tensor for tensor."""
+    from safetensors.torch import load_file
+
+    resume_dir, parked_dir, snapshot = Path(resume_dir), Path(parked_dir), Path(snapshot)
+    marker = json.loads((resume_dir / "latest.json").read_text())
+    steps = resume_steps(resume_dir / RESUME_FILE)
+    sidecar = snapshot.with_suffix(".json")
+    if not snapshot.exists() or not sidecar.exists():
+        raise FileNotFoundError(f"park at a snapshot: {snapshot} (and its sidecar) is not there: export the snapshot first")
+    at = json.loads(sidecar.read_text()).get("snapshot_step")
+    if not steps == marker["num_timesteps"] == at:
+        raise ValueError(f"park at a snapshot: {resume_dir} holds step {steps} (latest.json: {marker['num_timesteps']}), "
+                         f"the snapshot {snapshot.name} step {at}: copy the run folder while it stands at the snapshot's step")
+    ours = {k.removeprefix("policy/"): v.to(PARK_WEIGHTS) if v.is_floating_point() else v
+            for k, v in load_file(str(resume_dir / RESUME_FILE)).items() if k.startswith("policy/")}
+    theirs = load_file(str(snapshot))
+    differ = sorted(set(ours) ^ set(theirs)) or [k for k in ours if not torch.equal(ours[k], theirs[k])]
+    if differ:
+        raise ValueError(f"park at a snapshot: the policy in {resume_dir} is not the snapshot {snapshot.name} "
+                         f"(first of {len(differ)} tensors that differ: {differ[0]}): park it with --park instead")
+    parked_dir.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(resume_dir / "episodes.csv", parked_dir / "episodes.csv")
+    (parked_dir / RESUME_FILE).unlink(missing_ok=True)
+    marker[WEIGHTS_FROM] = os.path.relpath(snapshot, parked_dir)
+    (parked_dir / "latest.json").write_text(json.dumps(marker) + "\n")
+    return parked_dir
+
+
 def unpark(parked_dir: Path, run_dir: Path) -> bool:
-    """Seed an empty run folder from a parked copy, if there is one; True if it did."""
-    if (run_dir / RESUME_FILE).exists() or (run_dir / OLD_RESUME_FILE).exists() or not (parked_dir / RESUME_FILE).exists():
+    """Seed an empty run folder from a parked copy, if there is one; True if it did. A park at a snapshot
+    (``park_at_snapshot``) gets its weights from the snapshot agent it names."""
+    if (run_dir / RESUME_FILE).exists() or (run_dir / OLD_RESUME_FILE).exists() or not (parked_dir / "latest.json").exists():
         return False
-    copy_resume_point(parked_dir, run_dir)
+    marker = json.loads((parked_dir / "latest.json").read_text())
+    if (parked_dir / RESUME_FILE).exists():
+        copy_resume_point(parked_dir, run_dir)
+    elif WEIGHTS_FROM in marker:
+        from safetensors.torch import load_file, save_file
+
+        snapshot = parked_dir / marker.pop(WEIGHTS_FROM)
+        if not snapshot.exists():
+            raise FileNotFoundError(f"the park {parked_dir} takes its weights from the snapshot {snapshot}, which is not "
+                                    "there: restore it (`git checkout -- data/models`) and resume again")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        tensors = {f"policy/{k}": v for k, v in load_file(str(snapshot)).items()}
+        save_file(tensors, str(run_dir / RESUME_FILE), metadata={"num_timesteps": str(marker["num_timesteps"])})
+        shutil.copy2(parked_dir / "episodes.csv", run_dir / "episodes.csv")
+        (run_dir / "latest.json").write_text(json.dumps(marker) + "\n")
+    else:
+        return False
     print(f"seeded {run_dir} from the parked run {parked_dir}", flush=True)
     return True
 
