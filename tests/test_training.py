@@ -236,7 +236,8 @@ def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_
     the snapshot; a fresh machine resumes from the snapshot's weights and trains the run to its budget. A copy at
     another step, or a snapshot with other weights, is refused."""
     import barrel_lib.training.run as run_module
-    from barrel_lib.training.resume import WEIGHTS_FROM, park_at_snapshot, save_resume_point
+    from barrel_lib.training.config import WEIGHTS_FROM
+    from barrel_lib.training.resume import park_at_snapshot, save_resume_point
 
     cfg = tiny(tmp_path, timesteps=2048, snapshots=[1024], save_every=1024)
     at = tmp_path / "copy-at-1024"  # the run folder as it stood right after the snapshot's export
@@ -260,6 +261,7 @@ def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_
     assert sorted(p.name for p in cfg.parked.iterdir()) == ["episodes.csv", "latest.json"]
     marker = json.loads((cfg.parked / "latest.json").read_text())
     assert marker["num_timesteps"] == 1024 and (cfg.parked / marker[WEIGHTS_FROM]).resolve() == snapshot.resolve()
+    assert cfg.resume_point(parked_only=True)["num_timesteps"] == 1024  # the queue's tables see the park
     shutil.rmtree(tmp_path / "runs")  # a fresh machine: the park and the snapshot are what git holds
     cfg.checkpoint.unlink()
     out = train(cfg, resume=True)

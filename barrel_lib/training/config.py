@@ -28,6 +28,7 @@ DEFAULT_TIMESTEPS = PAPER_STEPS
 RESUME_FILE = "latest.safetensors"  # a run's resume point: policy weights and Adam's state, no pickle
 OLD_RESUME_FILE = "latest.zip"  # SB3's zip, as runs saved before: loading it unpickles code (``convert_zip``)
 PARKED_FILES = (RESUME_FILE, "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
+WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent that holds its weights (park_at_snapshot)
 
 
 @dataclass(frozen=True)
@@ -183,10 +184,14 @@ class TrainConfig:
 
     def resume_point(self, parked_only: bool = False) -> dict[str, Any] | None:
         """``latest.json`` of the run folder, else of the parked copy (only the parked one, the one in git,
-        with ``parked_only``), with ``where`` it lies; None if there is none."""
+        with ``parked_only``), with ``where`` it lies; None if there is none. A park at a snapshot has no weights
+        file of its own: its ``latest.json`` names the snapshot that holds them (``WEIGHTS_FROM``)."""
         for folder in (self.parked,) if parked_only else (self.run_dir, self.parked):
-            if (folder / "latest.json").exists() and any((folder / f).exists() for f in (RESUME_FILE, OLD_RESUME_FILE)):
-                return {**json.loads((folder / "latest.json").read_text()), "where": str(folder)}
+            if not (folder / "latest.json").exists():
+                continue
+            marker = json.loads((folder / "latest.json").read_text())
+            if any((folder / f).exists() for f in (RESUME_FILE, OLD_RESUME_FILE)) or WEIGHTS_FROM in marker:
+                return {**marker, "where": str(folder)}
         return None
 
 

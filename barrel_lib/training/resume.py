@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from barrel_lib.training.checkpoints import weights
 from barrel_lib.core.precision import cpu_has_bf16
 from barrel_lib.core.provenance import cpu_name
-from barrel_lib.training.config import OLD_RESUME_FILE, PARKED_FILES, RESUME_FILE, TrainConfig
+from barrel_lib.training.config import OLD_RESUME_FILE, PARKED_FILES, RESUME_FILE, WEIGHTS_FROM, TrainConfig
 from barrel_lib.training.history import RunHistory
 from barrel_lib.training.ppo import ChannelsLastRolloutBuffer, make_ppo
 
@@ -186,9 +186,6 @@ def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) 
         compact_resume_point(parked_dir / RESUME_FILE)
     (parked_dir / OLD_RESUME_FILE).unlink(missing_ok=True)  # a park converted from a zip keeps no zip
     return parked_dir
-
-
-WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent that holds its weights (park_at_snapshot)
 
 
 def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path:
