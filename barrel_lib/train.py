@@ -91,6 +91,8 @@ def main(argv: list[str] | None = None) -> None:
     if a.status:
         print(status(**overrides))
         return
+    if a.all and a.park_from is not None:
+        raise SystemExit("train: --park-from parks one cell: give it with --game and --arch, not --all")
     if a.all and a.park:
         parked = park_queue(**overrides)
         print("\n".join(f"wrote {p}" for p in parked) or "train: no unfinished queue cell has a resume point to park")

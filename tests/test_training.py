@@ -259,6 +259,8 @@ def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_
               *[x for k in ("runs_dir", "models_dir", "training_dir", "parked_dir")
                 for x in (f"--{k.replace('_', '-')}", str(getattr(cfg, k)))], "--park", "--park-from", str(at)])
     assert sorted(p.name for p in cfg.parked.iterdir()) == ["episodes.csv", "latest.json"]
+    with pytest.raises(SystemExit, match="--park-from parks one cell"):
+        cli.main(["--all", "--park", "--park-from", str(at)])  # the queue's park would ignore it
     marker = json.loads((cfg.parked / "latest.json").read_text())
     assert marker["num_timesteps"] == 1024 and (cfg.parked / marker[WEIGHTS_FROM]).resolve() == snapshot.resolve()
     assert cfg.resume_point(parked_only=True)["num_timesteps"] == 1024  # the queue's tables see the park
