@@ -50,7 +50,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run folder's resume point, or the parked copy")
     p.add_argument("--park", action="store_true", help="only copy the run's resume point to --parked-dir (to commit it; with --all: "
                    "every unfinished cell's that has one), "
-                   "without its Adam moments and with float16 weights (a sixth the size; see training.compact_resume_point)")
+                   "without its Adam moments and with float16 weights (a sixth the size; see training.compact_resume_point), "
+                   "stored as differences from the run's newest snapshot where it has one (training.park_by_delta)")
     p.add_argument("--full-park", action="store_true", help="with --park: copy the resume point as it is (Adam's state, float32 weights)")
     p.add_argument("--park-from", type=Path, metavar="FOLDER", help="with --park, one cell: park the resume point in FOLDER, a "
                    "copy of the run folder taken while it stood at one of the cell's snapshot steps, by reference to that "
@@ -123,7 +124,8 @@ def main(argv: list[str] | None = None) -> None:
 
         out = park_at_snapshot(a.park_from, cfg.parked, cfg.snapshot_checkpoint(resume_steps(a.park_from / RESUME_FILE)))
     else:
-        out = park(cfg.run_dir, cfg.parked, compact=not a.full_park) if a.park else train(cfg, resume=a.resume)
+        out = (park(cfg.run_dir, cfg.parked, compact=not a.full_park, base=cfg.park_base()) if a.park
+               else train(cfg, resume=a.resume))
     print(f"wrote {out}")
     if a.park:  # the models table says what git now holds of the cell; it lists the queue's cells as they are
         from barrel_lib.training.queue import write_models_readme
@@ -133,11 +135,13 @@ def main(argv: list[str] | None = None) -> None:
 
 def park_queue(**overrides) -> list[Path]:
     """Park every queue cell that is not shipped yet and has a resume point in its run folder (compact, as
-    ``--park``): what ``make park-every`` does every half hour while the queue trains."""
+    ``--park``, by its differences from the run's newest snapshot where it has one): what ``make park-every`` does
+    every half hour while the queue trains."""
     from barrel_lib.training.config import RESUME_FILE
     from barrel_lib.training.queue import cells
 
-    return [park(c.run_dir, c.parked) for c in cells(**overrides) if not c.checkpoint.exists() and (c.run_dir / RESUME_FILE).exists()]
+    return [park(c.run_dir, c.parked, base=c.park_base()) for c in cells(**overrides)
+            if not c.checkpoint.exists() and (c.run_dir / RESUME_FILE).exists()]
 
 
 if __name__ == "__main__":

@@ -277,6 +277,47 @@ def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_
         park_at_snapshot(at, cfg.parked, snapshot)
 
 
+def test_a_park_after_a_snapshot_holds_its_weights_as_differences_and_resumes_bit_for_bit(tmp_path, capsys):
+    """A run past one of its snapshots parks its float16 weights as differences from the snapshot's (no weights
+    file); a fresh machine adds them back to exactly the weights a plain compact park holds and resumes from
+    them. A snapshot changed after the park is refused, not resumed from."""
+    from safetensors.torch import load_file, save_file
+
+    from barrel_lib.training.config import DELTA_FILE, WEIGHTS_DELTA, WEIGHTS_FROM
+    from barrel_lib.training.checkpoints import weights
+    from barrel_lib.training.resume import unpark
+
+    cfg = tiny(tmp_path, timesteps=2048, snapshots=[1024], save_every=1024)
+    train(cfg)
+    cfg.checkpoint.unlink()  # the run stands past its snapshot, not shipped yet
+    snapshot = cfg.snapshot_checkpoint(1024)
+    assert cfg.park_base() == snapshot
+    plain = park(cfg.run_dir, tmp_path / "plain")  # the compact park without a base, to compare with
+    cli.main(["--game", "MsPacman", "--arch", "nature", "--timesteps", "2048", "--snapshots", "1024",
+              *[x for k in ("runs_dir", "models_dir", "training_dir", "parked_dir")
+                for x in (f"--{k.replace('_', '-')}", str(getattr(cfg, k)))], "--park"])
+    assert sorted(p.name for p in cfg.parked.iterdir()) == sorted(["episodes.csv", "latest.json", DELTA_FILE])
+    marker = json.loads((cfg.parked / "latest.json").read_text())
+    assert marker[WEIGHTS_DELTA] == DELTA_FILE and (cfg.parked / marker[WEIGHTS_FROM]).resolve() == snapshot.resolve()
+    assert cfg.resume_point(parked_only=True)["num_timesteps"] == 2048
+    expected = load_file(str(plain / RESUME_FILE))
+    assert unpark(cfg.parked, tmp_path / "rebuilt")
+    rebuilt = load_file(str(tmp_path / "rebuilt" / RESUME_FILE))
+    assert rebuilt.keys() == expected.keys()
+    assert all(torch.equal(rebuilt[k].view(torch.int16), expected[k].view(torch.int16)) for k in expected)
+    assert any(not torch.equal(expected[k], load_file(str(snapshot))[k.removeprefix("policy/")]) for k in expected)
+    shutil.rmtree(tmp_path / "runs")  # a fresh machine: the park and the snapshot are what git holds
+    out = train(cfg, resume=True)
+    assert "at step 2048 of 2048" in capsys.readouterr().out
+    policy, _ = load_checkpoint(out, "nature")
+    ours = {f"policy/{k}": v for k, v in weights(policy).items()}
+    assert all(torch.equal(ours[k], expected[k].float()) for k in expected)
+    park(cfg.run_dir, cfg.parked, base=snapshot)  # parked again, then the snapshot changes under it
+    save_file({k: v + 1 for k, v in load_file(str(snapshot)).items()}, str(snapshot))
+    with pytest.raises(ValueError, match="has changed since"):
+        unpark(cfg.parked, tmp_path / "fresh")
+
+
 def test_a_parked_run_further_along_is_kept(tmp_path):
     parked = tmp_path / "partial"
     parked.mkdir()

@@ -29,6 +29,8 @@ RESUME_FILE = "latest.safetensors"  # a run's resume point: policy weights and A
 OLD_RESUME_FILE = "latest.zip"  # SB3's zip, as runs saved before: loading it unpickles code (``convert_zip``)
 PARKED_FILES = (RESUME_FILE, "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
 WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent that holds its weights (park_at_snapshot)
+WEIGHTS_DELTA = "weights_delta"  # with WEIGHTS_FROM: the park's file of differences from the snapshot's weights (park)
+DELTA_FILE = "latest.delta.safetensors"  # that file: each float16 weight's 16 bits minus the snapshot's, modulo 2**16
 
 
 @dataclass(frozen=True)
@@ -181,6 +183,13 @@ class TrainConfig:
         except CheckpointError as err:
             return str(err)
         return None
+
+    def park_base(self) -> Path | None:
+        """The newest of the run's snapshot agents exported so far, if any: a compact park of the run stores its
+        weights as differences from that snapshot's (``resume.park``): small numbers where training has moved the
+        weights little since, which git's compression shrinks where it cannot shrink the weights themselves."""
+        done = [path for path in map(self.snapshot_checkpoint, self.snapshots) if path.exists()]
+        return done[-1] if done else None
 
     def resume_point(self, parked_only: bool = False) -> dict[str, Any] | None:
         """``latest.json`` of the run folder, else of the parked copy (only the parked one, the one in git,

@@ -17,7 +17,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from barrel_lib.training.checkpoints import weights
 from barrel_lib.core.precision import cpu_has_bf16
 from barrel_lib.core.provenance import cpu_name
-from barrel_lib.training.config import OLD_RESUME_FILE, PARKED_FILES, RESUME_FILE, WEIGHTS_FROM, TrainConfig
+from barrel_lib.training.config import (DELTA_FILE, OLD_RESUME_FILE, PARKED_FILES, RESUME_FILE, WEIGHTS_DELTA, WEIGHTS_FROM,
+                                        TrainConfig)
 from barrel_lib.training.history import RunHistory
 from barrel_lib.training.ppo import ChannelsLastRolloutBuffer, make_ppo
 
@@ -161,10 +162,12 @@ def compact_resume_point(path: Path, weights: torch.dtype | None = PARK_WEIGHTS)
     tmp.replace(path)
 
 
-def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) -> Path:
+def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3, base: Path | None = None) -> Path:
     """Copy a run's resume point and game log to ``parked_dir`` (committed, so a fresh machine can resume);
     ``compact`` (the default) drops Adam's state from the copy and stores its weights in float16
-    (``compact_resume_point``).
+    (``compact_resume_point``). With ``base``, a committed snapshot agent of the same run
+    (``TrainConfig.park_base``), a compact park stores those float16 weights as their differences from the
+    snapshot's instead (``park_by_delta``): the same weights, bit for bit, in a file git compresses.
 
     A run that is training saves while it is copied now and then (weights and ``latest.json`` one after the
     other): the copy is checked (the resume point's own step count against ``latest.json``'s) and taken again, up
@@ -182,10 +185,62 @@ def park(run_dir: Path, parked_dir: Path, compact: bool = True, tries: int = 3) 
     else:
         raise RuntimeError(f"parking {run_dir}: the copied {RESUME_FILE} holds step {in_file} but latest.json says {in_json} "
                            f"after {tries} tries (the run saved meanwhile); park again right after a save")
+    (parked_dir / DELTA_FILE).unlink(missing_ok=True)  # an earlier park's differences, not this one's
     if compact:
         compact_resume_point(parked_dir / RESUME_FILE)
+        if base is not None:
+            park_by_delta(parked_dir, base)
     (parked_dir / OLD_RESUME_FILE).unlink(missing_ok=True)  # a park converted from a zip keeps no zip
     return parked_dir
+
+
+def _wrap16(x: torch.Tensor) -> torch.Tensor:
+    """Integers taken modulo 2**16 into int16's range: the sum or difference of two 16-bit patterns, exactly."""
+    return ((x.to(torch.int32) + 32768) % 65536 - 32768).to(torch.int16)
+
+
+def _file_sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def park_by_delta(parked_dir: Path, snapshot: Path) -> bool:
+    """Rewrite a compact park's float16 weights as each weight's 16 bits minus the snapshot agent's, modulo 2**16
+    (``DELTA_FILE``; ``latest.json`` names the snapshot and its sha256), and drop ``latest.safetensors``; ``unpark``
+    adds them back. The differences are exact; where the run has moved little since the snapshot they are small
+    numbers, which git's compression shrinks. Left a plain compact park (False) where the snapshot does not hold
+    the same tensors in float16; refused if the differences do not give the weights back, bit for bit."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
+
+    path, snapshot = parked_dir / RESUME_FILE, Path(snapshot)
+    ours, theirs = load_file(str(path)), load_file(str(snapshot))
+    with safe_open(str(path), "pt") as f:
+        metadata = f.metadata()
+    if any(k.removeprefix("policy/") not in theirs or theirs[k.removeprefix("policy/")].shape != v.shape
+           or v.dtype != torch.float16 or theirs[k.removeprefix("policy/")].dtype != torch.float16 for k, v in ours.items()):
+        return False
+    delta = {k: _wrap16(v.view(torch.int16).to(torch.int32) - theirs[k.removeprefix("policy/")].view(torch.int16))
+             for k, v in ours.items()}
+    if any(not torch.equal(add_delta(theirs, {k: d})[k], ours[k]) for k, d in delta.items()):
+        raise ValueError(f"park by delta: the differences from {snapshot.name} do not give {path}'s weights back")
+    tmp = parked_dir / f".{DELTA_FILE}.tmp"
+    save_file(delta, str(tmp), metadata=metadata)
+    tmp.replace(parked_dir / DELTA_FILE)
+    marker = json.loads((parked_dir / "latest.json").read_text())
+    marker.update({WEIGHTS_FROM: os.path.relpath(snapshot, parked_dir), WEIGHTS_DELTA: DELTA_FILE,
+                   "weights_from_sha256": _file_sha256(snapshot)})
+    (parked_dir / "latest.json").write_text(json.dumps(marker) + "\n")
+    path.unlink()
+    return True
+
+
+def add_delta(snapshot: dict[str, torch.Tensor], delta: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The float16 weights ``park_by_delta`` encoded: the snapshot's (names without ``policy/``) plus each
+    difference (``policy/<name>``), modulo 2**16."""
+    return {k: _wrap16(snapshot[k.removeprefix("policy/")].view(torch.int16).to(torch.int32) + d.to(torch.int32)).view(torch.float16)
+            for k, d in delta.items()}
 
 
 def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path:
@@ -215,7 +270,8 @@ def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path
                          f"(first of {len(differ)} tensors that differ: {differ[0]}): park it with --park instead")
     parked_dir.mkdir(parents=True, exist_ok=True)
     shutil.copy2(resume_dir / "episodes.csv", parked_dir / "episodes.csv")
-    (parked_dir / RESUME_FILE).unlink(missing_ok=True)
+    for name in (RESUME_FILE, DELTA_FILE):
+        (parked_dir / name).unlink(missing_ok=True)
     marker[WEIGHTS_FROM] = os.path.relpath(snapshot, parked_dir)
     (parked_dir / "latest.json").write_text(json.dumps(marker) + "\n")
     return parked_dir
@@ -223,7 +279,8 @@ def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path
 
 def unpark(parked_dir: Path, run_dir: Path) -> bool:
     """Seed an empty run folder from a parked copy, if there is one; True if it did. A park at a snapshot
-    (``park_at_snapshot``) gets its weights from the snapshot agent it names."""
+    (``park_at_snapshot``) gets its weights from the snapshot agent it names; a park by delta (``park_by_delta``),
+    from that snapshot's weights plus its differences."""
     if (run_dir / RESUME_FILE).exists() or (run_dir / OLD_RESUME_FILE).exists() or not (parked_dir / "latest.json").exists():
         return False
     marker = json.loads((parked_dir / "latest.json").read_text())
@@ -236,8 +293,15 @@ def unpark(parked_dir: Path, run_dir: Path) -> bool:
         if not snapshot.exists():
             raise FileNotFoundError(f"the park {parked_dir} takes its weights from the snapshot {snapshot}, which is not "
                                     "there: restore it (`git checkout -- data/models`) and resume again")
+        digest = marker.pop("weights_from_sha256", None)
+        if digest is not None and _file_sha256(snapshot) != digest:
+            raise ValueError(f"the park {parked_dir} holds its weights as differences from the snapshot {snapshot}, "
+                             "whose file has changed since: restore it (`git checkout -- data/models`) and resume again")
         run_dir.mkdir(parents=True, exist_ok=True)
-        tensors = {f"policy/{k}": v for k, v in load_file(str(snapshot)).items()}
+        theirs = load_file(str(snapshot))
+        delta = marker.pop(WEIGHTS_DELTA, None)
+        tensors = (add_delta(theirs, load_file(str(parked_dir / delta))) if delta is not None
+                   else {f"policy/{k}": v for k, v in theirs.items()})
         save_file(tensors, str(run_dir / RESUME_FILE), metadata={"num_timesteps": str(marker["num_timesteps"])})
         shutil.copy2(parked_dir / "episodes.csv", run_dir / "episodes.csv")
         (run_dir / "latest.json").write_text(json.dumps(marker) + "\n")
