@@ -21,7 +21,7 @@ from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, PLAIN_READING, ROBUST_RL
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
 from barrel_lib.report.verdicts import (SUITE_GAP, Verdict, against_random, compare_intervals, games_needed, in_interval,
-                                        interval_text, judge, own_interval, paper_number, ratio_verdict)
+                                        interval_text, judge, own_interval, paper_number, ratio_verdict, row_values)
 
 
 # ---------------------------------------------------------------- the chapters on the attack and on recovery
@@ -34,8 +34,7 @@ def gain_effect(r) -> list[str]:
     """Recovery's paired gain on a state row (``beyond.recovered_row``) in words, its interval read against 0 by
     ``verdicts.judge``: clearly more clean actions than without recovery, fewer, or no clear difference; nothing
     for a row without it (a table written before the gain was)."""
-    g, lo, hi = (r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan)
-                 for k in ("recovery_gain", "gain_low", "gain_high"))
+    g, lo, hi = row_values(r, "recovery_gain", "gain_low", "gain_high")
     if g != g:
         return []
     if lo == hi == 0:
@@ -48,7 +47,7 @@ def gain_effect(r) -> list[str]:
 def _without(r) -> str:
     """What a state row keeps without recovery (100 - successful attacks) and recovery's gain over it:
     ``(without: 33.2%; clearly more than without: +20.9 [+15.9, +26.3] points)``."""
-    succ = r.get("successful_attacks") if isinstance(r, (pd.Series, dict)) else r.successful_attacks
+    (succ,) = row_values(r, "successful_attacks")
     return f"(without: {'; '.join([f'{100 - succ:.1f}%', *gain_effect(r)])})"
 
 

@@ -128,10 +128,15 @@ def compare_intervals(a: tuple[float, float], b: tuple[float, float]) -> str:
     return "higher" if b[0] > a[1] else "lower" if b[1] < a[0] else "not distinguishable"
 
 
+def row_values(r, *names: str) -> tuple:
+    """A row's values of ``names``, NaN where it has none: a row of ``itertuples``, a Series or a dict (a Series'
+    ``.mean`` is its method, so a Series is read by key)."""
+    return tuple(r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan) for k in names)
+
+
 def own_interval(r) -> tuple[float, float, float]:
     """A score row's own mean and 95% interval (a row of ``itertuples``, a Series or a dict)."""
-    return tuple((r.get(k, np.nan) if isinstance(r, (pd.Series, dict)) else getattr(r, k, np.nan))
-                 for k in ("mean", "ci_low", "ci_high"))  # a Series' .mean is its method
+    return row_values(r, "mean", "ci_low", "ci_high")
 
 
 def ratio_verdict(r, name: str) -> Verdict:
