@@ -273,7 +273,7 @@ def test_parking_a_cell_with_a_model_option_rewrites_the_models_readme_of_the_wh
     """--bam-form names the parked cell's model; the models table of every cell is still written (it raised
     "bam_form applies to --arch bam only" for the Nature-CNN cells), and the queue refuses it with a message."""
     kw = folders(tmp_path)
-    monkeypatch.setattr(cli, "park", lambda run_dir, parked, compact=True: parked)  # the copy itself: tested above
+    monkeypatch.setattr(cli, "park", lambda run_dir, parked, compact=True, base=None: parked)  # the copy itself: tested above
     argv = ["--game", "MsPacman", "--arch", "bam", "--adv", "--bam-form", "product", "--park"]
     for k in ("runs_dir", "models_dir", "training_dir", "parked_dir"):
         argv += [f"--{k.replace('_', '-')}", str(kw[k])]
