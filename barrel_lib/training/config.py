@@ -31,6 +31,7 @@ PARKED_FILES = (RESUME_FILE, "latest.json", "episodes.csv")  # what a run needs 
 WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent that holds its weights (park_at_snapshot)
 WEIGHTS_DELTA = "weights_delta"  # with WEIGHTS_FROM: the park's file of differences from the snapshot's weights (park)
 DELTA_FILE = "latest.delta.safetensors"  # that file: each float16 weight's 16 bits minus the snapshot's, modulo 2**16
+WEIGHTS_SHA256 = "weights_from_sha256"  # with WEIGHTS_DELTA: the snapshot file's sha256, so a changed one is refused
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from barrel_lib.training.checkpoints import weights
 from barrel_lib.core.precision import cpu_has_bf16
 from barrel_lib.core.provenance import cpu_name
 from barrel_lib.training.config import (DELTA_FILE, OLD_RESUME_FILE, PARKED_FILES, RESUME_FILE, WEIGHTS_DELTA, WEIGHTS_FROM,
-                                        TrainConfig)
+                                        WEIGHTS_SHA256, TrainConfig)
 from barrel_lib.training.history import RunHistory
 from barrel_lib.training.ppo import ChannelsLastRolloutBuffer, make_ppo
 
@@ -230,7 +230,7 @@ def park_by_delta(parked_dir: Path, snapshot: Path) -> bool:
     tmp.replace(parked_dir / DELTA_FILE)
     marker = json.loads((parked_dir / "latest.json").read_text())
     marker.update({WEIGHTS_FROM: os.path.relpath(snapshot, parked_dir), WEIGHTS_DELTA: DELTA_FILE,
-                   "weights_from_sha256": _file_sha256(snapshot)})
+                   WEIGHTS_SHA256: _file_sha256(snapshot)})
     (parked_dir / "latest.json").write_text(json.dumps(marker) + "\n")
     path.unlink()
     return True
@@ -293,7 +293,7 @@ def unpark(parked_dir: Path, run_dir: Path) -> bool:
         if not snapshot.exists():
             raise FileNotFoundError(f"the park {parked_dir} takes its weights from the snapshot {snapshot}, which is not "
                                     "there: restore it (`git checkout -- data/models`) and resume again")
-        digest = marker.pop("weights_from_sha256", None)
+        digest = marker.pop(WEIGHTS_SHA256, None)
         if digest is not None and _file_sha256(snapshot) != digest:
             raise ValueError(f"the park {parked_dir} holds its weights as differences from the snapshot {snapshot}, "
                              "whose file has changed since: restore it (`git checkout -- data/models`) and resume again")
