@@ -54,8 +54,8 @@ def parser() -> argparse.ArgumentParser:
                    "stored as differences from the run's newest snapshot where it has one (training.park_by_delta)")
     p.add_argument("--full-park", action="store_true", help="with --park: copy the resume point as it is (Adam's state, float32 weights)")
     p.add_argument("--park-from", type=Path, metavar="FOLDER", help="with --park, one cell: park the resume point in FOLDER, a "
-                   "copy of the run folder taken while it stood at one of the cell's snapshot steps, by reference to that "
-                   "snapshot (its weights are the snapshot's: git gets only the game log; see training.park_at_snapshot)")
+                   "copy of the run folder taken while it stood at one of the cell's snapshot steps, by delta from that "
+                   "snapshot (its weights are the snapshot's: the differences are zeros; see training.park_at_snapshot)")
     p.add_argument("--convert-zip", type=Path, metavar="FOLDER", help="convert a run folder's or park's SB3 latest.zip "
                    "(as runs saved before) into latest.safetensors, once; this unpickles the zip: only for one you trust")
     for f in dataclasses.fields(TrainConfig):

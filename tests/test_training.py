@@ -231,12 +231,15 @@ def test_a_parked_run_resumes_on_a_fresh_machine_and_is_discarded_once_exported(
     assert not parked.exists()
 
 
-def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_the_snapshots(tmp_path, monkeypatch, capsys):
-    """A park taken while the run stood at a snapshot's step keeps only its game log and latest.json, which names
-    the snapshot; a fresh machine resumes from the snapshot's weights and trains the run to its budget. A copy at
-    another step, or a snapshot with other weights, is refused."""
+def test_a_park_at_a_snapshot_holds_zero_differences_and_a_fresh_machine_resumes_from_the_snapshots(tmp_path, monkeypatch, capsys):
+    """A park taken while the run stood at a snapshot's step is a park by delta whose differences are all zeros
+    (its latest.json names the snapshot); a fresh machine resumes from the snapshot's weights and trains the run
+    to its budget. A copy at another step, or a snapshot with other weights, is refused before anything is
+    written."""
+    from safetensors.torch import load_file, save_file
+
     import barrel_lib.training.run as run_module
-    from barrel_lib.training.config import WEIGHTS_FROM
+    from barrel_lib.training.config import DELTA_FILE, WEIGHTS_FROM
     from barrel_lib.training.resume import park_at_snapshot, save_resume_point
 
     cfg = tiny(tmp_path, timesteps=2048, snapshots=[1024], save_every=1024)
@@ -258,7 +261,8 @@ def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_
     cli.main(["--game", "MsPacman", "--arch", "nature", "--timesteps", "2048", "--snapshots", "1024",
               *[x for k in ("runs_dir", "models_dir", "training_dir", "parked_dir")
                 for x in (f"--{k.replace('_', '-')}", str(getattr(cfg, k)))], "--park", "--park-from", str(at)])
-    assert sorted(p.name for p in cfg.parked.iterdir()) == ["episodes.csv", "latest.json"]
+    assert sorted(p.name for p in cfg.parked.iterdir()) == sorted(["episodes.csv", "latest.json", DELTA_FILE])
+    assert all(not d.any() for d in load_file(str(cfg.parked / DELTA_FILE)).values())
     with pytest.raises(SystemExit, match="--park-from parks one cell"):
         cli.main(["--all", "--park", "--park-from", str(at)])  # the queue's park would ignore it
     marker = json.loads((cfg.parked / "latest.json").read_text())
@@ -269,12 +273,11 @@ def test_a_park_at_a_snapshot_holds_no_weights_and_a_fresh_machine_resumes_from_
     out = train(cfg, resume=True)
     assert "at step 1024 of 2048" in capsys.readouterr().out
     assert load_checkpoint(out, "nature")[1]["timesteps"] == 2048 and not cfg.parked.exists()
-    from safetensors.torch import load_file, save_file
-
     other = {k: v + 1 if v.is_floating_point() else v for k, v in load_file(str(snapshot)).items()}
     save_file(other, str(snapshot))
     with pytest.raises(ValueError, match="is not the snapshot"):
         park_at_snapshot(at, cfg.parked, snapshot)
+    assert not cfg.parked.exists()
 
 
 def test_a_park_after_a_snapshot_holds_its_weights_as_differences_and_resumes_bit_for_bit(tmp_path, capsys):

@@ -28,7 +28,7 @@ DEFAULT_TIMESTEPS = PAPER_STEPS
 RESUME_FILE = "latest.safetensors"  # a run's resume point: policy weights and Adam's state, no pickle
 OLD_RESUME_FILE = "latest.zip"  # SB3's zip, as runs saved before: loading it unpickles code (``convert_zip``)
 PARKED_FILES = (RESUME_FILE, "latest.json", "episodes.csv")  # what a run needs to resume, without TensorBoard logs
-WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent that holds its weights (park_at_snapshot)
+WEIGHTS_FROM = "weights_from"  # a park's latest.json key: the snapshot agent its weights are differences from
 WEIGHTS_DELTA = "weights_delta"  # with WEIGHTS_FROM: the park's file of differences from the snapshot's weights (park)
 DELTA_FILE = "latest.delta.safetensors"  # that file: each float16 weight's 16 bits minus the snapshot's, modulo 2**16
 WEIGHTS_SHA256 = "weights_from_sha256"  # with WEIGHTS_DELTA: the snapshot file's sha256, so a changed one is refused
@@ -194,8 +194,8 @@ class TrainConfig:
 
     def resume_point(self, parked_only: bool = False) -> dict[str, Any] | None:
         """``latest.json`` of the run folder, else of the parked copy (only the parked one, the one in git,
-        with ``parked_only``), with ``where`` it lies; None if there is none. A park at a snapshot has no weights
-        file of its own: its ``latest.json`` names the snapshot that holds them (``WEIGHTS_FROM``)."""
+        with ``parked_only``), with ``where`` it lies; None if there is none. A park by delta has no weights
+        file of its own: its ``latest.json`` names the snapshot its differences are from (``WEIGHTS_FROM``)."""
         for folder in (self.parked,) if parked_only else (self.run_dir, self.parked):
             if not (folder / "latest.json").exists():
                 continue

@@ -244,11 +244,11 @@ def add_delta(snapshot: dict[str, torch.Tensor], delta: dict[str, torch.Tensor])
 
 
 def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path:
-    """Park a resume point taken at a snapshot's step without weights of its own: the snapshot agent, committed
-    beside it, is the same policy in float16, so git gets only the game log and ``latest.json``, which names the
-    snapshot (``weights_from``, relative to the park's folder). A resume from it is a compact park's (float16
-    weights, fresh Adam moments). ``resume_dir``: a copy of the run folder taken while it stood at that step.
-    Refused unless its step is the snapshot's and its policy rounded to float16 is the snapshot's, tensor for tensor."""
+    """Park a resume point taken at a snapshot's step by delta from that snapshot (``park``, ``park_by_delta``):
+    the snapshot agent, committed beside it, is the same policy in float16, so the differences are all zeros and
+    git gets little more than the game log and ``latest.json``. ``resume_dir``: a copy of the run folder taken
+    while it stood at that step. Refused, before anything is written, unless its step is the snapshot's and its
+    policy rounded to float16 is the snapshot's, tensor for tensor."""
     from safetensors.torch import load_file
 
     resume_dir, parked_dir, snapshot = Path(resume_dir), Path(parked_dir), Path(snapshot)
@@ -268,19 +268,12 @@ def park_at_snapshot(resume_dir: Path, parked_dir: Path, snapshot: Path) -> Path
     if differ:
         raise ValueError(f"park at a snapshot: the policy in {resume_dir} is not the snapshot {snapshot.name} "
                          f"(first of {len(differ)} tensors that differ: {differ[0]}): park it with --park instead")
-    parked_dir.mkdir(parents=True, exist_ok=True)
-    shutil.copy2(resume_dir / "episodes.csv", parked_dir / "episodes.csv")
-    for name in (RESUME_FILE, DELTA_FILE):
-        (parked_dir / name).unlink(missing_ok=True)
-    marker[WEIGHTS_FROM] = os.path.relpath(snapshot, parked_dir)
-    (parked_dir / "latest.json").write_text(json.dumps(marker) + "\n")
-    return parked_dir
+    return park(resume_dir, parked_dir, base=snapshot)
 
 
 def unpark(parked_dir: Path, run_dir: Path) -> bool:
-    """Seed an empty run folder from a parked copy, if there is one; True if it did. A park at a snapshot
-    (``park_at_snapshot``) gets its weights from the snapshot agent it names; a park by delta (``park_by_delta``),
-    from that snapshot's weights plus its differences."""
+    """Seed an empty run folder from a parked copy, if there is one; True if it did. A park by delta
+    (``park_by_delta``) gets its weights from the snapshot agent it names plus its differences."""
     if (run_dir / RESUME_FILE).exists() or (run_dir / OLD_RESUME_FILE).exists() or not (parked_dir / "latest.json").exists():
         return False
     marker = json.loads((parked_dir / "latest.json").read_text())
@@ -297,11 +290,12 @@ def unpark(parked_dir: Path, run_dir: Path) -> bool:
         if digest is not None and _file_sha256(snapshot) != digest:
             raise ValueError(f"the park {parked_dir} holds its weights as differences from the snapshot {snapshot}, "
                              "whose file has changed since: restore it (`git checkout -- data/models`) and resume again")
-        run_dir.mkdir(parents=True, exist_ok=True)
-        theirs = load_file(str(snapshot))
         delta = marker.pop(WEIGHTS_DELTA, None)
-        tensors = (add_delta(theirs, load_file(str(parked_dir / delta))) if delta is not None
-                   else {f"policy/{k}": v for k, v in theirs.items()})
+        if delta is None:
+            raise ValueError(f"the park {parked_dir} names the snapshot {snapshot} but holds no differences from it "
+                             f"({WEIGHTS_DELTA} is missing from its latest.json): park the run again with --park")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        tensors = add_delta(load_file(str(snapshot)), load_file(str(parked_dir / delta)))
         save_file(tensors, str(run_dir / RESUME_FILE), metadata={"num_timesteps": str(marker["num_timesteps"])})
         shutil.copy2(parked_dir / "episodes.csv", run_dir / "episodes.csv")
         (run_dir / "latest.json").write_text(json.dumps(marker) + "\n")
