@@ -283,10 +283,11 @@ def test_a_park_at_a_snapshot_holds_zero_differences_and_a_fresh_machine_resumes
 def test_a_park_after_a_snapshot_holds_its_weights_as_differences_and_resumes_bit_for_bit(tmp_path, capsys):
     """A run past one of its snapshots parks its float16 weights as differences from the snapshot's (no weights
     file); a fresh machine adds them back to exactly the weights a plain compact park holds and resumes from
-    them. A snapshot changed after the park is refused, not resumed from."""
+    them. A snapshot changed after the park, or a park without the snapshot's digest, is refused, not resumed
+    from."""
     from safetensors.torch import load_file, save_file
 
-    from barrel_lib.training.config import DELTA_FILE, WEIGHTS_DELTA, WEIGHTS_FROM
+    from barrel_lib.training.config import DELTA_FILE, WEIGHTS_DELTA, WEIGHTS_FROM, WEIGHTS_SHA256
     from barrel_lib.training.checkpoints import weights
     from barrel_lib.training.resume import unpark
 
@@ -319,6 +320,11 @@ def test_a_park_after_a_snapshot_holds_its_weights_as_differences_and_resumes_bi
     save_file({k: v + 1 for k, v in load_file(str(snapshot)).items()}, str(snapshot))
     with pytest.raises(ValueError, match="has changed since"):
         unpark(cfg.parked, tmp_path / "fresh")
+    marker = json.loads((cfg.parked / "latest.json").read_text())
+    (cfg.parked / "latest.json").write_text(json.dumps({k: v for k, v in marker.items() if k != WEIGHTS_SHA256}))
+    with pytest.raises(ValueError, match="park the run again"):  # a park that cannot say which snapshot it needs
+        unpark(cfg.parked, tmp_path / "fresh")
+    assert not (tmp_path / "fresh").exists()
 
 
 def test_a_parked_run_further_along_is_kept(tmp_path):

@@ -286,14 +286,13 @@ def unpark(parked_dir: Path, run_dir: Path) -> bool:
         if not snapshot.exists():
             raise FileNotFoundError(f"the park {parked_dir} takes its weights from the snapshot {snapshot}, which is not "
                                     "there: restore it (`git checkout -- data/models`) and resume again")
-        digest = marker.pop(WEIGHTS_SHA256, None)
-        if digest is not None and _file_sha256(snapshot) != digest:
+        digest, delta = marker.pop(WEIGHTS_SHA256, None), marker.pop(WEIGHTS_DELTA, None)
+        if digest is None or delta is None:
+            raise ValueError(f"the park {parked_dir} names the snapshot {snapshot} but not its differences from it and the "
+                             f"snapshot's digest ({WEIGHTS_DELTA}, {WEIGHTS_SHA256} in its latest.json): park the run again with --park")
+        if _file_sha256(snapshot) != digest:
             raise ValueError(f"the park {parked_dir} holds its weights as differences from the snapshot {snapshot}, "
                              "whose file has changed since: restore it (`git checkout -- data/models`) and resume again")
-        delta = marker.pop(WEIGHTS_DELTA, None)
-        if delta is None:
-            raise ValueError(f"the park {parked_dir} names the snapshot {snapshot} but holds no differences from it "
-                             f"({WEIGHTS_DELTA} is missing from its latest.json): park the run again with --park")
         run_dir.mkdir(parents=True, exist_ok=True)
         tensors = add_delta(load_file(str(snapshot)), load_file(str(parked_dir / delta)))
         save_file(tensors, str(run_dir / RESUME_FILE), metadata={"num_timesteps": str(marker["num_timesteps"])})
