@@ -288,8 +288,8 @@ def unpark(parked_dir: Path, run_dir: Path) -> bool:
                                     "there: restore it (`git checkout -- data/models`) and resume again")
         digest, delta = marker.pop(WEIGHTS_SHA256, None), marker.pop(WEIGHTS_DELTA, None)
         if digest is None or delta is None:
-            raise ValueError(f"the park {parked_dir} names the snapshot {snapshot} but not its differences from it and the "
-                             f"snapshot's digest ({WEIGHTS_DELTA}, {WEIGHTS_SHA256} in its latest.json): park the run again with --park")
+            raise ValueError(f"the park {parked_dir} names the snapshot {snapshot} but its latest.json lacks {WEIGHTS_DELTA} "
+                             f"(its differences from it) or {WEIGHTS_SHA256} (the snapshot's digest): park the run again with --park")
         if _file_sha256(snapshot) != digest:
             raise ValueError(f"the park {parked_dir} holds its weights as differences from the snapshot {snapshot}, "
                              "whose file has changed since: restore it (`git checkout -- data/models`) and resume again")
