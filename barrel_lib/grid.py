@@ -27,6 +27,7 @@ from typing import Any
 from barrel_lib.training.checkpoints import REGIMES, REPO_ROOT
 from barrel_lib.method.envs import GAMES, check_game
 from barrel_lib.training.config import TrainConfig
+from barrel_lib.training.queue import CellOutcome, Outcome, train_cell
 
 GRID_FILE = REPO_ROOT / "grid.toml"
 
@@ -131,11 +132,9 @@ def load_grid(path: Path = GRID_FILE, profile: str | None = None) -> Grid:
 
 
 # ---------------------------------------------------------------- tasks (run inside Ray workers)
-def _train_task(cfg_fields: dict[str, Any], threads: int) -> str:
+def _train_task(cfg_fields: dict[str, Any], threads: int) -> CellOutcome:
     """One training cell in a Ray worker: the queue's ``train_cell``. Leaves the worker's pid in the run folder."""
     import torch
-
-    from barrel_lib.training.queue import train_cell
 
     torch.set_num_threads(threads)
     cfg = TrainConfig(**cfg_fields)
@@ -188,10 +187,10 @@ def _init_ray(address: str | None, num_cpus: int | None):
     return ray
 
 
-def run_train(grid: Grid, address: str | None = None, num_cpus: int | None = None) -> dict[str, str]:
+def run_train(grid: Grid, address: str | None = None, num_cpus: int | None = None) -> dict[str, CellOutcome]:
     """Train every unfinished cell of the grid as Ray tasks; returns ``Game/name -> outcome``."""
     todo = [c for c in grid.train_cells() if not c.is_done()]
-    outcomes = {f"{c.game}/{c.name}": "done already" for c in grid.train_cells() if c.is_done()}
+    outcomes = {f"{c.game}/{c.name}": CellOutcome(Outcome.DONE_ALREADY) for c in grid.train_cells() if c.is_done()}
     if not todo:
         return outcomes
     ray = _init_ray(address, num_cpus)
@@ -249,9 +248,10 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(str(err))
     if a.what == "train":
         outcomes = run_train(grid, a.address, a.num_cpus)
-        bad = {k: v for k, v in outcomes.items() if v.startswith("skipped")}
-        print(f"grid: {len(outcomes)} cells, {sum(v == 'exported' for v in outcomes.values())} exported, "
-              f"{sum(v == 'done already' for v in outcomes.values())} done already, {len(bad)} skipped", flush=True)
+        count = lambda o: sum(v.outcome is o for v in outcomes.values())
+        bad = {k: v for k, v in outcomes.items() if v.outcome is Outcome.SKIPPED}
+        print(f"grid: {len(outcomes)} cells, {count(Outcome.EXPORTED)} exported, "
+              f"{count(Outcome.DONE_ALREADY)} done already, {len(bad)} skipped", flush=True)
         if bad:
             sys.exit("grid: skipped cells:\n" + "\n".join(f"{k}: {v}" for k, v in bad.items()))
     else:

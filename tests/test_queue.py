@@ -246,7 +246,7 @@ def test_on_a_cpu_without_bf16_the_queue_trains_a_bf16_partial_run_last_and_says
     assert names(q.machine_order(asked, bf16_here=False)) == ["MsPacman", "SpaceInvaders"]
     monkeypatch.setattr(q, "cpu_has_bf16", lambda flags=None: False)
     trained = []
-    monkeypatch.setattr(q, "train_cell", lambda cfg: trained.append(cfg.game) or "skipped: test")
+    monkeypatch.setattr(q, "train_cell", lambda cfg: trained.append(cfg.game) or q.CellOutcome(q.Outcome.SKIPPED, "test"))
     assert q.run_queue(**kw) == [f"skipped SpaceInvaders {fresh.name}", f"skipped MsPacman {bf16_run.name}"]
     assert trained == ["SpaceInvaders", "MsPacman"]  # still trained here once nothing else is left
     table = q.status(**kw).splitlines()
@@ -326,7 +326,9 @@ def test_status_says_corrupted_with_the_fix_and_a_missing_sidecar_is_a_line_not_
     line = next(l for l in out.splitlines() if l.startswith("Breakout"))
     assert "corrupted" in line and "has no sidecar" in line
     assert not first.is_done() and not second.is_done()
-    assert [s.split(":")[0] for s in q.run_queue(**kw)] == ["skipped MsPacman nature-t1024", "skipped Breakout nature-t1024"]
+    assert q.run_queue(**kw) == ["skipped MsPacman nature-t1024", "skipped Breakout nature-t1024"]
+    skipped = q.train_cell(first)  # the outcome is typed; its reason names the damage and prints after "skipped: "
+    assert skipped.outcome is q.Outcome.SKIPPED and "sha256" in skipped.why and str(skipped) == f"skipped: {skipped.why}"
 
 
 def test_the_models_readme_and_the_status_page_list_each_exported_snapshot_below_its_run(tmp_path, monkeypatch):

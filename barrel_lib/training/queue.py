@@ -9,6 +9,8 @@ runs. ``--status`` prints the queue.
 
 from __future__ import annotations
 
+import enum
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +23,25 @@ from barrel_lib.training.config import TrainConfig, sidecar_mismatches
 from barrel_lib.training.run import train
 
 QUEUE = TRAINING  # the registry's cells in priority order (tests give the queue a list of their own here)
+
+
+class Outcome(enum.Enum):
+    """What bringing one cell to done did."""
+
+    DONE_ALREADY = "done already"
+    EXPORTED = "exported"
+    SKIPPED = "skipped"
+
+
+@dataclass(frozen=True)
+class CellOutcome:
+    """``train_cell``'s answer: what it did and, for a skipped cell, why (it prints as ``skipped: <why>``)."""
+
+    outcome: Outcome
+    why: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.outcome.value}: {self.why}" if self.why else self.outcome.value
 
 
 def cells(**overrides: Any) -> list[TrainConfig]:
@@ -144,24 +165,24 @@ def interim_agents(**overrides: Any) -> list[str]:
     return out
 
 
-def train_cell(cfg: TrainConfig, who: str = "queue") -> str:
+def train_cell(cfg: TrainConfig, who: str = "queue") -> CellOutcome:
     """Bring one cell to done: nothing if it is done, else train it (resuming its run) and export it.
-    Returns ``done already``, ``exported`` or ``skipped: <why>``. The local queue and the Ray grid both call it."""
+    The local queue and the Ray grid both call it."""
     label = f"{cfg.game} {cfg.name}"
     if cfg.is_done():
-        return "done already"
+        return CellOutcome(Outcome.DONE_ALREADY)
     damage = cfg.damage()
     if damage:  # restoring it from git is seconds; training it again is hours: the queue leaves that to a person
         print(f"{who}: skipping {label}: {damage} (or delete both files to train it again)", flush=True)
-        return f"skipped: {damage}"
+        return CellOutcome(Outcome.SKIPPED, damage)
     print(f"{who}: training {label} ({cfg.command()})", flush=True)
     try:
         train(cfg, resume=True)
     except (PrecisionUnavailable, RunLocked, ResumeFormatError) as err:
         print(f"{who}: skipping {label}: {err}", flush=True)
-        return f"skipped: {err}"
+        return CellOutcome(Outcome.SKIPPED, str(err))
     print(f"{who}: exported {label} to {cfg.checkpoint}; the pages that use it: python -m barrel_lib.book --stale", flush=True)
-    return "exported"
+    return CellOutcome(Outcome.EXPORTED)
 
 
 def run_queue(**overrides: Any) -> list[str]:
@@ -170,11 +191,11 @@ def run_queue(**overrides: Any) -> list[str]:
     done: list[str] = []
     with exclusive(probe.runs_dir / ".queue.lock", "the training queue"):
         for cfg in machine_order(cells(**overrides)):
-            outcome = train_cell(cfg)
-            if outcome == "done already":
+            result = train_cell(cfg)
+            if result.outcome is Outcome.DONE_ALREADY:
                 continue
-            done.append(f"{outcome.split(':')[0]} {cfg.game} {cfg.name}")
-            if outcome == "exported":
+            done.append(f"{result.outcome.value} {cfg.game} {cfg.name}")
+            if result.outcome is Outcome.EXPORTED:
                 write_models_readme(**overrides)
     return done
 
