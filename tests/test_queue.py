@@ -50,7 +50,7 @@ def test_a_shipped_agent_trained_without_the_fire_adapter_is_not_done_and_says_w
     shutil.copy(old.checkpoint.with_suffix(".json"), cfg.checkpoint.with_suffix(".json"))
     assert not cfg.is_done()
     state = q.cell_state(cfg)
-    assert state["state"] == "not started" and state["replaces"] == ["fire_after_life_loss: sidecar False, cell True"]
+    assert state.state is q.State.NOT_STARTED and state.replaces == ("fire_after_life_loss: sidecar False, cell True",)
     assert "shipped until retrained (fire_after_life_loss: sidecar False, cell True)" in q.models_readme(**kw)
     assert q.interim_agents(**kw) == [
         "Breakout `nature-t1024` is shipped until its cell is trained again: it differs from the cell in "
@@ -63,7 +63,7 @@ def test_the_queue_trains_each_unfinished_cell_once_and_then_has_nothing_to_do(t
     monkeypatch.setattr(q, "QUEUE", [dict(game="MsPacman", arch="nature", adversarial=False),
                                      dict(game="SpaceInvaders", arch="bam", adversarial=False)])
     kw = dict(timesteps=1024, **folders(tmp_path))
-    assert [s["state"] for s in map(q.cell_state, q.cells(**kw))] == ["not started", "not started"]
+    assert [s.state for s in map(q.cell_state, q.cells(**kw))] == [q.State.NOT_STARTED, q.State.NOT_STARTED]
     assert q.run_queue(**kw) == ["exported MsPacman nature-t1024", "exported SpaceInvaders bam-t1024"]
     assert all(c.is_done() for c in q.cells(**kw))
     assert q.run_queue(**kw) == []
@@ -83,7 +83,7 @@ def partial_cell(tmp_path, monkeypatch):
 
 def test_the_queue_resumes_a_partial_cell_where_it_stopped(tmp_path, monkeypatch):
     kw, cfg = partial_cell(tmp_path, monkeypatch)
-    assert q.cell_state(cfg)["state"] == "partial" and q.cell_state(cfg)["steps"] == 1024
+    assert q.cell_state(cfg).state is q.State.PARTIAL and q.cell_state(cfg).steps == 1024
     q.run_queue(**kw)
     _, meta = load_checkpoint(cfg.checkpoint, "nature")
     assert meta["timesteps"] == 2048 and meta["training"]["segments"][-1]["start_step"] == 1024
@@ -102,7 +102,7 @@ def test_a_bf16_run_goes_on_in_float32_on_a_cpu_without_bf16_and_the_switch_is_r
     first = q.cells(**kw)[0]
     train(first.replace(timesteps=1024, precision="bfloat16", runs_dir=tmp_path / "early"))
     shutil.copytree(tmp_path / "early" / "MsPacman" / "nature-t1024", first.run_dir)
-    assert q.cell_state(first)["precision"] == "bfloat16"
+    assert q.cell_state(first).precision == "bfloat16"
     monkeypatch.setattr(resume, "cpu_has_bf16", lambda flags=None: False)
     with pytest.raises(PrecisionUnavailable, match="--precision float32"):  # asked for bf16 explicitly: refused
         train(first.replace(precision="bfloat16"), resume=True)
@@ -159,9 +159,9 @@ def test_a_parked_cell_is_shown_with_the_steps_and_throughput_of_its_park_not_of
         seg = {"start_step": 1000, "end_step": end, "seconds": seconds, "precision": "float32", "cpu": f"CPU{end}"}
         (folder / "latest.json").write_text(json.dumps({"num_timesteps": end, "precision": "float32", "segments": [seg]}))
     here = q.cell_state(cfg)
-    assert (here["steps"], here["steps_per_s"], here["cpu"]) == (3000, 200.0, "CPU3000")  # this machine's runs folder
+    assert (here.steps, here.steps_per_s, here.cpu) == (3000, 200.0, "CPU3000")  # this machine's runs folder
     text, steps, s = q.committed_state(cfg, here)
-    assert text.startswith("partial, parked") and (steps, s["steps_per_s"], s["cpu"]) == (2000, 50.0, "CPU2000")  # git's
+    assert text.startswith("partial, parked") and (steps, s.steps_per_s, s.cpu) == (2000, 50.0, "CPU2000")  # git's
 
 
 def test_the_curves_figure_has_each_parked_cell_up_to_its_park(tmp_path):

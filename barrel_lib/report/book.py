@@ -253,14 +253,14 @@ def status_page(path: Path) -> Path:
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for cfg in cells():
         state, steps, s = committed_state(cfg, cell_state(cfg))
-        rate = f"{s['steps_per_s']} steps/s on {s.get('cpu')}" if s.get("steps_per_s") else ""
-        ev = f"{s['evaluation']:.1f}" if s["state"] == "done" else ""
-        lines.append(f"| {cfg.game} | {cfg.name} | {state} | {steps:,} | {rate} | {s.get('precision', '')} | {ev} |")
+        rate = f"{s.steps_per_s} steps/s on {s.cpu}" if s.steps_per_s else ""
+        ev = f"{s.evaluation:.1f}" if s.done else ""
+        lines.append(f"| {cfg.game} | {cfg.name} | {state} | {steps:,} | {rate} | {s.precision or ''} | {ev} |")
         for step, meta in shipped_snapshots(cfg):
             lines.append(f"| {cfg.game} | {cfg.snapshot_checkpoint(step).stem} | {snapshot_state(cfg, step)} | "
                          f"{meta['timesteps']:,} |  | {meta.get('precision', 'float32')} | {meta['evaluation']['mean']:.1f} |")
     lines += [""] + [f"- {line}" for line in interim_agents()]
-    left = [c for c in cells() if cell_state(c)["state"] != "done"]
+    left = [c for c in cells() if not cell_state(c).done]
     lines += ["", f"{len(left)} of {len(cells())} cells are not done yet: `make train` trains them in this order "
               "(resumable; one queue at a time)." if left else "Every cell of the queue is done."]
     return write_atomic(path, "\n".join(lines) + "\n")

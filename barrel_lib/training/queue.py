@@ -10,7 +10,7 @@ runs. ``--status`` prints the queue.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -76,26 +76,53 @@ def machine_order(cfgs: list[TrainConfig], bf16_here: bool | None = None) -> lis
     return sorted(cfgs, key=lambda cfg: (beyond_the_paper(cfg), waits_for_bf16(cfg, bf16_here)))  # stable otherwise
 
 
-def cell_state(cfg: TrainConfig) -> dict[str, Any]:
+class State(enum.Enum):
+    """Where a cell of the queue stands on this machine."""
+
+    DONE = "done"
+    CORRUPTED = "corrupted"
+    PARTIAL = "partial"
+    NOT_STARTED = "not started"
+
+
+@dataclass(frozen=True)
+class CellState:
+    """A cell's state with its steps; the throughput, CPU and precision of the run's last process where it has
+    trained; the sampled evaluation of a done cell; the damage of a corrupted one; and, for a cell whose path holds
+    an agent trained otherwise, how that agent differs from the cell (``replaces``)."""
+
+    state: State
+    steps: int = 0
+    steps_per_s: float | None = None
+    cpu: str | None = None
+    precision: str | None = None
+    evaluation: float | None = None
+    why: str = ""
+    replaces: tuple[str, ...] = ()
+
+    @property
+    def done(self) -> bool:
+        return self.state is State.DONE
+
+
+def cell_state(cfg: TrainConfig) -> CellState:
     """done / corrupted / partial / not started, with steps and the throughput of the run's last process."""
     damage = cfg.damage()
     if damage:
-        return {"state": "corrupted", "steps": 0, "why": damage}
+        return CellState(State.CORRUPTED, why=damage)
     if cfg.is_done():
         meta = read_sidecar(cfg.checkpoint)
         training = meta.get("training", {})
-        return {"state": "done", "steps": meta["timesteps"], "steps_per_s": training.get("last_steps_per_s"),
-                "cpu": training.get("last_cpu"),
-                "precision": precision_label(training.get("segments"), meta.get("precision", "float32")),
-                "evaluation": meta["evaluation"]["mean"]}
+        return CellState(State.DONE, meta["timesteps"], training.get("last_steps_per_s"), training.get("last_cpu"),
+                         precision_label(training.get("segments"), meta.get("precision", "float32")),
+                         meta["evaluation"]["mean"])
     # a checkpoint at the cell's path that is not done was trained otherwise (the Breakout agent trained
     # before the FIRE adapter): it stays shipped, and the book uses it, until the cell's own run replaces it
-    replaces = sidecar_mismatches(cfg, read_sidecar(cfg.checkpoint)) if cfg.checkpoint.exists() else []
+    replaces = tuple(sidecar_mismatches(cfg, read_sidecar(cfg.checkpoint))) if cfg.checkpoint.exists() else ()
     point = cfg.resume_point()
     if point is None:
-        return {"state": "not started", "steps": 0, "replaces": replaces}
-    return {"state": "partial", "steps": point["num_timesteps"], **last_run(point), "where": point["where"],
-            "replaces": replaces}
+        return CellState(State.NOT_STARTED, replaces=replaces)
+    return CellState(State.PARTIAL, point["num_timesteps"], **last_run(point), replaces=replaces)
 
 
 def last_run(point: dict[str, Any]) -> dict[str, Any]:
@@ -118,19 +145,19 @@ def precision_label(segments: list[dict[str, Any]] | None, precision: str) -> st
     return ", ".join([changes[0][0]] + [f"{p} from {step:,}" for p, step in changes[1:]])
 
 
-def hours_left(cfg: TrainConfig, s: dict[str, Any], shipped: list[TrainConfig]) -> str:
+def hours_left(cfg: TrainConfig, s: CellState, shipped: list[TrainConfig]) -> str:
     """The cell's estimated hours left at its last measured rate (a cell not started: at its regime's last rate
     in the same game, ``~``); empty when done or never measured. The rate is the CPU's that measured it."""
-    if s["state"] in ("done", "corrupted"):
+    if s.state in (State.DONE, State.CORRUPTED):
         return ""
-    rate, approx = s.get("steps_per_s"), ""
+    rate, approx = s.steps_per_s, ""
     if not rate:
         twins = [t for t in shipped if t.game == cfg.game and t.regime == cfg.regime and t.is_done()]
         rate = next((r for r in (read_sidecar(t.checkpoint).get("training", {}).get("last_steps_per_s") for t in twins) if r), None)
         approx = "~"
     if not rate:
         return ""
-    return f"  {approx}{(cfg.timesteps - s['steps']) / rate / 3600:.1f} h left"
+    return f"  {approx}{(cfg.timesteps - s.steps) / rate / 3600:.1f} h left"
 
 
 def status(**overrides: Any) -> str:
@@ -139,16 +166,16 @@ def status(**overrides: Any) -> str:
     queue = cells(**overrides)
     for cfg in queue:
         s = cell_state(cfg)
-        steps = f"{s['steps']:,} of {cfg.timesteps:,}" if s["state"] == "partial" else f"{s['steps']:,}"
-        rate = f"{s['steps_per_s']} steps/s ({(s.get('cpu') or '?')[:12]})" if s.get("steps_per_s") else "-"
-        extra = f"  eval {s['evaluation']:.1f}" if s["state"] == "done" else \
-            f"  {s['why']}" if s["state"] == "corrupted" else hours_left(cfg, s, queue)
-        if s.get("replaces"):
-            extra += f"  (replaces the shipped agent: {'; '.join(s['replaces'])})"
+        steps = f"{s.steps:,} of {cfg.timesteps:,}" if s.state is State.PARTIAL else f"{s.steps:,}"
+        rate = f"{s.steps_per_s} steps/s ({(s.cpu or '?')[:12]})" if s.steps_per_s else "-"
+        extra = f"  eval {s.evaluation:.1f}" if s.done else \
+            f"  {s.why}" if s.state is State.CORRUPTED else hours_left(cfg, s, queue)
+        if s.replaces:
+            extra += f"  (replaces the shipped agent: {'; '.join(s.replaces)})"
         if waits_for_bf16(cfg):
             extra += "  (trained last on this CPU, which has no bf16: it goes on faster on one that has)"
-        lines.append(f"{cfg.game + ' ' + cfg.name:<32} {s['state']:<12} {steps:>22}  {rate:<28} "
-                     f"{s.get('precision', '-')}{extra}")
+        lines.append(f"{cfg.game + ' ' + cfg.name:<32} {s.state.value:<12} {steps:>22}  {rate:<28} "
+                     f"{s.precision or '-'}{extra}")
     return "\n".join(lines)
 
 
@@ -157,7 +184,7 @@ def interim_agents(**overrides: Any) -> list[str]:
     the pages use it meanwhile, in the cell's own env protocol."""
     out = []
     for cfg in cells(**overrides):
-        replaces = cell_state(cfg).get("replaces")
+        replaces = cell_state(cfg).replaces
         if replaces:
             out.append(f"{cfg.game} `{cfg.name}` is shipped until its cell is trained again: it differs from the cell in "
                        f"{'; '.join(replaces)}. The pages use it meanwhile, playing in the cell's env (`{cfg.command()}` "
@@ -231,20 +258,20 @@ def models_readme(**overrides: Any) -> str:
     for cfg in cells(**overrides):
         s = cell_state(cfg)
         zoo = near(cfg.game, cfg.timesteps)
-        if s.get("replaces"):  # the agent shipped at the cell's path meanwhile, trained otherwise
+        if s.replaces:  # the agent shipped at the cell's path meanwhile, trained otherwise
             meta = read_sidecar(cfg.checkpoint)
-            row = [cfg.game, cfg.name, f"shipped until retrained ({'; '.join(s['replaces'])})", f"{meta['timesteps']:,}",
+            row = [cfg.game, cfg.name, f"shipped until retrained ({'; '.join(s.replaces)})", f"{meta['timesteps']:,}",
                    meta.get("precision", "float32"), *agent_columns(meta, zoo, meta.get("training", {}))]
             command = f"`{meta['command']}`" if meta.get("command") else "not recorded (handed over)"
             lines.append("| " + " | ".join(row + [command]) + " |")
         state, steps, s = committed_state(cfg, s)
-        row = [cfg.game, cfg.name, state, f"{steps:,}", s.get("precision", "")]
-        if s["state"] == "done":
+        row = [cfg.game, cfg.name, state, f"{steps:,}", s.precision or ""]
+        if s.done:
             meta = read_sidecar(cfg.checkpoint)
-            row += agent_columns(meta, zoo, {"last_steps_per_s": s.get("steps_per_s"), "last_cpu": s.get("cpu"),
+            row += agent_columns(meta, zoo, {"last_steps_per_s": s.steps_per_s, "last_cpu": s.cpu,
                                              **meta.get("training", {})})
         else:
-            rate = f"{s['steps_per_s']} ({s.get('cpu')})" if s.get("steps_per_s") else ""
+            rate = f"{s.steps_per_s} ({s.cpu})" if s.steps_per_s else ""
             row += ["", "", f"{zoo:.0f}", "", rate, ""]
         row.append(f"`{cfg.command()}`")
         lines.append("| " + " | ".join(row) + " |")
@@ -255,17 +282,17 @@ def models_readme(**overrides: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
-def committed_state(cfg: TrainConfig, s: dict[str, Any]) -> tuple[str, int, dict[str, Any]]:
+def committed_state(cfg: TrainConfig, s: CellState) -> tuple[str, int, CellState]:
     """A cell's state as the committed tables give it (``cell_state`` is this machine's): a partial cell
     at its park, what a fresh clone resumes from, or marked as a runs folder outside git. Returns the
     state's text, its steps and ``s`` with the park's precision and last throughput."""
-    parked = cfg.resume_point(parked_only=True) if s["state"] != "done" else None
+    parked = cfg.resume_point(parked_only=True) if not s.done else None
     if parked is not None:
         where = cfg.parked.relative_to(REPO_ROOT) if cfg.parked.is_relative_to(REPO_ROOT) else cfg.parked
-        return f"partial, parked (`{where}`)", parked["num_timesteps"], {**s, **last_run(parked)}
-    if s["state"] == "partial":
-        return "partial, not parked (a runs folder outside git)", s["steps"], s
-    return s["state"], s["steps"], s
+        return f"partial, parked (`{where}`)", parked["num_timesteps"], replace(s, **last_run(parked))
+    if s.state is State.PARTIAL:
+        return "partial, not parked (a runs folder outside git)", s.steps, s
+    return s.state.value, s.steps, s
 
 
 def agent_columns(meta: dict[str, Any], zoo: float, training: dict[str, Any]) -> list[str]:
