@@ -172,7 +172,11 @@ def test_the_claims_page_marks_every_claim_from_the_numbers(built):
 def test_pages_name_the_checkpoints_they_were_computed_from(built):
     root, _, _ = built
     used = book.page_checkpoints(root / "pages" / "defense_MsPacman.ipynb")
-    assert set(used) == {"MsPacman/bam_adv"} and book.stale_pages(root / "pages") == []
+    # Table 3's page is computed from every shipped BAM-CNN-Adv. agent of its game (each budget a column): the
+    # 2M agent always, a 10M twin once shipped; and from nothing else
+    expected = {k for k in book.shipped_agents() if any(fnmatchcase(k, p) for p in book.page_uses("defense_MsPacman"))}
+    assert "MsPacman/bam_adv" in expected and all(k.startswith("MsPacman/bam_adv") for k in expected)
+    assert set(used) == expected and book.stale_pages(root / "pages") == []
     assert book.missing_agents(root / "pages") == []
 
 
