@@ -337,3 +337,28 @@ def test_transfer_findings_read_each_recovered_row_against_the_plain_policy_and_
     assert line == ("- **SpaceInvaders in games (eps 0.05)**: recovery mask, white-box (the target itself): x5.20 [3.60, 7.60] "
                     "of the plain agent's: raises the score (the recovered score is x0.96 [0.71, 1.30] of random play's, "
                     "not distinguishable from random play).")
+
+
+def test_the_agents_line_counts_the_10m_agents_shipped_and_reads_scores_only_of_those_with_clean_games(tmp_path, monkeypatch):
+    """The claims header says how many agents are trained at 10M (from the shipped agents) and the clean score of
+    those whose Table 2 games are computed: one count can run ahead of the other (an agent just exported)."""
+    import shutil
+
+    from barrel_lib.analysis import tables
+    from barrel_lib.core.paths import DATA_DIR
+    from barrel_lib.report.verdicts import agents_line
+
+    shutil.copy(DATA_DIR / "results" / "table2_reward.csv", tmp_path / "table2_reward.csv")
+    t2 = pd.read_csv(tmp_path / "table2_reward.csv")
+    clean = t2[(t2.status == "ours") & (t2.env == "default") & (t2.actions == "sampled") & (t2.steps == 10_000_000)]
+    assert len(clean) == 1, "the committed Table 2 holds the 10M MsPacman BAM-CNN-Adv.'s clean games"
+    share = f"{(clean['mean'] / clean['paper_mean']).iloc[0]:.0%}"
+    agents = {("MsPacman", "bam_adv-t10000000")}
+    monkeypatch.setattr(tables, "shipped", lambda game, cell: (game, cell) in agents)
+    assert f"1 of the 12 is trained; its clean score is {share} of the paper's (" in agents_line(tmp_path)
+    agents.add(("Breakout", "bam_adv-t10000000"))  # shipped, its clean games not computed yet
+    line = agents_line(tmp_path)
+    assert f"2 of the 12 are trained; of the 1 with clean games computed, the clean score is {share} of the paper's; " \
+           "1 has no clean games computed yet" in line
+    t2[t2.steps != 10_000_000].to_csv(tmp_path / "table2_reward.csv", index=False)  # no 10M game computed
+    assert "2 of the 12 are trained; their clean games are not computed yet (" in agents_line(tmp_path)

@@ -940,14 +940,17 @@ def agents_line(results_dir) -> str:
     trained = [(g, r) for g in GAMES for r in paper.REGIME_LABELS if shipped(g, strength.name(r))]
     t10 = Tables(root, strength).get("table2")
     c10 = t10[(t10.status == Status.OURS) & (t10.env == "default") & (t10.actions == "sampled")] if t10 is not None else t10
-    line += f" At {strength.steps:,} steps (the RL Zoo's budget), {len(trained)} of the {len(GAMES) * len(paper.REGIME_LABELS)} "
-    line += "is trained" if len(trained) == 1 else "are trained"
-    if c10 is not None and len(c10) == 1:
-        line += f"; its clean score is {(c10['mean'] / c10['paper_mean']).iloc[0]:.0%} of the paper's"
-    elif c10 is not None and len(c10):
+    n, k = len(trained), 0 if c10 is None else len(c10)  # agents shipped at 10M; of them, with clean games computed
+    line += f" At {strength.steps:,} steps (the RL Zoo's budget), {n} of the {len(GAMES) * len(paper.REGIME_LABELS)} "
+    line += "is trained" if n == 1 else "are trained"
+    if k:
         f10 = c10["mean"] / c10["paper_mean"]
-        line += (f"; their clean scores are {f10.median():.0%} of the paper's at the median ({f10.min():.0%} to "
-                 f"{f10.max():.0%})")
+        scores = (f"the clean score is {f10.iloc[0]:.0%} of the paper's" if k == 1 else
+                  f"the clean scores are {f10.median():.0%} of the paper's at the median ({f10.min():.0%} to {f10.max():.0%})")
+        line += f"; {'its' if n == 1 else 'their'} {scores[4:]}" if k == n else f"; of the {k} with clean games computed, {scores}"
+    if n > k:
+        line += (f"; {'its' if n == 1 else 'their'} clean games are not computed yet" if k == 0 else
+                 f"; {n - k} {'has' if n - k == 1 else 'have'} no clean games computed yet")
     return line + " (the training queue trains the rest: the status page)."
 
 
