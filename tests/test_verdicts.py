@@ -342,21 +342,21 @@ def test_transfer_findings_read_each_recovered_row_against_the_plain_policy_and_
 def test_the_agents_line_counts_the_10m_agents_shipped_and_reads_scores_only_of_those_with_clean_games(tmp_path, monkeypatch):
     """The claims header says how many agents are trained at 10M (from the shipped agents) and the clean score of
     those whose Table 2 games are computed: one count can run ahead of the other (an agent just exported)."""
-    import shutil
-
     from barrel_lib.analysis import tables
     from barrel_lib.core.paths import DATA_DIR
     from barrel_lib.report.verdicts import agents_line
 
-    shutil.copy(DATA_DIR / "results" / "table2_reward.csv", tmp_path / "table2_reward.csv")
-    t2 = pd.read_csv(tmp_path / "table2_reward.csv")
+    t2 = pd.read_csv(DATA_DIR / "results" / "table2_reward.csv")
     clean = t2[(t2.status == "ours") & (t2.env == "default") & (t2.actions == "sampled") & (t2.steps == 10_000_000)]
-    assert len(clean) == 1, "the committed Table 2 holds the 10M MsPacman BAM-CNN-Adv.'s clean games"
-    share = f"{(clean['mean'] / clean['paper_mean']).iloc[0]:.0%}"
-    agents = {("MsPacman", "bam_adv-t10000000")}
+    assert len(clean), "the committed Table 2 holds a 10M agent's clean games"
+    first = clean.iloc[0]  # one 10M agent: the table keeps its rows and drops the other 10M agents'
+    t2 = t2[(t2.steps != 10_000_000) | ((t2.game == first.game) & (t2.regime == first.regime))]
+    t2.to_csv(tmp_path / "table2_reward.csv", index=False)
+    share = f"{first['mean'] / first['paper_mean']:.0%}"
+    agents = {(first.game, f"{first.regime}-t10000000")}
     monkeypatch.setattr(tables, "shipped", lambda game, cell: (game, cell) in agents)
     assert f"1 of the 12 is trained; its clean score is {share} of the paper's (" in agents_line(tmp_path)
-    agents.add(("Breakout", "bam_adv-t10000000"))  # shipped, its clean games not computed yet
+    agents.add(("Breakout" if first.game != "Breakout" else "MsPacman", "nature-t10000000"))  # shipped, no clean games yet
     line = agents_line(tmp_path)
     assert f"2 of the 12 are trained; of the 1 with clean games computed, the clean score is {share} of the paper's; " \
            "1 has no clean games computed yet" in line
