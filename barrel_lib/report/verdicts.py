@@ -945,9 +945,9 @@ def agents_line(results_dir) -> str:
     line += "is trained" if n == 1 else "are trained"
     if k:
         f10 = c10["mean"] / c10["paper_mean"]
-        scores = (f"the clean score is {f10.iloc[0]:.0%} of the paper's" if k == 1 else
-                  f"the clean scores are {f10.median():.0%} of the paper's at the median ({f10.min():.0%} to {f10.max():.0%})")
-        line += f"; {'its' if n == 1 else 'their'} {scores[4:]}" if k == n else f"; of the {k} with clean games computed, {scores}"
+        scores = (f"clean score is {f10.iloc[0]:.0%} of the paper's" if k == 1 else
+                  f"clean scores are {f10.median():.0%} of the paper's at the median ({f10.min():.0%} to {f10.max():.0%})")
+        line += f"; {'its' if n == 1 else 'their'} {scores}" if k == n else f"; of the {k} with clean games computed, the {scores}"
     if n > k:
         line += (f"; {'its' if n == 1 else 'their'} clean games are not computed yet" if k == 0 else
                  f"; {n - k} {'has' if n - k == 1 else 'have'} no clean games computed yet")
