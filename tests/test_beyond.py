@@ -160,23 +160,42 @@ def test_the_no_drop_claim_is_judged_on_the_difference_with_a_margin(tmp_path):
 
     claim = lambda cells: table2_claim(cells, "Inference, MsPacman: the BAM layer does not drop")  # noqa: E731
     assert claim({("nature", "default"): scores(700)}).verdict == Verdict.NOT_TRAINED  # nothing to compare it with
-    same = claim({("nature", "default"): scores(700), ("bam", "default"): scores(698)})
+    adv = {("nature_adv", "default"): scores(700), ("bam_adv", "default"): scores(699)}  # the second pair, no loss
+    same = claim({("nature", "default"): scores(700), ("bam", "default"): scores(698), **adv})
     assert same.verdict == Verdict.REPRODUCED and "bam - nature -2.0" in same.evidence  # a clear absence of a loss
-    worse = claim({("nature", "default"): scores(700), ("bam", "default"): scores(600)})
+    worse = claim({("nature", "default"): scores(700), ("bam", "default"): scores(600), **adv})
     assert worse.verdict == Verdict.CONTRADICTED  # the loss's interval excludes 0
-    wide = claim({("nature", "default"): scores(700, spread=400), ("bam", "default"): scores(650, spread=400)})
+    wide = claim({("nature", "default"): scores(700, spread=400), ("bam", "default"): scores(650, spread=400), **adv})
     assert wide.verdict == Verdict.INCONCLUSIVE and "games would decide it" in wide.evidence
+
+
+def test_a_claim_over_every_setting_waits_for_the_settings_not_judged_yet():
+    """One pair of agents cannot reproduce "neither drops clean performance" (the other pair is not trained), but
+    one pair with a clear loss contradicts it; one agent cannot reproduce "every agent scores worse", one agent
+    clearly scoring more under attack contradicts it; one pair can reproduce "can improve" but not contradict it."""
+    from barrel_lib.report.verdicts import Verdict
+
+    no_drop = lambda cells: table2_claim(cells, "Inference, MsPacman: the BAM layer does not drop")  # noqa: E731
+    assert no_drop({("nature", "default"): scores(700), ("bam", "default"): scores(698)}).verdict == Verdict.NOT_TRAINED
+    assert no_drop({("nature", "default"): scores(700), ("bam", "default"): scores(600)}).verdict == Verdict.CONTRADICTED
+    worse = lambda cells: table2_claim(cells, "Table 2 and Results, MsPacman: every agent scores noticeably worse")  # noqa: E731
+    one = worse({("bam_adv", "default"): scores(1500), ("bam_adv", "attacked"): scores(600)})
+    assert one.verdict == Verdict.NOT_TRAINED and "(1 of 4 agents)" in one.evidence and "bam_adv -900.0" in one.evidence
+    assert worse({("bam_adv", "default"): scores(600), ("bam_adv", "attacked"): scores(700)}).verdict == Verdict.CONTRADICTED
+    improve = lambda cells: table2_claim(cells, "Results, MsPacman: adversarial training can improve")  # noqa: E731
+    assert improve({("nature", "default"): scores(700), ("nature_adv", "default"): scores(900)}).verdict == Verdict.REPRODUCED
+    assert improve({("nature", "default"): scores(700), ("nature_adv", "default"): scores(500)}).verdict == Verdict.NOT_TRAINED
 
 
 def test_the_attack_claim_needs_every_agent_clearly_worse_attacked():
     from barrel_lib.report.verdicts import Verdict
 
     claim = lambda cells: table2_claim(cells, "Table 2 and Results, MsPacman: every agent scores noticeably worse")  # noqa: E731
-    clear = {("nature", "default"): scores(700), ("nature", "attacked"): scores(100)}
-    assert claim(clear).verdict == Verdict.REPRODUCED and "(1 of 4 agents)" in claim(clear).evidence
+    clear = {(r, e): scores(700 if e == "default" else 100) for r in REGIMES for e in ("default", "attacked")}
+    assert claim(clear).verdict == Verdict.REPRODUCED and "(4 of 4 agents)" in claim(clear).evidence
     spans = {**clear, ("bam", "default"): scores(700, spread=500), ("bam", "attacked"): scores(650, spread=500)}
     assert claim(spans).verdict == Verdict.INCONCLUSIVE  # "not clearly worse" is no longer a success
-    zero = {("nature", "default"): scores(0, spread=0), ("nature", "attacked"): scores(0, spread=0)}
+    zero = {**clear, ("nature", "default"): scores(0, spread=0), ("nature", "attacked"): scores(0, spread=0)}
     assert claim(zero).verdict == Verdict.CONTRADICTED  # 0 against 0 in every game: no drop at all
 
 

@@ -31,6 +31,9 @@ def test_claims_over_settings_combine_strictly_and_existence_claims_by_any():
     R, C, I = Verdict.REPRODUCED, Verdict.CONTRADICTED, Verdict.INCONCLUSIVE
     assert all_of([R, R]) == R and all_of([R, I]) == I and all_of([R, C, I]) == C and all_of([]) == Verdict.NOT_TRAINED
     assert any_of([C, R]) == R and any_of([C, I]) == I and any_of([C, C]) == C
+    T = Verdict.NOT_TRAINED  # the settings not judged yet: they decide unless a judged one already does
+    assert all_of([R, R], T) == T and all_of([R, C], T) == C and all_of([], Verdict.NOT_COMPUTED) == Verdict.NOT_COMPUTED
+    assert any_of([C, C], T) == T and any_of([C, R], T) == R
 
 
 def test_games_needed_grows_as_the_effect_shrinks():

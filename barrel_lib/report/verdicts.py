@@ -87,22 +87,29 @@ def judge_no_cost(low: float, high: float, margin: float) -> Verdict:
     return Verdict.REPRODUCED if low >= -margin else Verdict.INCONCLUSIVE
 
 
-def all_of(verdicts: list[Verdict]) -> Verdict:
-    """A claim over several settings ("in any case", "every agent"): contradicted if any is, reproduced if all are."""
+def all_of(verdicts: list[Verdict], pending: Verdict | None = None) -> Verdict:
+    """A claim over several settings ("in any case", "every agent"): contradicted if any is, reproduced if all are.
+    ``pending``: the verdict of the settings not judged yet (their agent not trained, their cells not computed), where
+    some are; one contradicting setting still decides the claim, but the settings judged cannot reproduce it."""
     if not verdicts:
-        return Verdict.NOT_TRAINED
+        return pending or Verdict.NOT_TRAINED
     if Verdict.CONTRADICTED in verdicts:
         return Verdict.CONTRADICTED
+    if pending is not None:
+        return pending
     return Verdict.REPRODUCED if all(v == Verdict.REPRODUCED for v in verdicts) else Verdict.INCONCLUSIVE
 
 
-def any_of(verdicts: list[Verdict]) -> Verdict:
+def any_of(verdicts: list[Verdict], pending: Verdict | None = None) -> Verdict:
     """A claim that something can happen ("can improve"): reproduced if any setting shows it, contradicted if all
-    contradict it."""
+    contradict it. ``pending``: as in ``all_of``; one reproducing setting still decides the claim, but the settings
+    judged cannot contradict it."""
     if not verdicts:
-        return Verdict.NOT_TRAINED
+        return pending or Verdict.NOT_TRAINED
     if Verdict.REPRODUCED in verdicts:
         return Verdict.REPRODUCED
+    if pending is not None:
+        return pending
     return Verdict.CONTRADICTED if all(v == Verdict.CONTRADICTED for v in verdicts) else Verdict.INCONCLUSIVE
 
 
@@ -484,6 +491,13 @@ def _missing(regimes, game: str, is_shipped) -> Verdict:
     return Verdict.NOT_COMPUTED if all(is_shipped(game, r) for r in regimes) else Verdict.NOT_TRAINED
 
 
+def _pending(regimes, judged, game: str, is_shipped) -> Verdict | None:
+    """The verdict of a claim's settings not judged yet: ``_missing`` of the ``regimes`` outside ``judged``, None
+    where every one is judged."""
+    rest = [r for r in regimes if r not in set(judged)]
+    return _missing(rest, game, is_shipped) if rest else None
+
+
 def _seeds(x) -> str:
     """`` (3 seeds)`` after an agent judged on several training seeds, nothing after one."""
     return f" ({len(x.per_seed)} seeds)" if isinstance(x, Runs) else ""
@@ -523,15 +537,17 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
             vs.append(v)
             parts.append(f"{rg}{_seeds(a)} {interval_text(a.mean() - d.mean(), lo, hi)} (paper {ref[(game, rg, 'attacked')] - ref[(game, rg, 'default')]:+.1f}): {v.value}")
         out.append(Claim(f"Table 2 and Results, {game}: every agent scores noticeably worse under attack", "reward_table",
-                         all_of(vs) if vs else _missing(paper.REGIME_LABELS, game, is_shipped), "attacked - default mean score: " + "; ".join(parts) + f" ({len(agents)} of 4 agents)"
+                         all_of(vs, _pending(paper.REGIME_LABELS, agents, game, is_shipped)),
+                         "attacked - default mean score: " + "; ".join(parts) + f" ({len(agents)} of 4 agents)"
                          if agents else "no agent with both cells", "attacked - default mean score, each agent"))
         for what, pairs, note in (
                 ("the BAM layer", (("bam", "nature"), ("bam_adv", "nature_adv")), ""),
                 ("adversarial training", (("nature_adv", "nature"), ("bam_adv", "bam")),
                  "; the Training paragraph's \"attacking only every 10th frame had no significant impact on training "
                  "performance\" is the same quantity")):
-            parts, vs = [], []
+            parts, vs, judged = [], [], []
             for x_, y_, x, y, lo, hi, paper_diff in clean_diffs(pairs):
+                judged += [x_, y_]
                 margin = NO_COST_MARGIN * y.mean()
                 v = judge_no_cost(lo, hi, margin)
                 vs.append(v)
@@ -542,17 +558,18 @@ def table2_claims(scores: dict[tuple[str, str, str, str], Any], games, actions: 
                 parts.append(f"{x_}{_seeds(x)} - {y_}{_seeds(y)} {interval_text(x.mean() - y.mean(), lo, hi)} against a margin of -{_fmt(margin)} "
                              f"(paper {paper_diff:+.1f}): {v.value}{more}")
             out.append(Claim(f"Inference, {game}: {what} does not drop clean performance", "reward_table",
-                             all_of(vs) if vs else _missing({r for pair in pairs for r in pair}, game, is_shipped),
+                             all_of(vs, _pending({r for pair in pairs for r in pair}, judged, game, is_shipped)),
                              ("clean mean score, with - without: " + "; ".join(parts) if parts else
                               "needs an agent with and one without it") + note,
                              f"with - without {what}, clean mean score (no cost: above -{NO_COST_MARGIN:.0%} of without)"))
-        parts, vs = [], []
+        parts, vs, judged = [], [], []
         for x_, y_, x, y, lo, hi, paper_diff in clean_diffs(ADV_PAIRS):
+            judged += [x_, y_]
             v = judge(lo, hi, 0.0)
             vs.append(v)
             parts.append(f"{x_}{_seeds(x)} - {y_}{_seeds(y)} {interval_text(x.mean() - y.mean(), lo, hi)} (paper {paper_diff:+.1f}): {v.value}")
         out.append(Claim(f"Results, {game}: adversarial training can improve clean performance", "reward_table",
-                         any_of(vs) if vs else _missing({r for pair in ADV_PAIRS for r in pair}, game, is_shipped),
+                         any_of(vs, _pending({r for pair in ADV_PAIRS for r in pair}, judged, game, is_shipped)),
                          "clean mean score, adversarial - plain: " + "; ".join(parts) if parts else
                          "needs an agent with and one without adversarial training", "adversarial - plain clean mean score"))
     return out
