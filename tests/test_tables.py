@@ -197,7 +197,7 @@ def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored
 
     from barrel_lib.report.verdicts import Verdict, table1_claim
 
-    row = lambda **kw: pd.Series({"game": "Breakout", "actions": "sampled", "regimes_compared": 2, "paper_ratio": 4.2,  # noqa: E731
+    row = lambda **kw: pd.Series({"game": "Breakout", "actions": "sampled", "regimes_compared": 4, "paper_ratio": 4.2,  # noqa: E731
                                   "ratio_ci_low": float("nan"), "ratio_ci_high": float("nan"), **kw})
     c = table1_claim(row(ratio=float("nan"), recovery_mean=0.0))  # 0 / 0: beats nothing (a zero baseline)
     assert c.verdict == Verdict.CONTRADICTED and "scored 0 in every game" in c.evidence and "nan" not in c.evidence
@@ -207,6 +207,22 @@ def test_table1s_verdict_without_a_ratio_says_whether_the_recovered_agent_scored
     assert c.verdict == Verdict.INCONCLUSIVE and c.row()["paper_in_interval"] == "no" and "about" in c.evidence
     assert table1_claim(row(ratio=0.5, ratio_ci_low=0.3, ratio_ci_high=0.8, recovery_mean=9.0)).verdict == Verdict.CONTRADICTED
     assert not table1_claim(row(actions="argmax", ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, recovery_mean=9.0)).counted
+
+
+def test_table1s_claim_against_some_of_the_baselines_can_be_contradicted_not_reproduced():
+    """With one of the four baselines trained (the 10M column today), a ratio clearly above 1 says nothing of the
+    best baseline (another may score more); one clearly below 1 already loses to it."""
+    import pandas as pd
+
+    from barrel_lib.report.verdicts import Verdict, table1_claim
+
+    row = lambda **kw: pd.Series({"game": "MsPacman", "actions": "sampled", "regimes_compared": 1, "paper_ratio": 1.36,  # noqa: E731
+                                  "recovery_mean": 500.0, **kw})
+    above = table1_claim(row(ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0))
+    assert above.verdict == Verdict.NOT_TRAINED and "1 of 4 baselines (the others not trained yet" in above.evidence
+    assert table1_claim(row(ratio=0.5, ratio_ci_low=0.3, ratio_ci_high=0.8)).verdict == Verdict.CONTRADICTED
+    assert table1_claim(row(ratio=0.9, ratio_ci_low=0.7, ratio_ci_high=1.2)).verdict == Verdict.NOT_TRAINED
+    assert table1_claim(row(ratio=1.5, ratio_ci_low=1.1, ratio_ci_high=2.0, regimes_compared=4)).verdict == Verdict.REPRODUCED
 
 # Replaying an agent's state games takes 20-40 s here, and the agents with state cells grow with the queue: each
 # game's test replays REPLAYED_REGIMES of them, drawn anew per commit (seeded by its hash, so a failure comes back
