@@ -329,7 +329,7 @@ def eps_label(e: float) -> str:
     return f"{round(grey)}/255" if e < 0.02 and abs(grey - round(grey)) < 1e-6 else f"{e:g}"
 
 
-INTEGER_COLUMNS = {"steps", "restarts", "n_states", "n", "n_games", "bin", "truncated", "batch"}
+INTEGER_COLUMNS = {"steps", "restarts", "n_states", "n", "n_games", "bin", "truncated", "batch", "baselines"}
 
 
 def agent_label(regime: Any) -> str | None:
