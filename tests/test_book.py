@@ -6,6 +6,7 @@ import shutil
 import subprocess
 from fnmatch import fnmatchcase
 from html import unescape
+from pathlib import Path
 
 import pytest
 
@@ -83,7 +84,7 @@ def test_every_notebook_executes_once_and_the_site_builds(built):
     html = root / "_build" / "html"
     for name in list(book.PAGES) + ["status"]:
         assert (html / "pages" / f"{name}.html").exists(), name
-    executed = {p.stem for p in (root / "pages").glob("*.ipynb")}
+    executed = {p.stem for p in book.executed_pages(root / "pages")}
     assert executed == set(registry.quick_pages()) and {book.PAGES[p][0] for p in executed} == set(registry.NOTEBOOKS)
     assert set(registry.QUICK_GAME.values()) == set(GAMES)
     for name in set(book.PAGES) - executed:
@@ -182,9 +183,9 @@ def test_pages_name_the_checkpoints_they_were_computed_from(built):
 
 def test_committed_pages_were_computed_from_the_shipped_checkpoints():
     pages = REPO_ROOT / "book" / "pages"
-    assert sorted(p.stem for p in pages.glob("*.ipynb")) == sorted(book.PAGES), "run `make book` and commit book/pages"
+    assert [p.stem for p in book.executed_pages(pages)] == sorted(book.PAGES), "run `make book` and commit book/pages"
     assert book.stale_pages(pages) == [], "pages out of date: run `python -m barrel_lib.book --stale` and commit them"
-    for page in pages.glob("*.ipynb"):  # book.USES names every cell a page is computed from, and no other
+    for page in book.executed_pages(pages):  # book.USES names every cell a page is computed from, and no other
         undeclared = [k for k in book.page_checkpoints(page) if not any(fnmatchcase(k, p) for p in book.page_uses(page.stem))]
         assert undeclared == [], f"{page.stem} is computed from {undeclared}, which book.USES does not list for it"
 
@@ -194,7 +195,7 @@ def test_a_newly_shipped_agent_makes_just_the_pages_that_use_it_stale(tmp_path, 
     before the queue exported it. ``--stale`` then selects exactly the pages whose ``USES`` match that agent."""
     cell = "MsPacman/nature"
     shutil.copytree(REPO_ROOT / "book" / "pages", tmp_path / "pages")
-    for page in (tmp_path / "pages").glob("*.ipynb"):
+    for page in book.executed_pages(tmp_path / "pages"):
         page.write_text(re.sub(rf"`{re.escape(cell)}` sha256 `[0-9a-f]{{64}}`;? ?", "", page.read_text()))
     expected = {"training_curves", "reward_table", "summary_table", "beyond_sweep_MsPacman", "beyond_strength",
                 "beyond_suite", "beyond_transfer"}
@@ -223,6 +224,32 @@ def test_a_failing_notebook_keeps_the_last_good_page(tmp_path):
     err = book.execute("defense_table", page, {"game": "Pong", "results_dir": str(tmp_path / "r")})
     assert err is not None and "unknown game" in err
     assert page.read_text() == "last good page" and not list(tmp_path.glob("pages/.*"))
+
+
+def test_an_interrupted_page_run_keeps_the_last_good_page_and_a_killed_one_is_not_read_as_a_page(tmp_path, monkeypatch):
+    """Ctrl-C during a page's run removes its half-written file and re-raises; a run killed outright leaves its
+    running file, which ``executed_pages`` (and so ``stale``, ``missing_agents``, the build) does not read."""
+    import papermill
+
+    page = tmp_path / "pages" / "defense_X.ipynb"
+    page.parent.mkdir()
+    page.write_text("last good page")
+
+    def interrupted(_notebook, out, **_kw):
+        Path(out).write_text("{half a notebook")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(papermill, "execute_notebook", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        book.execute("defense_table", page, {"game": "MsPacman"})
+    assert page.read_text() == "last good page" and not book.running_page(page).exists()
+    shutil.copy(REPO_ROOT / "book" / "pages" / "reward_table.ipynb", tmp_path / "pages" / "reward_table.ipynb")
+    book.running_page(tmp_path / "pages" / "summary_table.ipynb").write_text("{half a notebook")  # killed: no cleanup ran
+    assert [p.name for p in book.executed_pages(tmp_path / "pages")] == ["defense_X.ipynb", "reward_table.ipynb"]
+    page.unlink()
+    with_running = book.missing_agents(tmp_path / "pages")  # the half-written file is not parsed
+    book.running_page(tmp_path / "pages" / "summary_table.ipynb").unlink()
+    assert with_running == book.missing_agents(tmp_path / "pages") != []
 
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -332,7 +359,7 @@ def test_every_page_that_saves_a_figure_shows_it(built):
     import nbformat
 
     root, _, _ = built
-    for page in sorted((root / "pages").glob("*.ipynb")):
+    for page in book.executed_pages(root / "pages"):
         cells = [c for c in nbformat.read(page, as_version=4).cells if c.cell_type == "code"]
         saves = sum(c.source.count("save_figure(") for c in cells)
         shown = sum("image/png" in o.get("data", {}) for c in cells for o in c.get("outputs", []))
@@ -365,7 +392,7 @@ def test_a_page_names_no_absolute_path_and_its_injected_cell_keeps_one_id(tmp_pa
     out = nbformat.read(path, as_version=4)
     assert out.metadata.papermill == {"input_path": "notebooks/x.ipynb", "output_path": "book/pages/.x.running.ipynb"}
     assert out.cells[0].id == "injected-parameters"
-    for page in (REPO_ROOT / "book" / "pages").glob("*.ipynb"):
+    for page in book.executed_pages(REPO_ROOT / "book" / "pages"):
         text = page.read_text()  # any clone's path: a page rendered in another clone names that one
         assert str(REPO_ROOT) not in text and "PosixPath('/" not in text, f"{page.name} names the clone's path"
 

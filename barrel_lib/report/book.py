@@ -57,18 +57,33 @@ def page_games(page: Path) -> list[str] | None:
     return None
 
 
+def running_page(page: Path) -> Path:
+    """Where ``execute`` writes ``page`` while its notebook runs: a dot-file beside it, which ``executed_pages``
+    leaves out (a run killed outright leaves it behind; the next run of the page overwrites it)."""
+    return page.with_name(f".{page.stem}.running.ipynb")
+
+
+def executed_pages(pages: Path) -> list[Path]:
+    """The executed pages in ``pages``, by name: every ``*.ipynb`` but a page still running (``running_page``)."""
+    return sorted(p for p in Path(pages).glob("*.ipynb") if not p.name.startswith("."))
+
+
 def execute(notebook: str, page: Path, parameters: dict[str, Any]) -> str | None:
-    """Execute one notebook into ``page``; None on success, else the error (the old page is kept)."""
+    """Execute one notebook into ``page``; None on success, else the error (the old page is kept; so it is when
+    the run is interrupted, which then goes on to raise)."""
     import papermill as pm
 
     page.parent.mkdir(parents=True, exist_ok=True)
-    tmp = page.with_name(f".{page.stem}.running.ipynb")
+    tmp = running_page(page)
     try:
         pm.execute_notebook(str(NOTEBOOKS_DIR / f"{notebook}.ipynb"), str(tmp), parameters=parameters,
                             cwd=str(REPO_ROOT), progress_bar=False, kernel_name="python3")
     except Exception as err:  # papermill raises PapermillExecutionError with the cell's traceback
         tmp.unlink(missing_ok=True)
         return f"{type(err).__name__}: {str(err)[-2000:]}"
+    except BaseException:  # Ctrl-C: no half-run page is left beside the last good one
+        tmp.unlink(missing_ok=True)
+        raise
     for_the_book(tmp, parameters.get("game"))
     tmp.replace(page)
     return None
@@ -135,7 +150,7 @@ def stale(pages: Path) -> dict[str, list[str]]:
     or without a shipped agent it uses (``page_uses``), such as one the queue has just exported."""
     shipped = shipped_agents()
     out: dict[str, list[str]] = {}
-    for page in sorted(Path(pages).glob("*.ipynb")):
+    for page in executed_pages(pages):
         if page.stem not in PAGES:
             continue
         used = page_checkpoints(page)
@@ -156,7 +171,7 @@ def stale_pages(pages: Path) -> list[str]:
 def missing_agents(pages: Path) -> list[str]:
     """Shipped agents that no executed page includes yet (the book is older than the agent)."""
     used = set()
-    for page in Path(pages).glob("*.ipynb"):
+    for page in executed_pages(pages):
         used |= set(page_checkpoints(page))
     return [key for key in shipped_agents() if key not in used]
 
@@ -363,7 +378,7 @@ def build(quick: bool = False, results_dir: Path | None = None, book_dir: Path =
     write_atomic(book_dir / "_toc.yml", registry.toc_yaml())  # the table of contents and the intro's commands: from the registry
     if (book_dir / "intro.md").exists():
         write_commands(book_dir / "intro.md")
-    for page in sorted(pages.glob("*.ipynb")):  # pages executed before a change of tags read as today's
+    for page in executed_pages(pages):  # pages executed before a change of tags read as today's
         for_the_book(page)
     if html:
         jb = Path(sys.executable).with_name("jupyter-book")

@@ -461,13 +461,11 @@ def table1_claim(row, episodes: int = 10) -> Claim:
             return Claim(claim, "summary_table", Verdict.CONTRADICTED,
                          f"the recovered agent and the best baseline scored 0 in every game (no ratio); paper x{row.paper_ratio:.2f}; {baselines}",
                          "recovered / best baseline mean score", paper=row.paper_ratio, counted=not control)
-        return Claim(claim, "summary_table", pending or Verdict.INCONCLUSIVE,
+        return Claim(claim, "summary_table", all_of([Verdict.INCONCLUSIVE], pending),
                      f"recovered {row.recovery_mean:.1f} against a best baseline of 0 (no ratio); {baselines}",
                      "recovered / best baseline mean score", paper=row.paper_ratio, counted=not control)
-    verdict = judge(row.ratio_ci_low, row.ratio_ci_high, 1.0)
+    verdict = all_of([judge(row.ratio_ci_low, row.ratio_ci_high, 1.0)], pending)
     ev = f"ratio {interval_text(row.ratio, row.ratio_ci_low, row.ratio_ci_high, 2)} against the paper's x{row.paper_ratio:.2f}; {baselines}"
-    if pending is not None and verdict != Verdict.CONTRADICTED:
-        verdict = pending
     if row.get("n_seeds", 1) > 1:  # a ``summary_seeds_row``: the interval covers seeds and games
         ev += (f"; BAM-CNN-Adv. over {int(row.n_seeds)} seeds ({row.seed_ratios}), the best baseline over seed"
                f"{'s' if len(str(row.baseline_seeds).split()) > 1 else ''} {row.baseline_seeds}")
