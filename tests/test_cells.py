@@ -6,7 +6,8 @@ import json
 import pytest
 
 from barrel_lib.report.figures import check_attention_cell, check_figure2_cell
-from barrel_lib.analysis.results import CellError, cached, cell_costs, cell_digest, read_cell, seal_cells, write_cell
+from barrel_lib.analysis.results import (CELLS_READ, CellError, attack_family, cached, cell_costs, cell_digest, cost_left,
+                                         cost_left_note, cost_note, read_cell, seal_cells, write_cell)
 from barrel_lib.analysis.tables import RESULTS_DIR, check_reward_cell, check_state_cell
 
 KEY = {"game": "MsPacman", "what": "test"}
@@ -45,6 +46,56 @@ def test_a_computed_cell_records_its_seconds_and_cell_costs_lists_them(tmp_path)
     costs = cell_costs(root)
     assert costs[["kind", "game", "cell"]].values.tolist() == [["states", "MsPacman", "bam_adv-pgd0.1-n4"]]
     assert costs.seconds.iloc[0] >= 0.2
+
+
+def test_the_attack_family_of_a_cell_is_its_attack_and_iterations_not_its_epsilon_or_reading():
+    assert attack_family({"setting": "clean-mask"}) == attack_family({"setting": "clean"}) == "clean"
+    assert attack_family({"policy": "uniform random"}) == "random"
+    assert attack_family({"setting": "pgd0.00392157-literal-skip"}) == attack_family({"setting": "pgd0.05"}) == "pgd-40"
+    assert attack_family({"setting": "pgd0.00392157-s10"}) == "pgd-10"
+    assert attack_family({"setting": "l2pgd0.05-s100-r3"}) == "l2pgd-100-r3"
+    assert attack_family({"setting": "fgsm0.01-mask"}) == "fgsm"
+    assert attack_family({"setting": "pgd0.05-mask-fromnature_adv"}) == "pgd-40-transfer"
+
+
+def test_a_cached_only_read_records_each_missing_cell_and_cost_left_prices_it_by_the_measured_ones(tmp_path):
+    """A later block of a measured cell costs what that cell took; another cell what the cells of its kind,
+    game and attack took (their median); a cell of a kind none has measured is counted, not priced."""
+    folder = tmp_path / "cells" / "reward" / "Breakout"
+    folder.mkdir(parents=True)
+
+    def measured(name, setting, cpu):
+        key = {"game": "Breakout", "regime": "bam_adv", "setting": setting, "seed": 1000}
+        record = {"key": key, "provenance": {"seconds": 2 * cpu, "cpu_seconds": cpu, "cpu": "Test CPU"}, "scores": [1.0]}
+        write_cell(folder / f"{name}.json", record)
+        return key
+
+    first = measured("bam_adv-pgd0.01-sampled", "pgd0.01", 1800.0)
+    measured("bam_adv-pgd0.05-sampled", "pgd0.05", 5400.0)
+    measured("bam_adv-pgd0.05-mask-sampled", "pgd0.05-mask", 9000.0)
+    CELLS_READ.clear()
+    try:
+        for path, key in [(folder / "bam_adv-pgd0.01-sampled-s1010.json", {**first, "seed": 1010}),  # its first block's
+                          (folder / "bam_adv-pgd0.00392157-sampled.json", {**first, "setting": "pgd0.00392157"}),  # the median
+                          (folder / "bam_adv-fgsm0.01-sampled.json", {**first, "setting": "fgsm0.01"})]:  # none measured
+            assert cached(path, key, lambda: pytest.fail("a cached-only read computed"), allow_compute=False) is None
+        assert len(CELLS_READ.missing) == 3
+        left = cost_left().set_index("attack")
+        assert left.loc["pgd-40", "cells"] == 2 and left.loc["pgd-40", "measured"] == 3
+        assert left.loc["pgd-40", "cpu_hours"] == pytest.approx((1800 + 5400) / 3600)
+        assert left.loc["fgsm", "cells"] == 1 and left.loc["fgsm", "cpu_hours"] != left.loc["fgsm", "cpu_hours"]
+        note = cost_left_note()
+        assert "Breakout, 2 blocks of 10 games under pgd-40: about 2.0 CPU hours (from 3 measured)" in note
+        assert "Breakout, 1 block of 10 games under fgsm: no cell of that kind measured yet" in note
+        assert "for the 2 cells of a measured kind" in note and "Test CPU" in note
+        assert cost_note().startswith("This page reads no cached cell. **Left to compute**: Breakout, 1 block of 10 games")
+        assert cached(folder / "bam_adv-pgd0.01-sampled.json", first, pytest.fail, allow_compute=False)["scores"] == [1.0]
+        assert cost_note().startswith("This page reads 1 cached cell; it took about 0.5 CPU hours to compute on Test CPU.")
+        CELLS_READ.missing.clear()
+        assert cost_note().endswith("Every cell it needs is computed.")
+    finally:
+        CELLS_READ.clear()
+    assert cost_left_note() == "" and not len(cost_left())
 
 
 def test_a_truncated_cell_names_its_file_and_the_fix_and_a_computing_build_recomputes_it(tmp_path, capsys):
@@ -128,3 +179,17 @@ def test_a_reader_table_joins_estimates_with_their_intervals_and_shows_a_dash_fo
     rows = [l for l in text.splitlines() if l.startswith("|")]
     assert "568.00 ± 220.90" in rows[2] and "1.39 [0.95, 1.95]" in rows[2]
     assert rows[3].rstrip(" |").endswith("–") and "nan" not in text and "`data/results/t.csv`" in text
+
+
+def test_a_transfer_cell_is_priced_as_the_same_attack_on_the_target_until_a_transfer_cell_is_measured(tmp_path):
+    folder = tmp_path / "cells" / "reward" / "MsPacman"
+    folder.mkdir(parents=True)
+    key = {"game": "MsPacman", "regime": "bam_adv", "setting": "pgd0.05", "seed": 1000}
+    write_cell(folder / "bam_adv-pgd0.05-sampled.json",
+               {"key": key, "provenance": {"seconds": 1.0, "cpu_seconds": 720.0, "cpu": "Test CPU"}, "scores": [1.0]})
+    missing = {folder / "bam_adv-pgd0.05-fromnature-sampled.json": {**key, "setting": "pgd0.05-fromnature"}}
+    assert cost_left(missing).cpu_hours.tolist() == [0.2]
+    write_cell(folder / "bam_adv-pgd0.05-fromnature_adv-sampled.json",
+               {"key": {**key, "setting": "pgd0.05-fromnature_adv"}, "scores": [1.0],
+                "provenance": {"seconds": 1.0, "cpu_seconds": 360.0, "cpu": "Test CPU"}})
+    assert cost_left(missing).cpu_hours.tolist() == [0.1]

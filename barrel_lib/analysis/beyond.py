@@ -787,7 +787,7 @@ def play_parser() -> "argparse.ArgumentParser":
     ap.add_argument("--control", action="store_true", help=f"also the argmax control at eps {CONTROL_EPS}")
     ap.add_argument("--random", action="store_true", help="also uniformly random play")
     ap.add_argument("--no-clean", action="store_true", help="skip the unattacked games, plain and recovered")
-    ap.add_argument("--cached-only", action="store_true", help="play nothing: print the rows the cache holds")
+    ap.add_argument("--cached-only", action="store_true", help="play nothing: print the rows the cache holds and what the missing ones cost")
     return ap
 
 
@@ -817,5 +817,7 @@ def play_main(argv: list[str] | None = None) -> pd.DataFrame:
 
 if __name__ == "__main__":
     from barrel_lib.analysis import beyond  # the package's module, not this __main__ copy (one cache, one registry)
+    from barrel_lib.analysis.results import cost_left_note
 
     print(beyond.play_main().to_string())
+    print(cost_left_note().replace("**", ""))

@@ -12,7 +12,9 @@ import datetime as dt
 import enum
 import hashlib
 import json
+import re
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -22,6 +24,7 @@ import pandas as pd
 from barrel_lib.core.paths import RESULTS_DIR, write_atomic  # noqa: F401 (importers of results read them here too)
 from barrel_lib.core.provenance import cpu_name, git_commit, package_versions
 from barrel_lib.core.registry import Trained
+from barrel_lib.method.decide import ITERATIVE, PGD_STEPS, SLUG_PREFIX
 
 
 
@@ -140,6 +143,24 @@ def write_cell(path: Path, record: dict[str, Any]) -> Path:
     return write_atomic(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
 
 
+@dataclass
+class CellsRead:
+    """The cells the cached computations of this process read (``cached``): each one found or computed, with the
+    CPU seconds and CPU its computation recorded (None where it recorded none), and each one a cached-only
+    computation asked for and did not find, with its key. A page reads them at its end (``cost_note``): what its
+    numbers took to compute, and what its missing rows will."""
+
+    found: dict[Path, tuple[float | None, str | None]] = field(default_factory=dict)
+    missing: dict[Path, dict[str, Any]] = field(default_factory=dict)
+
+    def clear(self) -> None:
+        self.found.clear()
+        self.missing.clear()
+
+
+CELLS_READ = CellsRead()
+
+
 def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]],
            checkpoints: dict[str, str] | None = None, allow_compute: bool = True,
            check: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any] | None:
@@ -157,12 +178,15 @@ def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]
                         check(old)
                     except (ValueError, KeyError, TypeError) as err:
                         raise CellError(f"cached cell {path} is out of shape ({err}): {_fix(path)}") from None
+                prov = old.get("provenance") if isinstance(old.get("provenance"), dict) else {}
+                CELLS_READ.found[path] = (prov.get("cpu_seconds"), prov.get("cpu"))
                 return old
         except CellError as err:
             if not allow_compute:
                 raise
             print(f"{err}; recomputing it", flush=True)
     if not allow_compute:
+        CELLS_READ.missing[path] = key
         return None
     start, cpu0 = time.perf_counter(), time.process_time()
     body = compute()
@@ -173,6 +197,7 @@ def cached(path: Path, key: dict[str, Any], compute: Callable[[], dict[str, Any]
     if check is not None:
         check(record)
     write_cell(path, record)
+    CELLS_READ.found[path] = (cost["cpu_seconds"], record["provenance"].get("cpu"))
     return {**record, "digest": cell_digest(record)}
 
 
@@ -349,22 +374,130 @@ COLUMN_FORMATS: dict[str, Callable[[Any], str | None]] = {
     "regime": agent_label, "best_baseline": agent_label, "eps": eps_label, **dict.fromkeys(INTEGER_COLUMNS, whole_number)}
 
 
-def cell_costs(root: Path) -> pd.DataFrame:
-    """What each cached cell under ``root`` took to compute, where it says (``provenance.seconds`` and
-    ``cpu_seconds``, recorded since the cells carry them): one row per cell with its kind (``reward``,
-    ``states``, ...), game, file stem, wall and CPU seconds, CPU and date. The stem without its block seed (``-s1010``) names the kind of block."""
+def _measured(root: Path) -> list[dict[str, Any]]:
+    """The cells under ``root`` that record what they took to compute (``provenance.seconds`` and ``cpu_seconds``,
+    recorded since the cells carry them), each with its kind (``reward``, ``defense``, ...), game, file stem and
+    key."""
     rows = []
     for path in sorted(Path(root).rglob("*.json")):
         try:
-            prov = json.loads(path.read_text()).get("provenance", {})
+            record = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError):
             continue
+        prov = record.get("provenance", {}) if isinstance(record, dict) else {}
         if isinstance(prov, dict) and "seconds" in prov:
             rel = path.relative_to(root).parts
             rows.append({"kind": rel[0], "game": rel[1] if len(rel) > 2 else "", "cell": path.stem,
                          "seconds": prov["seconds"], "cpu_seconds": prov.get("cpu_seconds"), "cpu": prov.get("cpu"),
-                         "date": prov.get("date")})
-    return pd.DataFrame(rows, columns=["kind", "game", "cell", "seconds", "cpu_seconds", "cpu", "date"])
+                         "date": prov.get("date"), "key": record.get("key", {})})
+    return rows
+
+
+def cell_costs(root: Path) -> pd.DataFrame:
+    """What each cached cell under ``root`` took to compute, where it says: one row per cell with its kind
+    (``reward``, ``states``, ...), game, file stem, wall and CPU seconds, CPU and date. The stem without its block
+    seed (``-s1010``) names the kind of block."""
+    columns = ["kind", "game", "cell", "seconds", "cpu_seconds", "cpu", "date"]
+    return pd.DataFrame([{c: r[c] for c in columns} for r in _measured(root)], columns=columns)
+
+
+def attack_family(key: dict[str, Any]) -> str:
+    """What a cell's compute time mostly depends on besides its kind and game: its attack with its iterations,
+    restarts and source (``clean``, ``pgd-40``, ``pgd-10``, ``fgsm``, ``pgd-40-transfer``, ...; ``random`` for
+    random play), read from the key's setting slug (``decide.Setting.slug``); not its epsilon, reading or agent."""
+    if "setting" not in key:
+        return "random" if key.get("policy") == "uniform random" else "clean"
+    slug = str(key["setting"])
+    if slug.startswith("clean"):
+        return "clean"
+    prefixes = {v: k for k, v in SLUG_PREFIX.items()}
+    prefix = max((p for p in prefixes if slug.startswith(p)), key=len, default=slug.split("-")[0])
+    family = prefix
+    if prefixes.get(prefix) in ITERATIVE:
+        steps = re.search(r"-s(\d+)(?=-|$)", slug)
+        family += f"-{steps.group(1) if steps else PGD_STEPS}"
+    restarts = re.search(r"-r(\d+)(?=-|$)", slug)
+    family += f"-r{restarts.group(1)}" if restarts else ""
+    return family + ("-transfer" if "-from" in slug else "") + ("-adaptive" if slug.endswith("-adaptive") else "")
+
+
+def _without_seed(key: dict[str, Any]) -> str:
+    return json.dumps({k: v for k, v in key.items() if k != "seed"}, sort_keys=True)
+
+
+def cost_left(not_found: dict[Path, dict[str, Any]] | None = None) -> pd.DataFrame:
+    """What computing the cells ``not_found`` (path -> key; default ``CELLS_READ.missing``, those this process asked for)
+    costs at the CPU seconds their cache's measured cells recorded (``_measured``): per kind, game and
+    ``attack_family``, the cells missing (``cells``), the measured cells the estimate stands on (``measured``),
+    the estimated CPU hours on one thread (NaN where no cell of that kind, game and family records its
+    seconds) and the CPUs measured. A missing cell whose key differs from measured ones only in its block seed
+    (a later block of the same cell) takes their median CPU seconds; any other the median of its kind, game and
+    family (a transfer attack's, while none is measured, that of the same attack crafted on the target itself:
+    the same iterations on another agent of the game)."""
+    not_found = CELLS_READ.missing if not_found is None else not_found
+    measured: dict[Path, pd.DataFrame] = {}
+    rows = []
+    for path, key in not_found.items():
+        root = Path(path).parents[2]  # <results>/cells/<kind>/<game>/<cell>.json
+        if root not in measured:
+            m = pd.DataFrame(_measured(root), columns=["kind", "game", "key", "cpu_seconds", "cpu"])
+            m = m[m.cpu_seconds.notna()]
+            measured[root] = m.assign(family=[attack_family(k) for k in m.key], same=[_without_seed(k) for k in m.key])
+        m = measured[root]
+        kind, game, family = Path(path).parts[-3], Path(path).parts[-2], attack_family(key)
+        like = m[(m.kind == kind) & (m.game == game) & (m.family == family)]
+        if not len(like) and family.endswith("-transfer"):  # no transfer cell measured yet: the attack crafted on the target
+            like = m[(m.kind == kind) & (m.game == game) & (m.family == family.removesuffix("-transfer"))]
+        same = like[like.same == _without_seed(key)]
+        basis = same if len(same) else like
+        rows.append({"kind": kind, "game": game, "attack": family, "cpu_seconds": basis.cpu_seconds.median(),
+                     "basis": set(basis.index), "cpus": set(basis.cpu.dropna())})
+    columns = ["kind", "game", "attack", "cells", "measured", "cpu_hours", "cpus"]
+    if not rows:
+        return pd.DataFrame(columns=columns)
+    df = pd.DataFrame(rows)
+    out = df.groupby(["kind", "game", "attack"], sort=True).agg(
+        cells=("cpu_seconds", "size"), cpu_hours=("cpu_seconds", lambda s: s.sum(min_count=len(s)) / 3600),
+        measured=("basis", lambda b: len(set().union(*b))), cpus=("cpus", lambda c: ", ".join(sorted(set().union(*c))))
+    ).reset_index()
+    return out[columns]
+
+
+def cost_left_note(not_found: dict[Path, dict[str, Any]] | None = None) -> str:
+    """The cells missing rows need (``cost_left``) in words: per game, kind and attack how many, and about how
+    many CPU hours on one thread at what the measured cells of the same kind, game and attack took; "" if none
+    is missing."""
+    df = cost_left(not_found)
+    if not len(df):
+        return ""
+    kinds = {"reward": "block{} of 10 games", "defense": "state cell{}", "figure2": "Figure 2 cell{}",
+             "attention": "attention cell{}"}
+    what = lambda r: kinds.get(r.kind, r.kind + " cell{}").format("" if r.cells == 1 else "s")  # noqa: E731
+    parts = [f"{r.game}, {r.cells:,} {what(r)} under {r.attack}: "
+             + (f"about {r.cpu_hours:,.1f} CPU hours (from {r.measured:,} measured)" if r.cpu_hours == r.cpu_hours
+                else "no cell of that kind measured yet") for r in df.itertuples()]
+    known = df[df.cpu_hours.notna()]
+    cpus = sorted({c for cs in known.cpus for c in cs.split(", ") if c})
+    total = (f"In all about {known.cpu_hours.sum():,.1f} hours of one thread{' on ' + ', '.join(cpus) if cpus else ''}"
+             + (f" for the {known.cells.sum():,} cells of a measured kind" if len(known) < len(df) else "")
+             + "; a job beside the training queue gets part of a core, so it takes longer in wall time.") if len(known) else ""
+    return "**Left to compute**: " + "; ".join(parts) + ". " + total
+
+
+def cost_note(read: CellsRead | None = None) -> str:
+    """A page's closing words on what its numbers cost: how many cells it read (``read``, default ``CELLS_READ``:
+    this process's), the CPU hours the ones that recorded it took to compute and on which CPUs, then what its
+    missing cells will take (``cost_left_note``) or that none is missing."""
+    read = CELLS_READ if read is None else read
+    timed = [(s, c) for s, c in read.found.values() if s is not None]
+    cpus = sorted({c for _, c in timed if c})
+    n = len(read.found)
+    took = (f"This page reads {n:,} cached cell{'s' if n != 1 else ''}" + (
+        f"; {('it' if n == 1 else 'they') if len(timed) == n else f'the {len(timed):,} that recorded it'} took about "
+        f"{sum(s for s, _ in timed) / 3600:,.1f} CPU hours to compute{' on ' + ', '.join(cpus) if cpus else ''}."
+        if timed else ", none of which recorded what it took to compute.")) if n else "This page reads no cached cell."
+    left = cost_left_note(read.missing)
+    return took + " " + (left if left else "Every cell it needs is computed.")
 
 
 USAGE = ("usage: python -m barrel_lib.analysis.results --seal   (digest every cell under data/results/cells)\n"
