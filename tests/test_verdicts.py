@@ -151,11 +151,20 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
                    "over_plain_low": 0.7, "over_plain_high": 0.95},
                   {**along, "regime": "bam_adv", "steps": 2_000_000, "run": False, "over_plain": 1.5,  # the twin: its row
                    "over_plain_low": 1.2, "over_plain_high": 1.9}]).to_csv(tmp_path / "beyond_budget_play_MsPacman.csv", index=False)  # is beyond_play's
+    from barrel_lib.analysis.beyond import WHITE_BOX
+
+    transfer = {**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 0.05, "reading": "mask", "mean": 500.0}
+    pd.DataFrame([{**transfer, "source": WHITE_BOX, "over_plain": 1.5, "over_plain_low": 1.2, "over_plain_high": 1.9},
+                  {**transfer, "source": "nature", "over_plain": 1.0, "over_plain_low": 0.8, "over_plain_high": 1.2}]
+                 ).to_csv(tmp_path / "beyond_transfer_scores.csv", index=False)
     from barrel_lib.report.findings import pays_rows
 
     rows = pays_rows(Tables(tmp_path))
     by = {r["question"]: r["finding"] for r in rows}
-    assert len(rows) == 7  # the zero-baseline row whose own score is 0 too has no ratio: no row
+    assert len(rows) == 9  # the zero-baseline row whose own score is 0 too has no ratio: no row
+    # the white-box rows of the transfer page are its comparison, not a transfer from an agent called "white-box"
+    assert by["Recovery under the white-box attack (the transfer rows' comparison), MsPacman, eps 0.05"].endswith("raises the score")
+    assert "no detectable change" in by["Recovery under a transfer attack from nature, MsPacman, eps 0.05"]
     assert by["Recovery in play, Breakout, eps 0.01 (sampled, literal-skip): does it raise the score?"] == \
         "0.50 [0.27, 0.77] against the plain agent's mean of 0 (no ratio; its interval lies above 0): raises the score"
     assert by["Recovery in play, MsPacman, no attack (sampled, mask): what does it cost with no attack?"].endswith("lowers the score")

@@ -300,6 +300,7 @@ def suite_wide(df: pd.DataFrame) -> pd.DataFrame:
 # ---------------------------------------------------------------- transfer (black-box) attacks
 TRANSFER_SOURCES = ("nature_adv", "nature")
 TRANSFER_EPS = (1 / 255, *paper.EPSILONS)
+WHITE_BOX = "white-box (the target itself)"  # the source column of the rows attacked on the target itself
 
 
 def transfer_table(game: str, budget: Budget = Budget(), target: str = "bam_adv", sources=TRANSFER_SOURCES,
@@ -313,7 +314,7 @@ def transfer_table(game: str, budget: Budget = Budget(), target: str = "bam_adv"
             for src in (None, *sources):
                 if src is not None and not shipped(game, src):
                     continue
-                yield ([{"game": game, "regime": regime, "eps": e, "source": src or "white-box (the target itself)"}],
+                yield ([{"game": game, "regime": regime, "eps": e, "source": src or WHITE_BOX}],
                        Setting(e, variant if is_bam(regime) else None, budget.pgd_steps, source=src))
 
     def row(cell, base):
@@ -511,7 +512,7 @@ def transfer_scores(game: str, budget: Budget = Budget(episodes=30), eps: float 
     over random play's in the same games, whose row comes last (``with_random``)."""
     n, rows = budget.pgd_steps, []
     for src in (None, *sources):
-        label = src or "white-box (the target itself)"
+        label = src or WHITE_BOX
         got = score_rows(game, [({"eps": eps, "source": label, "reading": r or PLAIN_READING}, "bam_adv",
                                   Setting(eps, r, n, source=src), actions) for r in (None, *readings)], budget)
         plain = got[0] if "_scores" in got[0] else None

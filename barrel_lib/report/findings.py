@@ -17,7 +17,7 @@ import pandas as pd
 from barrel_lib.core import paper
 from barrel_lib.core.paper import METRIC_LABELS
 from barrel_lib.core.registry import agent_label, compute_command
-from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, PLAIN_READING, ROBUST_RL_EPS
+from barrel_lib.analysis.beyond import ADAPTIVE_LABELS, PLAIN_READING, ROBUST_RL_EPS, WHITE_BOX
 from barrel_lib.method.decide import PGD_STEPS
 from barrel_lib.analysis.results import Status, Tables, computed_rows
 from barrel_lib.report.verdicts import (SUITE_GAP, Verdict, against_random, compare_intervals, games_needed, in_interval,
@@ -582,7 +582,9 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     tr = t.get("transfer_scores")
     if tr is not None and "over_plain" in tr:
         for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
-            rows.append({"question": f"Recovery under a transfer attack from {r.source}, {r.game}, eps {eps_label(r.eps)}",
+            attack = ("the white-box attack (the transfer rows' comparison)" if r.source == WHITE_BOX
+                      else f"a transfer attack from {r.source}")
+            rows.append({"question": f"Recovery under {attack}, {r.game}, eps {eps_label(r.eps)}",
                          "page": "beyond_transfer", "finding": "; ".join([ratio_effect(r, "over_plain", int(r.n), PLAIN), *_floor(r)])})
     from barrel_lib.core.registry import TRAINING
 
