@@ -10,7 +10,7 @@ import pytest
 from barrel_lib.analysis import beyond, tables
 from barrel_lib.report import findings
 from barrel_lib.training.checkpoints import REGIMES
-from barrel_lib.analysis.results import page_table
+from barrel_lib.analysis.results import Status, page_table
 from barrel_lib.analysis.tables import Budget, check_parameters
 
 @pytest.fixture(scope="session")  # session: made once per pytest-xdist worker (`--dist loadfile` keeps a file on one worker)
@@ -550,6 +550,21 @@ def test_play_command_line_computes_the_pages_cells_for_the_named_agent(monkeypa
     beyond.play_main(["Breakout", "--readings", "--no-clean"])
     assert calls[0][0][3] == () and calls[0][0][5] is None
     assert calls[0][1] == {"agent": "bam_adv", "baseline": None, "random": False, "clean": False}
+
+
+def test_play_command_line_with_cached_only_names_itself_as_the_command_that_computes_the_missing_rows(monkeypatch):
+    """``make book`` renders a pending page from the cells and computes none, so a missing row's command is the
+    line the user ran, without --cached-only."""
+    from barrel_lib.analysis.tables import NOT_COMPUTED
+
+    rows = pd.DataFrame([{"reading": "mask", "status": Status.OURS, "command": np.nan},
+                         {"reading": "literal-skip", **NOT_COMPUTED}])
+    monkeypatch.setattr(beyond, "small_budget_scores", lambda *a, **k: rows)
+    monkeypatch.setattr(beyond.Tables, "get", lambda self, name: None)
+    df = beyond.play_main(["SpaceInvaders", "--readings", "mask", "best", "--cached-only", "--random"])
+    assert df.command.iloc[1] == "python -m barrel_lib.analysis.beyond SpaceInvaders --readings mask best --random"
+    assert df.command.isna().iloc[0]  # a computed row has no command
+    assert beyond.play_main(["SpaceInvaders"]).command.iloc[1] == NOT_COMPUTED["command"]  # computing: left as it is
 
 
 @pytest.mark.parametrize("argv, says", [

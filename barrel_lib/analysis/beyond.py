@@ -22,6 +22,7 @@ sha256 and the parameters: there is no second attack-and-recover loop. The state
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from typing import Any, Callable
 
@@ -812,8 +813,13 @@ def play_main(argv: list[str] | None = None) -> pd.DataFrame:
                      f"train it with `{train_command(a.game, regime)}` or pick a shipped one")
     readings = play_readings(a.readings, a.game, Tables(RESULTS_DIR).get("ablation"))
     budget = Budget(episodes=a.episodes, cached_only=a.cached_only)  # the notebooks' defaults otherwise: the pages' cells
-    return small_budget_scores(a.game, budget, a.eps, readings, a.actions, CONTROL_EPS if a.control else None,
-                               agent=a.agent, baseline=a.baseline, random=a.random, clean=not a.no_clean)
+    df = small_budget_scores(a.game, budget, a.eps, readings, a.actions, CONTROL_EPS if a.control else None,
+                             agent=a.agent, baseline=a.baseline, random=a.random, clean=not a.no_clean)
+    if not a.cached_only or "status" not in df:
+        return df
+    argv = sys.argv[1:] if argv is None else argv
+    again = " ".join(["python -m barrel_lib.analysis.beyond", *(x for x in argv if x != "--cached-only")])
+    return df.assign(command=np.where(df.status == Status.NOT_COMPUTED, again, df.get("command")))  # this line computes them
 
 
 if __name__ == "__main__":
@@ -821,4 +827,5 @@ if __name__ == "__main__":
     from barrel_lib.analysis.results import cost_left_note
 
     print(beyond.play_main().to_string())
-    print(cost_left_note().replace("**", ""))
+    if note := cost_left_note():
+        print(note.replace("**", ""))
