@@ -22,6 +22,7 @@ sha256 and the parameters: there is no second attack-and-recover loop. The state
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from typing import Any, Callable
@@ -414,14 +415,19 @@ def with_clean(row: dict[str, Any], game: str, budget: Budget) -> dict[str, Any]
     return with_ratio(row, {"mean": float(np.mean(clean["scores"])), "_scores": clean["scores"]}, "over_clean")
 
 
+def with_command(df: pd.DataFrame, command: str) -> pd.DataFrame:
+    """``df`` with the command of its rows not computed yet replaced by ``command``."""
+    if "status" not in df:
+        return df
+    return df.assign(command=np.where(df.status == Status.NOT_COMPUTED, command, df.get("command")))
+
+
 def pending(df: pd.DataFrame, page: str) -> pd.DataFrame:
     """``df`` with the command of its rows not computed yet replaced by the one that computes ``page`` (a
     pending page: ``make book`` renders it from the committed cells and computes none)."""
     from barrel_lib.core.registry import compute_command
 
-    if "status" not in df:
-        return df
-    return df.assign(command=np.where(df.status == Status.NOT_COMPUTED, compute_command(page), df.get("command")))
+    return with_command(df, compute_command(page))
 
 
 def drop_scores(rows: list[dict[str, Any]]) -> pd.DataFrame:
@@ -815,11 +821,10 @@ def play_main(argv: list[str] | None = None) -> pd.DataFrame:
     budget = Budget(episodes=a.episodes, cached_only=a.cached_only)  # the notebooks' defaults otherwise: the pages' cells
     df = small_budget_scores(a.game, budget, a.eps, readings, a.actions, CONTROL_EPS if a.control else None,
                              agent=a.agent, baseline=a.baseline, random=a.random, clean=not a.no_clean)
-    if not a.cached_only or "status" not in df:
+    if not a.cached_only:
         return df
-    argv = sys.argv[1:] if argv is None else argv
-    again = " ".join(["python -m barrel_lib.analysis.beyond", *(x for x in argv if x != "--cached-only")])
-    return df.assign(command=np.where(df.status == Status.NOT_COMPUTED, again, df.get("command")))  # this line computes them
+    argv = sys.argv[1:] if argv is None else argv  # the missing rows are computed by the same line without --cached-only
+    return with_command(df, shlex.join(["python", "-m", "barrel_lib.analysis.beyond", *(x for x in argv if x != "--cached-only")]))
 
 
 if __name__ == "__main__":
