@@ -37,7 +37,12 @@ def test_claims_over_settings_combine_strictly_and_existence_claims_by_any():
 
 
 def test_games_needed_grows_as_the_effect_shrinks():
-    assert games_needed(10, 1.4, 0.95, 1.95, 1.0) == int(np.ceil(10 * (0.5 / 0.4) ** 2))
+    assert games_needed(10, 1.4, 0.95, 1.95, 1.0) == int(np.ceil(10 * (0.45 / 0.4) ** 2))  # the reach toward the bar
+    assert games_needed(10, 1.4, 0.95, 1.95, 1.0) < games_needed(10, 1.2, 0.75, 1.75, 1.0)
+    # a skewed interval that still holds the bar asks for more games than it has (the recovery-in-play page's
+    # SpaceInvaders mask row, x0.74 [0.52, 1.01] over 30 games: its half-width alone would ask for 27)
+    assert games_needed(30, 0.74, 0.52, 1.01, 1.0) == int(np.ceil(30 * (0.27 / 0.26) ** 2)) > 30
+    assert games_needed(30, 1.3, 0.95, 1.4, 1.0) > 30  # the bar below the estimate: the lower side
     assert games_needed(10, 1.0, 0.5, 1.5, 1.0) is None  # no effect: no number of games decides it
     assert in_interval(1.36, 0.95, 1.95) == "yes" and in_interval(4.2, 0.95, 1.95) == "no" and in_interval(float("nan"), 0, 1) == ""
 

@@ -114,9 +114,13 @@ def any_of(verdicts: list[Verdict], pending: Verdict | None = None) -> Verdict:
 
 
 def games_needed(n: int, estimate: float, low: float, high: float, bar: float = 0.0) -> int | None:
-    """About how many games an inconclusive interval would need to leave the bar at the observed effect (the
-    interval's half-width shrinks as 1/sqrt(games)); None where the effect is 0 or not a number."""
-    effect, half = abs(estimate - bar), (high - low) / 2
+    """About how many games an inconclusive interval would need to leave the bar at the observed effect: the
+    interval's reach from the estimate toward the bar shrinks as 1/sqrt(games) until it no longer reaches the bar.
+    The side toward the bar, not the half-width: a ratio's bootstrap interval is skewed, and its half-width can be
+    shorter than the effect while the interval still holds the bar (it would then ask for fewer games than it has).
+    None where the effect is 0 or not a number."""
+    effect = abs(estimate - bar)
+    half = (high - estimate) if bar > estimate else (estimate - low)
     if not n or effect != effect or half != half or effect == 0:
         return None
     return int(np.ceil(n * (half / effect) ** 2))
