@@ -120,10 +120,10 @@ def games_needed(n: int, estimate: float, low: float, high: float, bar: float = 
     shorter than the effect while the interval still holds the bar (it would then ask for fewer games than it has).
     None where the effect is 0 or not a number."""
     effect = abs(estimate - bar)
-    half = (high - estimate) if bar > estimate else (estimate - low)
-    if not n or effect != effect or half != half or effect == 0:
+    reach = (high - estimate) if bar > estimate else (estimate - low)
+    if not n or effect != effect or reach != reach or effect == 0:
         return None
-    return int(np.ceil(n * (half / effect) ** 2))
+    return int(np.ceil(n * (reach / effect) ** 2))
 
 
 def in_interval(value: float, low: float, high: float) -> str:
