@@ -160,13 +160,20 @@ def test_the_claims_page_rows_of_where_recovery_might_pay_read_each_ratio_agains
 
     transfer = {**ours, "game": "MsPacman", "regime": "bam_adv", "eps": 0.05, "reading": "mask", "mean": 500.0}
     pd.DataFrame([{**transfer, "source": WHITE_BOX, "over_plain": 1.5, "over_plain_low": 1.2, "over_plain_high": 1.9},
-                  {**transfer, "source": "nature", "over_plain": 1.0, "over_plain_low": 0.8, "over_plain_high": 1.2}]
+                  {**transfer, "source": "nature", "over_plain": 1.0, "over_plain_low": 0.8, "over_plain_high": 1.2},
+                  {**transfer, "game": "Breakout", "source": "nature", "mean": 0.8, "ci_low": 0.4, "ci_high": 1.1,
+                   "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan},  # above a plain 0
+                  {**transfer, "game": "Breakout", "source": "nature_adv", "mean": 0.0, "ci_low": 0.0, "ci_high": 0.0,
+                   "over_plain": np.nan, "over_plain_low": np.nan, "over_plain_high": np.nan}]  # 0 against 0: no row
                  ).to_csv(tmp_path / "beyond_transfer_scores.csv", index=False)
     from barrel_lib.report.findings import pays_rows
 
     rows = pays_rows(Tables(tmp_path))
     by = {r["question"]: r["finding"] for r in rows}
-    assert len(rows) == 9  # the zero-baseline row whose own score is 0 too has no ratio: no row
+    assert len(rows) == 10  # the zero-baseline rows whose own score is 0 too have no ratio: no row
+    assert by["Recovery under a transfer attack from nature, Breakout, eps 0.05"] == \
+        "0.80 [0.40, 1.10] against the plain agent's mean of 0 (no ratio; its interval lies above 0): raises the score"
+    assert not any("from nature_adv, Breakout" in q for q in by)
     # the white-box rows of the transfer page are its comparison, not a transfer from an agent called "white-box"
     assert by["Recovery under the white-box attack (the transfer rows' comparison), MsPacman, eps 0.05"].endswith("raises the score")
     assert "no detectable change" in by["Recovery under a transfer attack from nature, MsPacman, eps 0.05"]

@@ -552,6 +552,14 @@ def beyond_findings(results_dir) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _has_ratio_row(r) -> bool:
+    """Whether a score row of the chapters on where recovery might pay gets a claims-page row: each ratio, and a
+    recovered score above a plain score of 0 (no ratio; its own interval lies above 0). A recovered score of 0
+    against a plain 0 measures nothing; the page itself says so."""
+    recovered = r.reading != PLAIN_READING and r.regime != "random"
+    return r.over_plain == r.over_plain or (recovered and ratio_verdict(r, "over_plain") == Verdict.REPRODUCED)
+
+
 def pays_rows(t: Tables) -> list[dict[str, str]]:
     """The claims page's rows of the chapters on where recovery might pay (issue 40): recovery's score ratio in
     play at small budgets and under transfer attacks, the worst of the attack suite, the robust-RL protocol."""
@@ -561,9 +569,8 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     rows = []
     play = t.get("play_small_eps")
     if play is not None and "over_plain" in play:
-        recovered = lambda r: r.reading != PLAIN_READING and r.regime != "random"
-        for r in computed_rows(play).itertuples():  # each ratio, and a recovered score above a plain score of 0 (no ratio)
-            if r.over_plain != r.over_plain and not (recovered(r) and ratio_verdict(r, "over_plain") == Verdict.REPRODUCED):
+        for r in computed_rows(play).itertuples():
+            if not _has_ratio_row(r):
                 continue
             asked = ("does it raise the score?" if r.eps == r.eps else "what does it cost with no attack?")
             rows.append({"question": f"Recovery in play, {r.game}, " + (f"eps {eps_label(r.eps)}" if r.eps == r.eps else "no attack")
@@ -581,7 +588,9 @@ def pays_rows(t: Tables) -> list[dict[str, str]]:
     rows += transfer_state_rows(t.get("transfer_states"))
     tr = t.get("transfer_scores")
     if tr is not None and "over_plain" in tr:
-        for r in computed_rows(tr).dropna(subset=["over_plain"]).itertuples():
+        for r in computed_rows(tr).itertuples():
+            if not _has_ratio_row(r):
+                continue
             attack = ("the white-box attack (the transfer rows' comparison)" if r.source == WHITE_BOX
                       else f"a transfer attack from {r.source}")
             rows.append({"question": f"Recovery under {attack}, {r.game}, eps {eps_label(r.eps)}",
